@@ -1,0 +1,48 @@
+"""avtflock — multi-robot flocking when some robots have no GPS.
+
+Unicycle robots flock with Olfati-Saber's α-lattice (in the PI form of the seed paper);
+GPS-denied robots estimate their position from noisy ranges to GPS neighbours, each range
+filtered by an Adaptive Value Tracker (AVT), then least-squares multilateration.
+
+Front door::
+
+    import avtflock
+    scenario = avtflock.load_scenario("paper", overrides={"estimator.kind": "raw"})
+    result = avtflock.simulate(scenario, seed=0)
+    result.metrics["position_rmse_m"]
+
+References
+----------
+Seed paper: "Dynamic Position Estimation and Flocking Control in Multi-Robot Systems".
+R. Olfati-Saber, IEEE TAC 51(3):401-420, 2006.
+"""
+
+from avtflock.avt import AdaptiveValueTracker, AVTParams, AVTState, Feedback
+from avtflock.config import ScenarioError, ScenarioWarning, builtin_scenarios, load_scenario
+from avtflock.engine import simulate
+from avtflock.multilateration import DegenerateGeometryError, multilaterate, multilaterate_batch
+from avtflock.results import RunDirectoryError, SimulationResult, load_series, save_run
+from avtflock.scenario import Scenario
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "AVTParams",
+    "AVTState",
+    "AdaptiveValueTracker",
+    "DegenerateGeometryError",
+    "Feedback",
+    "RunDirectoryError",
+    "Scenario",
+    "ScenarioError",
+    "ScenarioWarning",
+    "SimulationResult",
+    "__version__",
+    "builtin_scenarios",
+    "load_scenario",
+    "load_series",
+    "multilaterate",
+    "multilaterate_batch",
+    "save_run",
+    "simulate",
+]

@@ -1,0 +1,501 @@
+"""Scenario files: TOML in and out, validation of user input (pydantic), built-in registry.
+
+This is the edge where user input enters: every key of a scenario file is declared here with
+its allowed range; unknown keys are errors. One name per parameter, from TOML key to ``--set``
+override (``--set flocking.pi.kp_alpha=3``) to sweep key. Robot ids are the paper's, 1-based.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import tomllib
+import warnings
+from collections.abc import Mapping
+from importlib import resources
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import numpy as np
+import tomli_w
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from avtflock.flocking import FlockingParams, OlfatiSaberGains, PIGains
+from avtflock.obstacles import Obstacles
+from avtflock.reference import CircleSegment, PointSegment, Reference, WaypointSegment
+from avtflock.scenario import EstimatorParams, InitialConditions, Scenario
+from avtflock.sensing import GPSParams, GPSSchedule, RangeSensorParams
+from avtflock.unicycle import UnicycleParams
+
+PosFloat = Annotated[float, Field(gt=0)]
+NonNegFloat = Annotated[float, Field(ge=0)]
+Point = tuple[float, float]
+
+
+class ScenarioError(ValueError):
+    """A scenario file or override that is not valid; the message is one line naming the key."""
+
+
+class ScenarioWarning(UserWarning):
+    """A valid but doubtful setting (e.g. AVT precision not well below the range noise)."""
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class SimulationConfig(_Model):
+    duration: PosFloat = 1000.0
+    dt: PosFloat = 0.01
+    record_dt: PosFloat = 0.05
+    settle_time: NonNegFloat = 100.0
+
+
+class InitialConfig(_Model):
+    kind: Literal["random", "given"] = "random"
+    x_range: Point = (-1.0, 1.0)
+    y_range: Point = (-1.0, 1.0)
+    min_spacing: NonNegFloat = 0.3
+    positions: list[Point] = []
+    headings: list[float] = []
+
+    @model_validator(mode="after")
+    def _ranges(self) -> InitialConfig:
+        for key in ("x_range", "y_range"):
+            lo, hi = getattr(self, key)
+            if not lo < hi:
+                raise ValueError(f"{key}: need low < high (got [{lo}, {hi}])")
+        return self
+
+
+class RobotsConfig(_Model):
+    count: Annotated[int, Field(ge=1, le=1_000_000)] = 6
+    offset: Annotated[float, Field(gt=0)] = 0.01
+    omega_max: PosFloat = math.pi
+    speed_max: PosFloat = math.inf
+    integrator: Literal["euler", "rk4"] = "euler"
+    initial: InitialConfig = InitialConfig()
+
+
+class PIConfig(_Model):
+    kp_alpha: NonNegFloat = 5.5
+    ki_alpha: NonNegFloat = 0.5
+    kp_beta: NonNegFloat = 0.3
+    kp_gamma: NonNegFloat = 0.4
+    nav_limit: tuple[PosFloat, PosFloat] = (1.75, 1.75)
+    integral_limit: PosFloat = math.inf
+    repulsion: Literal["sigma", "unit"] = "sigma"
+    share_obstacle_terms: bool = True
+
+
+class OlfatiSaberConfig(_Model):
+    c1_alpha: NonNegFloat = 1.0
+    c2_alpha: NonNegFloat = 2.0
+    c1_beta: NonNegFloat = 3.0
+    c2_beta: NonNegFloat = 2.0 * math.sqrt(3.0)
+    c1_gamma: NonNegFloat = 0.4
+    c2_gamma: NonNegFloat = 2.0 * math.sqrt(0.4)
+    speed_limit: PosFloat = 1.0
+
+
+class FlockingConfig(_Model):
+    controller: Literal["pi", "olfati-saber"] = "pi"
+    a: PosFloat = 1.0
+    b: PosFloat = 1.0
+    epsilon: PosFloat = 0.1
+    h: Annotated[float, Field(gt=0, lt=1)] = 0.2
+    d: PosFloat = 0.41
+    r: PosFloat = 0.6
+    d_obstacle: PosFloat = 0.45
+    r_obstacle: PosFloat = 0.6
+    pi: PIConfig = PIConfig()
+    olfati_saber: OlfatiSaberConfig = OlfatiSaberConfig()
+
+    @model_validator(mode="after")
+    def _order(self) -> FlockingConfig:
+        if self.a > self.b:
+            raise ValueError(f"a: need 0 < a <= b (got a = {self.a}, b = {self.b})")
+        if self.d >= self.r:
+            raise ValueError(f"d: need 0 < d < r (got d = {self.d}, r = {self.r})")
+        return self
+
+
+class CircleObstacleConfig(_Model):
+    center: Point
+    radius: PosFloat
+
+
+class WallConfig(_Model):
+    start: Point
+    end: Point
+
+
+class ObstaclesConfig(_Model):
+    circles: list[CircleObstacleConfig] = []
+    walls: list[WallConfig] = []
+
+
+class CircleSegmentConfig(_Model):
+    kind: Literal["circle"]
+    start: float = 0.0
+    center: Point = (0.0, 0.0)
+    radius: PosFloat = 4.0
+    period: float = 400.0
+    phase: float = 0.0
+
+    @model_validator(mode="after")
+    def _period(self) -> CircleSegmentConfig:
+        if self.period == 0:
+            raise ValueError("period: must be non-zero (negative: clockwise)")
+        return self
+
+
+class PointSegmentConfig(_Model):
+    kind: Literal["point"]
+    start: float = 0.0
+    position: Point = (0.0, 0.0)
+
+
+class WaypointSegmentConfig(_Model):
+    kind: Literal["waypoints"]
+    start: float = 0.0
+    points: Annotated[list[Point], Field(min_length=1)]
+    speed: PosFloat = 0.1
+
+
+Segment = Annotated[
+    CircleSegmentConfig | PointSegmentConfig | WaypointSegmentConfig, Field(discriminator="kind")
+]
+
+
+class ReferenceConfig(_Model):
+    segments: Annotated[list[Segment], Field(min_length=1)]
+
+    @model_validator(mode="after")
+    def _sorted(self) -> ReferenceConfig:
+        starts = [s.start for s in self.segments]
+        if starts != sorted(starts):
+            raise ValueError(f"segments: start times must increase (got {starts})")
+        return self
+
+
+class RangeConfig(_Model):
+    noise_std: NonNegFloat = 0.05
+    max_range: PosFloat = 5.0
+    dropout: Annotated[float, Field(ge=0, lt=1)] = 0.0
+
+
+class GPSConfig(_Model):
+    noise_std: NonNegFloat = 0.0
+    never: list[int] = []
+    lost_at: dict[int, NonNegFloat] = {}
+
+
+class SensorsConfig(_Model):
+    range: RangeConfig = RangeConfig()
+    gps: GPSConfig = GPSConfig()
+
+
+class AVTConfig(_Model):
+    delta_min: PosFloat = 0.001
+    delta_max: PosFloat = 0.5
+    increase_factor: Annotated[float, Field(gt=1)] = 2.0
+    decrease_factor: Annotated[float, Field(gt=1)] = 3.0
+    boost_after_preserve: bool = False
+    tolerance: NonNegFloat = 0.0
+    reset_after: PosFloat = 1.0
+
+    @model_validator(mode="after")
+    def _deltas(self) -> AVTConfig:
+        if self.delta_min >= self.delta_max:
+            raise ValueError(
+                f"delta_min: need delta_min < delta_max (got {self.delta_min} >= {self.delta_max})"
+            )
+        return self
+
+
+class EstimatorConfig(_Model):
+    kind: Literal["avt", "raw"] = "avt"
+    max_condition: Annotated[float, Field(ge=1)] = 1e3
+    avt: AVTConfig = AVTConfig()
+
+
+class ScenarioConfig(_Model):
+    """The whole scenario file. Sections mirror the parameter dataclasses."""
+
+    name: str
+    description: str = ""
+    simulation: SimulationConfig = SimulationConfig()
+    robots: RobotsConfig = RobotsConfig()
+    flocking: FlockingConfig = FlockingConfig()
+    obstacles: ObstaclesConfig = ObstaclesConfig()
+    reference: ReferenceConfig
+    sensors: SensorsConfig = SensorsConfig()
+    estimator: EstimatorConfig = EstimatorConfig()
+
+    @model_validator(mode="after")
+    def _cross(self) -> ScenarioConfig:
+        n = self.robots.count
+        sim = self.simulation
+        if sim.dt > sim.duration:
+            raise ValueError(f"simulation.dt: must be <= simulation.duration ({sim.duration})")
+        if sim.record_dt < sim.dt:
+            raise ValueError(f"simulation.record_dt: must be >= simulation.dt ({sim.dt})")
+        gps = self.sensors.gps
+        for key, ids in (("never", gps.never), ("lost_at", list(gps.lost_at))):
+            for i in ids:
+                if not 1 <= i <= n:
+                    raise ValueError(
+                        f"sensors.gps.{key}: robot id {i} does not exist (ids are 1..{n})"
+                    )
+        both = set(gps.never) & set(gps.lost_at)
+        if both:
+            raise ValueError(f"sensors.gps.lost_at: robot {min(both)} is also in 'never'")
+        init = self.robots.initial
+        if init.kind == "given":
+            if len(init.positions) != n:
+                raise ValueError(
+                    f"robots.initial.positions: need {n} positions (robots.count), "
+                    f"got {len(init.positions)}"
+                )
+            if init.headings and len(init.headings) != n:
+                raise ValueError(
+                    f"robots.initial.headings: need {n} headings or none, got {len(init.headings)}"
+                )
+        return self
+
+
+# ---------------------------------------------------------------- errors as one line
+
+
+def _format_error(err: ValidationError) -> str:
+    e = err.errors(include_url=False)[0]
+    loc = ".".join(str(p) for p in e["loc"] if not str(p).startswith("function-after"))
+    msg = e["msg"].removeprefix("Value error, ")
+    if e["type"] == "extra_forbidden":
+        return f"{loc}: unknown key (not a scenario parameter; see `avtflock show`)"
+    if e["type"] == "missing":
+        return f"{loc}: required key is missing"
+    # Cross-field messages already start with their key; prefix the section they came from.
+    if msg.split(":")[0].replace("_", "").replace(".", "").isalnum() and ":" in msg:
+        return f"{loc + '.' if loc else ''}{msg}"
+    got = e.get("input")
+    shown = "" if isinstance(got, dict | list) else f" (got {got!r})"
+    return f"{loc}: {msg}{shown}"
+
+
+# ---------------------------------------------------------------- overrides
+
+
+def parse_value(text: str) -> Any:
+    """Parse an override value as a TOML value (``3``, ``0.5``, ``true``, ``[6]``, ``"rk4"``).
+
+    Bare words that are not TOML (``rk4``, ``unit``) are taken as strings.
+    """
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def apply_overrides(data: dict[str, Any], overrides: Mapping[str, Any]) -> dict[str, Any]:
+    """Copy of ``data`` with each ``dotted.key: value`` set (list items by 0-based index)."""
+    out = copy.deepcopy(data)
+    for key, value in overrides.items():
+        parts = key.split(".")
+        if not all(parts):
+            raise ScenarioError(f"{key}: not a dotted key like flocking.pi.kp_alpha")
+        node: Any = out
+        for depth, part in enumerate(parts[:-1]):
+            where = ".".join(parts[: depth + 1])
+            if isinstance(node, list):
+                if not part.isdigit() or int(part) >= len(node):
+                    raise ScenarioError(f"{where}: no list item {part} (0..{len(node) - 1})")
+                node = node[int(part)]
+            elif isinstance(node, dict):
+                node = node.setdefault(part, {})
+            else:
+                raise ScenarioError(f"{where}: is a value, not a section")
+        last = parts[-1]
+        if isinstance(node, list):
+            if not last.isdigit() or int(last) >= len(node):
+                raise ScenarioError(f"{key}: no list item {last} (0..{len(node) - 1})")
+            node[int(last)] = value
+        elif isinstance(node, dict):
+            node[last] = value
+        else:
+            raise ScenarioError(f"{'.'.join(parts[:-1])}: is a value, not a section")
+    return out
+
+
+# ---------------------------------------------------------------- registry and loading
+
+
+def builtin_scenarios() -> dict[str, str]:
+    """Built-in scenario names → their one-line descriptions."""
+    out = {}
+    for entry in sorted(resources.files("avtflock.scenarios").iterdir(), key=lambda p: p.name):
+        if entry.name.endswith(".toml"):
+            data = tomllib.loads(entry.read_text())
+            out[entry.name.removesuffix(".toml")] = data.get("description", "").split("\n")[0]
+    return out
+
+
+def _read_source(name_or_path: str | Path) -> dict[str, Any]:
+    name = str(name_or_path)
+    path = Path(name)
+    if name in builtin_scenarios():
+        text = resources.files("avtflock.scenarios").joinpath(f"{name}.toml").read_text()
+    elif path.is_file():
+        text = path.read_text()
+    else:
+        known = ", ".join(builtin_scenarios())
+        raise ScenarioError(f"scenario: {name!r} is neither a built-in ({known}) nor a file")
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{name}: invalid TOML: {exc}") from None
+
+
+def validate_config(data: Mapping[str, Any]) -> ScenarioConfig:
+    """Validate a scenario mapping; raise :class:`ScenarioError` with a one-line message."""
+    try:
+        cfg = ScenarioConfig.model_validate(data)
+    except ValidationError as exc:
+        raise ScenarioError(_format_error(exc)) from None
+    _warn_doubtful(cfg)
+    return cfg
+
+
+def _warn_doubtful(cfg: ScenarioConfig) -> None:
+    avt, noise = cfg.estimator.avt, cfg.sensors.range.noise_std
+    if cfg.estimator.kind == "avt" and noise > 0 and avt.delta_min > 0.2 * noise:
+        warnings.warn(
+            f"estimator.avt.delta_min = {avt.delta_min} m is not well below "
+            f"sensors.range.noise_std = {noise} m: the sign-based AVT can then be worse than "
+            "the raw ranges (keep delta_min <= 0.2 x noise_std)",
+            ScenarioWarning,
+            stacklevel=3,
+        )
+
+
+def config_to_dict(cfg: ScenarioConfig) -> dict[str, Any]:
+    """Every key of a validated scenario, as TOML-ready plain data."""
+
+    def clean(x: Any) -> Any:
+        if isinstance(x, dict):
+            return {str(k): clean(v) for k, v in x.items()}
+        if isinstance(x, list | tuple):
+            return [clean(v) for v in x]
+        return x
+
+    return clean(cfg.model_dump(mode="python"))
+
+
+def to_toml(cfg: ScenarioConfig) -> str:
+    """The full scenario as TOML text (every key, defaults included)."""
+    return tomli_w.dumps(config_to_dict(cfg))
+
+
+def load_config(
+    name_or_path: str | Path, overrides: Mapping[str, Any] | None = None
+) -> ScenarioConfig:
+    """Read a built-in name or a TOML file, apply ``dotted.key: value`` overrides, validate."""
+    data = _read_source(name_or_path)
+    if overrides:
+        data = apply_overrides(data, overrides)
+    return validate_config(data)
+
+
+def load_scenario(name_or_path: str | Path, overrides: Mapping[str, Any] | None = None) -> Scenario:
+    """Load a scenario ready for :func:`avtflock.simulate`.
+
+    Parameters
+    ----------
+    name_or_path : str or Path
+        A built-in name (``avtflock scenarios`` lists them) or a TOML file.
+    overrides : mapping, optional
+        ``{"dotted.key": value}``, keys exactly as in the TOML file, e.g.
+        ``{"estimator.kind": "raw", "sensors.range.noise_std": 0.1}``. String values are parsed
+        as TOML values when they look like one.
+
+    Raises
+    ------
+    ScenarioError
+        One line naming the offending key and what is allowed.
+    """
+    parsed = {k: parse_value(v) if isinstance(v, str) else v for k, v in (overrides or {}).items()}
+    return build_scenario(load_config(name_or_path, parsed))
+
+
+def build_scenario(cfg: ScenarioConfig) -> Scenario:
+    """Turn a validated config into the frozen :class:`Scenario` the engine runs."""
+    n = cfg.robots.count
+    sim = cfg.simulation
+    fl = cfg.flocking
+    init = cfg.robots.initial
+    segments = []
+    for s in cfg.reference.segments:
+        if isinstance(s, CircleSegmentConfig):
+            segments.append(CircleSegment(s.start, s.center, s.radius, s.period, s.phase))
+        elif isinstance(s, PointSegmentConfig):
+            segments.append(PointSegment(s.start, s.position))
+        else:
+            segments.append(WaypointSegment(s.start, tuple(s.points), s.speed))
+    obstacles = Obstacles(
+        circle_centers=np.array([c.center for c in cfg.obstacles.circles]).reshape(-1, 2),
+        circle_radii=np.array([c.radius for c in cfg.obstacles.circles]),
+        wall_starts=np.array([w.start for w in cfg.obstacles.walls]).reshape(-1, 2),
+        wall_ends=np.array([w.end for w in cfg.obstacles.walls]).reshape(-1, 2),
+    )
+    gps = cfg.sensors.gps
+    avt = cfg.estimator.avt
+    return Scenario(
+        name=cfg.name,
+        description=cfg.description,
+        n_robots=n,
+        duration=sim.duration,
+        dt=sim.dt,
+        record_every=max(1, int(round(sim.record_dt / sim.dt))),
+        settle_time=sim.settle_time,
+        initial=InitialConditions(
+            kind=init.kind,
+            x_range=init.x_range,
+            y_range=init.y_range,
+            min_spacing=init.min_spacing,
+            positions=np.array(init.positions, dtype=float).reshape(-1, 2),
+            headings=np.array(init.headings, dtype=float),
+        ),
+        unicycle=UnicycleParams(
+            offset=cfg.robots.offset,
+            omega_max=cfg.robots.omega_max,
+            speed_max=cfg.robots.speed_max,
+            integrator=cfg.robots.integrator,
+        ),
+        flocking=FlockingParams(
+            a=fl.a,
+            b=fl.b,
+            epsilon=fl.epsilon,
+            h=fl.h,
+            d=fl.d,
+            r=fl.r,
+            d_obstacle=fl.d_obstacle,
+            r_obstacle=fl.r_obstacle,
+            controller=fl.controller,
+            pi=PIGains(**fl.pi.model_dump()),
+            olfati_saber=OlfatiSaberGains(**fl.olfati_saber.model_dump()),
+        ),
+        obstacles=obstacles,
+        reference=Reference(tuple(segments)),
+        range_sensor=RangeSensorParams(**cfg.sensors.range.model_dump()),
+        gps=GPSParams(noise_std=gps.noise_std),
+        gps_schedule=GPSSchedule.from_events(
+            n, never=[i - 1 for i in gps.never], lost_at={i - 1: t for i, t in gps.lost_at.items()}
+        ),
+        estimator=EstimatorParams(
+            kind=cfg.estimator.kind,
+            max_condition=cfg.estimator.max_condition,
+            **avt.model_dump(),
+        ),
+        source=to_toml(cfg),
+    )

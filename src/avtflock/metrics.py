@@ -1,0 +1,97 @@
+"""Headline metrics of a run (the content of ``metrics.json``), computed from the recorded series.
+
+Every metric is computed from the recorded samples (one every ``record_every`` steps).
+Robot ids in the output are the paper's, 1-based.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from avtflock.obstacles import obstacle_clearance
+from avtflock.results import MODE_DEAD_RECKONING, SimulationResult
+
+
+def pair_distances(q: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Distances between all robots, (T, N, 2) → (T, N, N)."""
+    z = q[:, None, :, :] - q[:, :, None, :]
+    return np.sqrt(np.einsum("tijk,tijk->tij", z, z))
+
+
+def connected(adjacency: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """Whether each graph in a stack (T, N, N) of symmetric adjacency matrices is connected.
+
+    Uses repeated squaring of the reachability matrix (⌈log₂ N⌉ batched products).
+    """
+    t, n, _ = adjacency.shape
+    reach = (adjacency | np.eye(n, dtype=bool)[None]).astype(np.float64)
+    for _ in range(max(1, int(np.ceil(np.log2(max(n, 2)))))):
+        reach = np.minimum(reach @ reach, 1.0)
+    return np.all(reach[:, 0, :] > 0, axis=1)
+
+
+def _rmse(x: NDArray[np.float64]) -> float | None:
+    x = x[np.isfinite(x)]
+    return float(np.sqrt(np.mean(x * x))) if x.size else None
+
+
+def compute_metrics(result: SimulationResult) -> dict[str, Any]:
+    """The metrics dictionary written to ``metrics.json`` (meanings in the README)."""
+    sc = result.scenario
+    fp = sc.flocking
+    q = result.q_true
+    no_gps = ~result.gps
+    err = result.position_error
+    settled = result.t >= sc.settle_time
+
+    rmse: dict[str, float] = {}
+    max_err: dict[str, float] = {}
+    for i in np.flatnonzero(no_gps.any(axis=0)):
+        e = err[no_gps[:, i], i]
+        rmse[str(i + 1)] = float(np.sqrt(np.mean(e**2)))
+        max_err[str(i + 1)] = float(e.max())
+    pooled = err[no_gps]
+
+    dist = pair_distances(q[settled])
+    n = q.shape[1]
+    iu = np.triu_indices(n, 1)
+    upper = dist[:, iu[0], iu[1]]
+    neighbours = upper < fp.r
+    lattice = np.abs(upper[neighbours] - fp.d) / fp.d
+    adjacency = dist < fp.r
+
+    true_ranges = pair_distances(q)
+    meas_err = result.range_measured - true_ranges
+    filt_err = result.range_filtered - true_ranges
+
+    clearance = None
+    if sc.obstacles.count:
+        clearance = float(obstacle_clearance(sc.obstacles, q.reshape(-1, 2)).min())
+    goal = sc.reference.final_position(sc.duration)
+    dr = result.mode[no_gps] == MODE_DEAD_RECKONING
+    return {
+        "scenario": sc.name,
+        "seed": result.seed,
+        "estimator": sc.estimator.kind,
+        "controller": fp.controller,
+        "n_robots": n,
+        "duration_s": sc.duration,
+        "dt_s": sc.dt,
+        "settle_time_s": sc.settle_time,
+        "samples": int(result.t.size),
+        "position_rmse_m": rmse,
+        "position_rmse_all_m": float(np.sqrt(np.mean(pooled**2))) if pooled.size else None,
+        "max_position_error_m": max_err,
+        "range_rmse_measured_m": _rmse(meas_err),
+        "range_rmse_filtered_m": _rmse(filt_err),
+        "min_interrobot_distance_m": float(upper.min()) if upper.size else None,
+        "lattice_deviation": float(lattice.mean()) if lattice.size else None,
+        "min_obstacle_clearance_m": clearance,
+        "final_goal_error_m": float(np.linalg.norm(q[-1].mean(axis=0) - goal)),
+        "connected_fraction": float(connected(adjacency).mean()) if adjacency.size else None,
+        "dead_reckoning_fraction": float(dr.mean()) if dr.size else 0.0,
+        "wall_time_s": result.wall_time_s,
+    }

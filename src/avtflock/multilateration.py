@@ -1,0 +1,294 @@
+"""Linear least-squares multilateration of a 2-D position from ranges to known anchors.
+
+A GPS-denied robot measures its distance ``d_m`` to ``M`` neighbours ("anchors") whose positions
+``(x_m, y_m)`` are known (they have GPS). Subtracting the first range equation
+``(x - x_1)^2 + (y - y_1)^2 = d_1^2`` from the others removes the quadratic terms and leaves the
+linear system ``X b = Y`` of paper eq. (18)-(20), solved here in the least-squares sense.
+
+Two entry points share the same mathematics but not the same code, so that each checks the
+other in the tests:
+
+* :func:`multilaterate` -- one robot, raises :class:`DegenerateGeometryError` when the anchors
+  cannot fix a position;
+* :func:`multilaterate_batch` -- all robots at once (the engine's hot path), with a validity
+  mask and an ``ok`` flag instead of exceptions.
+
+References
+----------
+Paper §4.3, eq. (18)-(20), with the sign correction of NOTES.md item 3 (the seed text prints the
+signs of the ``d^2`` terms the wrong way round). A. Savvides, C.-C. Han, M. B. Srivastava,
+"Dynamic fine-grained localization in ad-hoc networks of sensors", MobiCom 2001.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = [
+    "DegenerateGeometryError",
+    "multilaterate",
+    "multilaterate_batch",
+    "multilateration_condition",
+]
+
+
+class DegenerateGeometryError(ValueError):
+    """The anchors cannot determine a unique 2-D position.
+
+    Raised when there are fewer than 3 anchors, or when the anchors are (near-)collinear, i.e.
+    the condition number of the matrix ``X`` of eq. (19) exceeds the caller's ``max_condition``.
+    """
+
+
+def _check_max_condition(max_condition: float) -> float:
+    value = float(max_condition)
+    if not (math.isfinite(value) and value >= 1.0):
+        raise ValueError(
+            f"max_condition must be a finite number >= 1 (a condition number is never < 1), "
+            f"got {max_condition!r}"
+        )
+    return value
+
+
+def _check_anchors(anchors: np.ndarray) -> np.ndarray:
+    anchors = np.asarray(anchors, dtype=float)
+    if anchors.ndim != 2 or anchors.shape[1] != 2:
+        raise ValueError(f"anchors must have shape (M, 2), got {anchors.shape}")
+    if not np.all(np.isfinite(anchors)):
+        raise ValueError("anchors must be finite (no NaN or inf)")
+    return anchors
+
+
+def _condition_from_singular_values(s: np.ndarray) -> np.ndarray:
+    """cond = s_max / s_min along the last axis; inf where s_min == 0 (rank-deficient X)."""
+    s_max = s[..., 0]
+    s_min = s[..., -1]
+    with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
+        cond = np.where(s_min > 0.0, s_max / np.where(s_min > 0.0, s_min, 1.0), np.inf)
+    return cond
+
+
+def _design_matrix(anchors_shifted: np.ndarray) -> np.ndarray:
+    # Eq. (19) with the reference anchor moved to the origin: rows 2(0 - x_i, 0 - y_i).
+    return -2.0 * anchors_shifted[1:]
+
+
+def multilateration_condition(anchors: np.ndarray) -> float:
+    """Condition number of the multilateration matrix ``X`` of eq. (19).
+
+    Parameters
+    ----------
+    anchors : numpy.ndarray, shape (M, 2)
+        Anchor positions in m. The first anchor is the reference of eq. (19).
+
+    Returns
+    -------
+    float
+        ``s_max / s_min`` of ``X`` (shape ``(M - 1, 2)``), dimensionless and scale-invariant;
+        ``inf`` when ``M < 3`` or the anchors are exactly collinear / coincident. Large values
+        mean range errors are amplified by up to that factor in the position estimate.
+
+    Raises
+    ------
+    ValueError
+        If ``anchors`` is not a finite ``(M, 2)`` array.
+
+    References
+    ----------
+    Paper eq. (19).
+    """
+    anchors = _check_anchors(anchors)
+    if anchors.shape[0] < 3:
+        return math.inf
+    x = _design_matrix(anchors - anchors[0])
+    s = np.linalg.svd(x, compute_uv=False)
+    return float(_condition_from_singular_values(s))
+
+
+def multilaterate(
+    anchors: np.ndarray, ranges: np.ndarray, *, max_condition: float = 1e6
+) -> np.ndarray:
+    """Estimate one robot's position from its ranges to ``M >= 3`` anchors.
+
+    Solves ``X b = Y`` (eq. 18-20, sign-corrected) in the least-squares sense with an SVD-based
+    solver (:func:`numpy.linalg.lstsq`); ``(X^T X)^{-1}`` is never formed, since doing so
+    squares the condition number. The rows of eq. (19)-(20) are
+
+    ``X_i = 2 (x_1 - x_i, y_1 - y_i)``,
+    ``Y_i = delta - x_i^2 - y_i^2 + d_i^2``,  ``delta = x_1^2 + y_1^2 - d_1^2``,  ``i = 2..M``.
+
+    For numerical conditioning the coordinates are first shifted so the reference (first)
+    anchor is at the origin, and the solution is shifted back. This is the same solution
+    mathematically (``X`` depends only on anchor differences and ``Y`` changes by exactly
+    ``X`` times the shift), but it avoids cancellation between large ``x_i^2`` terms when the
+    scene is far from the origin.
+
+    Parameters
+    ----------
+    anchors : numpy.ndarray, shape (M, 2)
+        Known anchor positions in m; ``anchors[0]`` is the reference anchor of eq. (19).
+    ranges : numpy.ndarray, shape (M,)
+        Measured distances in m from the robot to each anchor, ``>= 0``.
+    max_condition : float, keyword-only, default 1e6
+        Largest accepted condition number of ``X`` (dimensionless, ``>= 1``). Above it the
+        geometry is treated as degenerate rather than returning an unreliable point.
+
+    Returns
+    -------
+    numpy.ndarray, shape (2,)
+        Estimated position ``(x, y)`` in m.
+
+    Raises
+    ------
+    DegenerateGeometryError
+        If ``M < 3`` or ``cond(X) > max_condition`` (``cond = inf`` for exactly collinear or
+        coincident anchors). The message says which.
+    ValueError
+        On shape mismatch, non-finite inputs, negative ranges or invalid ``max_condition``.
+
+    See Also
+    --------
+    multilaterate_batch : the vectorised version for many robots with validity masks.
+
+    References
+    ----------
+    Paper §4.3, eq. (18)-(20); NOTES.md §3 sign correction (``+d_i^2`` in ``Y_i``, ``-d_1^2`` in
+    ``delta``); Savvides et al. (2001).
+    """
+    max_condition = _check_max_condition(max_condition)
+    anchors = _check_anchors(anchors)
+    ranges = np.asarray(ranges, dtype=float)
+    if ranges.shape != (anchors.shape[0],):
+        raise ValueError(
+            f"ranges must have shape (M,) = ({anchors.shape[0]},) to match anchors, "
+            f"got {ranges.shape}"
+        )
+    if not np.all(np.isfinite(ranges)):
+        raise ValueError("ranges must be finite (no NaN or inf)")
+    if np.any(ranges < 0.0):
+        raise ValueError("ranges must be >= 0")
+    m = anchors.shape[0]
+    if m < 3:
+        raise DegenerateGeometryError(f"need at least 3 anchors, got {m}")
+
+    origin = anchors[0]
+    shifted = anchors - origin
+    x = _design_matrix(shifted)
+    d2 = ranges * ranges
+    # Eq. (20) with x_1 = y_1 = 0 after the shift: delta = -d_1^2.
+    y = -d2[0] - np.sum(shifted[1:] ** 2, axis=1) + d2[1:]
+    # rcond=0: never truncate; degenerate cases are rejected below via the condition number.
+    b, _, _, s = np.linalg.lstsq(x, y, rcond=0.0)
+    cond = float(_condition_from_singular_values(s))
+    if not cond <= max_condition:
+        raise DegenerateGeometryError(
+            f"anchors are (near-)collinear: condition number {cond:.1e} > max_condition "
+            f"{max_condition:.0e}"
+        )
+    return b + origin
+
+
+def multilaterate_batch(
+    anchors: np.ndarray,
+    ranges: np.ndarray,
+    valid: np.ndarray,
+    *,
+    max_condition: float = 1e6,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Multilaterate ``N`` robots at once against ``M`` shared anchors with a validity mask.
+
+    Row ``n`` is solved exactly as ``multilaterate(anchors[valid[n]], ranges[n, valid[n]])``
+    would solve it: its first valid anchor is the reference of eq. (19), coordinates are
+    shifted so that anchor is at the origin, and eq. (18)-(20) are solved by least squares.
+    Instead of dropping invalid anchors, their rows of ``X`` and ``Y`` (and the reference's own
+    row) are set to zero, which leaves the least-squares solution and the nonzero singular
+    values unchanged; this keeps every row the same shape ``(M, 2)`` so that one batched SVD
+    solves all robots without a Python loop.
+
+    Parameters
+    ----------
+    anchors : numpy.ndarray, shape (M, 2)
+        Anchor positions in m, shared by all robots. Must be finite.
+    ranges : numpy.ndarray, shape (N, M)
+        ``ranges[n, m]`` is robot ``n``'s measured distance in m to anchor ``m``. Entries where
+        ``valid`` is False are ignored and may be NaN; valid entries must be finite and ``>= 0``.
+    valid : numpy.ndarray of bool, shape (N, M)
+        Which ranges robot ``n`` may use.
+    max_condition : float, keyword-only, default 1e6
+        Largest accepted condition number of each row's ``X`` (dimensionless, ``>= 1``).
+
+    Returns
+    -------
+    positions : numpy.ndarray, shape (N, 2)
+        Estimated positions in m; rows where ``ok`` is False are NaN.
+    ok : numpy.ndarray of bool, shape (N,)
+        False for rows with fewer than 3 valid anchors or with ``cond(X) > max_condition``.
+
+    Raises
+    ------
+    ValueError
+        On shape mismatch, non-bool ``valid``, non-finite anchors, non-finite or negative valid
+        ranges, or invalid ``max_condition``.
+
+    See Also
+    --------
+    multilaterate : the scalar version, which raises on degenerate geometry.
+
+    References
+    ----------
+    Paper §4.3, eq. (18)-(20); NOTES.md §3 sign correction; Savvides et al. (2001).
+    """
+    max_condition = _check_max_condition(max_condition)
+    anchors = _check_anchors(anchors)
+    m = anchors.shape[0]
+    ranges = np.asarray(ranges, dtype=float)
+    valid = np.asarray(valid)
+    if ranges.ndim != 2 or ranges.shape[1] != m:
+        raise ValueError(f"ranges must have shape (N, M) with M = {m}, got {ranges.shape}")
+    if valid.shape != ranges.shape:
+        raise ValueError(
+            f"valid must have the same shape as ranges {ranges.shape}, got {valid.shape}"
+        )
+    if valid.dtype != np.bool_:
+        raise ValueError(f"valid must be a boolean array, got dtype {valid.dtype}")
+    # Only valid entries are inspected, so NaN placeholders elsewhere are allowed.
+    used = np.where(valid, ranges, 0.0)
+    if not np.all(np.isfinite(used)):
+        raise ValueError("ranges must be finite wherever valid is True")
+    if np.any(used < 0.0):
+        raise ValueError("ranges must be >= 0 wherever valid is True")
+
+    n = ranges.shape[0]
+    positions = np.full((n, 2), np.nan)
+    ok = np.zeros(n, dtype=bool)
+    if n == 0 or m < 3:
+        return positions, ok
+
+    rows = np.arange(n)
+    ref = np.argmax(valid, axis=1)  # first valid anchor (0 if none; such rows fail below)
+    origin = anchors[ref]  # (N, 2)
+    shifted = anchors[None, :, :] - origin[:, None, :]  # (N, M, 2)
+    d2 = used * used  # (N, M)
+    use_row = valid.copy()
+    use_row[rows, ref] = False  # the reference equation was subtracted from the others
+
+    # Eq. (19)-(20) in shifted coordinates, zero rows for unused equations.
+    x = np.where(use_row[:, :, None], -2.0 * shifted, 0.0)  # (N, M, 2)
+    y = np.where(
+        use_row,
+        -d2[rows, ref][:, None] - np.sum(shifted**2, axis=2) + d2,
+        0.0,
+    )  # (N, M)
+
+    u, s, vt = np.linalg.svd(x, full_matrices=False)  # (N, M, 2), (N, 2), (N, 2, 2)
+    cond = _condition_from_singular_values(s)
+    ok = (np.count_nonzero(valid, axis=1) >= 3) & (cond <= max_condition)
+
+    # b = V diag(1/s) U^T Y; rows that fail get a dummy 1/s and are overwritten with NaN.
+    s_safe = np.where(ok[:, None], s, 1.0)
+    coeffs = np.einsum("nmk,nm->nk", u, y) / s_safe
+    b = np.einsum("nkj,nk->nj", vt, coeffs)
+    positions = np.where(ok[:, None], b + origin, np.nan)
+    return positions, ok

@@ -1,0 +1,101 @@
+"""Reference trajectory q_d(t), v_d(t) for the navigation term γ (paper eq. (12), (21), §5).
+
+A reference is a list of segments, each active from its start time until the next one starts:
+a circle traversed at constant angular speed, a fixed point (the paper's goal switch), or
+waypoints visited at constant speed.
+
+References
+----------
+Seed paper §5.1: circular reference of 4 m radius, goal (−4, 4) m from t = 850 s.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class CircleSegment:
+    """q_d(t) = c + R [cos φ, sin φ], φ(t) = φ₀ + 2π (t − start)/period (period < 0: clockwise)."""
+
+    start: float
+    center: tuple[float, float]
+    radius: float
+    period: float
+    phase: float = 0.0
+
+    def evaluate(self, t: float) -> tuple[FloatArray, FloatArray]:
+        w = 2.0 * np.pi / self.period
+        ang = self.phase + w * (t - self.start)
+        c, s = np.cos(ang), np.sin(ang)
+        q = np.array(self.center) + self.radius * np.array([c, s])
+        v = self.radius * w * np.array([-s, c])
+        return q, v
+
+
+@dataclass(frozen=True)
+class PointSegment:
+    """q_d(t) = position, v_d = 0 (the paper's final goal)."""
+
+    start: float
+    position: tuple[float, float]
+
+    def evaluate(self, t: float) -> tuple[FloatArray, FloatArray]:
+        return np.array(self.position, dtype=float), np.zeros(2)
+
+
+@dataclass(frozen=True)
+class WaypointSegment:
+    """Piecewise-linear path through ``points`` at constant ``speed``; holds the last point."""
+
+    start: float
+    points: tuple[tuple[float, float], ...]
+    speed: float
+
+    def evaluate(self, t: float) -> tuple[FloatArray, FloatArray]:
+        pts = np.asarray(self.points, dtype=float)
+        legs = np.diff(pts, axis=0)
+        lengths = np.linalg.norm(legs, axis=1)
+        cum = np.concatenate([[0.0], np.cumsum(lengths)])
+        s = self.speed * (t - self.start)
+        if s >= cum[-1] or len(legs) == 0:
+            return pts[-1].copy(), np.zeros(2)
+        k = int(np.searchsorted(cum, s, side="right") - 1)
+        direction = legs[k] / lengths[k]
+        return pts[k] + (s - cum[k]) * direction, self.speed * direction
+
+
+Segment = CircleSegment | PointSegment | WaypointSegment
+
+
+@dataclass(frozen=True)
+class Reference:
+    """A sequence of segments sorted by start time; the first must start at t ≤ 0."""
+
+    segments: tuple[Segment, ...]
+
+    def __post_init__(self) -> None:
+        if not self.segments:
+            raise ValueError("reference needs at least one segment")
+        starts = [s.start for s in self.segments]
+        if starts != sorted(starts):
+            raise ValueError("reference segments must be sorted by start time")
+
+    def evaluate(self, t: float) -> tuple[FloatArray, FloatArray]:
+        """Reference position q_d (2,) m and velocity v_d (2,) m/s at time t."""
+        active = self.segments[0]
+        for seg in self.segments[1:]:
+            if seg.start <= t:
+                active = seg
+            else:
+                break
+        return active.evaluate(t)
+
+    def final_position(self, duration: float) -> FloatArray:
+        """q_d at the end of a run of the given duration (the goal of `final_goal_error_m`)."""
+        return self.evaluate(duration)[0]

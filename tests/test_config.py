@@ -1,0 +1,119 @@
+"""Scenario files: validation with one-line errors naming the key, overrides, TOML round trip."""
+
+from __future__ import annotations
+
+import tomllib
+import warnings
+
+import pytest
+
+import avtflock
+from avtflock.config import ScenarioError, ScenarioWarning, load_config, parse_value, to_toml
+
+
+def test_builtins_listed_and_load():
+    names = avtflock.builtin_scenarios()
+    assert {"paper", "paper-table1"} <= set(names)
+    for name in names:
+        sc = avtflock.load_scenario(name)
+        assert sc.n_robots >= 1 and sc.n_steps > 0
+
+
+def test_paper_matches_section5():
+    sc = avtflock.load_scenario("paper")
+    assert sc.n_robots == 6
+    avail_599 = sc.gps_schedule.available(599.9)
+    avail_600 = sc.gps_schedule.available(600.0)
+    assert not avail_599[5] and avail_599[2]  # robot 6 never, robot 3 still has GPS
+    assert not avail_600[2] and avail_600[[0, 1, 3, 4]].all()
+    q, _ = sc.reference.evaluate(849.0)
+    assert abs(abs(complex(*q)) - 4.0) < 1e-9  # on the 4 m circle
+    q, _ = sc.reference.evaluate(851.0)
+    assert tuple(q) == (-4.0, 4.0)
+
+
+def test_paper_differs_from_table1_only_in_documented_deviation():
+    a = tomllib.loads(to_toml(load_config("paper")))
+    b = tomllib.loads(to_toml(load_config("paper-table1")))
+    assert a["flocking"]["pi"].pop("repulsion") == "unit"
+    assert b["flocking"]["pi"].pop("repulsion") == "sigma"
+    a.pop("name"), b.pop("name"), a.pop("description"), b.pop("description")
+    assert a == b
+
+
+@pytest.mark.parametrize(
+    ("overrides", "key", "hint"),
+    [
+        ({"flocking.hh": 0.2}, "flocking.hh", "unknown key"),
+        ({"nonsense": 1}, "nonsense", "unknown key"),
+        ({"flocking.h": 1.5}, "flocking.h", "less than 1"),
+        ({"flocking.h": 0.0}, "flocking.h", "greater than 0"),
+        ({"flocking.a": 2.0, "flocking.b": 1.0}, "flocking.a", "a <= b"),
+        ({"sensors.range.noise_std": -0.1}, "sensors.range.noise_std", "greater than or equal"),
+        ({"sensors.gps.never": [7]}, "sensors.gps.never", "robot id 7"),
+        ({"sensors.gps.lost_at": {"9": 3.0}}, "sensors.gps.lost_at", "1..6"),
+        ({"estimator.avt.delta_min": 0.6}, "estimator.avt.delta_min", "delta_max"),
+        ({"estimator.kind": "magic"}, "estimator.kind", "avt"),
+        ({"sensors.range.dropout": 1.0}, "sensors.range.dropout", "less than 1"),
+        ({"simulation.dt": -1.0}, "simulation.dt", "greater than 0"),
+        ({"robots.count": 0}, "robots.count", "greater than or equal to 1"),
+        ({"flocking.d": 0.7}, "flocking.d", "d < r"),
+    ],
+)
+def test_bad_values_name_the_key(overrides, key, hint):
+    with pytest.raises(ScenarioError) as info:
+        avtflock.load_scenario("paper", overrides)
+    msg = str(info.value)
+    assert "\n" not in msg
+    assert msg.startswith(key), msg
+    assert hint in msg, msg
+
+
+def test_unknown_scenario_name():
+    with pytest.raises(ScenarioError, match="neither a built-in"):
+        avtflock.load_scenario("no-such-scenario")
+
+
+def test_overrides_apply_and_parse():
+    sc = avtflock.load_scenario(
+        "paper",
+        {"flocking.pi.kp_alpha": "3", "robots.integrator": "rk4", "sensors.gps.never": "[1, 6]"},
+    )
+    assert sc.flocking.pi.kp_alpha == 3.0
+    assert sc.unicycle.integrator == "rk4"
+    assert not sc.gps_schedule.available(0.0)[0]
+    assert (
+        parse_value("0.5") == 0.5 and parse_value("true") is True and parse_value("unit") == "unit"
+    )
+
+
+def test_override_into_list_item():
+    sc = avtflock.load_scenario("paper", {"reference.segments.1.start": 700.0})
+    assert sc.reference.segments[1].start == 700.0
+    with pytest.raises(ScenarioError, match="no list item 5"):
+        avtflock.load_scenario("paper", {"reference.segments.5.start": 1.0})
+
+
+def test_show_round_trip(tmp_path):
+    text = to_toml(load_config("paper"))
+    path = tmp_path / "mine.toml"
+    path.write_text(text)
+    assert to_toml(load_config(path)) == text
+    # every key is written, including defaults of sections the file did not mention
+    data = tomllib.loads(text)
+    assert "olfati_saber" in data["flocking"] and "walls" in data["obstacles"]
+
+
+def test_warning_when_avt_precision_not_below_noise():
+    with pytest.warns(ScenarioWarning, match="delta_min"):
+        avtflock.load_scenario("paper", {"estimator.avt.delta_min": 0.02})
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ScenarioWarning)
+        avtflock.load_scenario("paper")  # the shipped settings do not warn
+
+
+def test_given_positions_must_match_count():
+    with pytest.raises(ScenarioError, match="robots.initial.positions"):
+        avtflock.load_scenario(
+            "paper", {"robots.initial.kind": "given", "robots.initial.positions": [[0, 0]]}
+        )

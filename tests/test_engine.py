@@ -1,0 +1,126 @@
+"""The engine: determinism, invariants of the estimation pipeline, every built-in scenario runs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import avtflock
+from avtflock.results import MODE_DEAD_RECKONING, MODE_GPS, MODE_MULTILATERATION
+
+REQUIRED_METRICS = {
+    "scenario",
+    "seed",
+    "estimator",
+    "n_robots",
+    "duration_s",
+    "dt_s",
+    "position_rmse_m",
+    "position_rmse_all_m",
+    "min_interrobot_distance_m",
+    "lattice_deviation",
+    "min_obstacle_clearance_m",
+    "final_goal_error_m",
+    "connected_fraction",
+    "dead_reckoning_fraction",
+    "wall_time_s",
+}
+
+
+@pytest.mark.parametrize("name", sorted(avtflock.builtin_scenarios()))
+def test_every_builtin_scenario_runs(name):
+    sc = avtflock.load_scenario(name, {"simulation.duration": 4.0, "simulation.settle_time": 1.0})
+    result = avtflock.simulate(sc, seed=3)
+    assert REQUIRED_METRICS <= set(result.metrics)
+    assert np.isfinite(result.q_true).all()
+    assert result.t[0] == 0.0 and result.t[-1] == pytest.approx(4.0)
+    assert result.q_true.shape == (result.t.size, sc.n_robots, 2)
+
+
+def test_same_seed_same_bits_other_seed_differs(short_paper):
+    a = avtflock.simulate(short_paper, seed=11)
+    b = avtflock.simulate(short_paper, seed=11)
+    c = avtflock.simulate(short_paper, seed=12)
+    for key, arr in a.series().items():
+        np.testing.assert_array_equal(arr, b.series()[key], err_msg=key)
+    assert not np.array_equal(a.q_true, c.q_true)
+
+
+def test_noise_free_multilateration_recovers_truth(short_paper):
+    """With exact ranges and GPS, the raw pipeline's estimate is the true position."""
+    sc = avtflock.load_scenario(
+        "paper",
+        {
+            "simulation.duration": 20.0,
+            "sensors.range.noise_std": 0.0,
+            "estimator.kind": "raw",
+        },
+    )
+    r = avtflock.simulate(sc, seed=0)
+    denied = ~r.gps
+    assert denied[:, 5].all()
+    assert (r.mode[denied] == MODE_MULTILATERATION).all()
+    np.testing.assert_allclose(r.q_belief[denied], r.q_true[denied], atol=1e-9)
+    assert r.metrics["position_rmse_m"]["6"] < 1e-9
+
+
+def test_noise_free_avt_error_within_precision():
+    """With exact ranges, each AVT settles within Δ_min of the true range."""
+    sc = avtflock.load_scenario(
+        "paper",
+        {
+            "simulation.duration": 60.0,
+            "sensors.range.noise_std": 0.0,
+            "estimator.avt.tolerance": 0.0,
+        },
+    )
+    r = avtflock.simulate(sc, seed=0)
+    late = r.t > 40.0
+    q = r.q_true[late]
+    true = np.linalg.norm(q[:, None, :, :] - q[:, :, None, :], axis=-1)
+    err = np.abs(r.range_filtered[late] - true)
+    delta_min = sc.estimator.delta_min
+    # tracking a slowly moving range adds at most a few Δ_min of lag
+    assert np.nanmax(err[:, 5, :]) < 5 * delta_min
+    assert np.nanmedian(err[:, 5, :]) <= delta_min
+
+
+def test_gps_loss_switches_mode_and_controller_sees_beliefs_only():
+    sc = avtflock.load_scenario(
+        "paper", {"simulation.duration": 12.0, "sensors.gps.lost_at": {"3": 5.0}}
+    )
+    r = avtflock.simulate(sc, seed=1)
+    before, after = r.t < 5.0, r.t >= 5.0
+    assert (r.mode[before, 2] == MODE_GPS).all()
+    assert (r.mode[after, 2] != MODE_GPS).all()
+    # GPS robots' beliefs are their fixes (exact here), denied robots' beliefs differ from truth
+    np.testing.assert_array_equal(r.q_belief[:, 0], r.q_true[:, 0])
+    assert np.abs(r.q_belief[after, 2] - r.q_true[after, 2]).max() > 0
+
+
+def test_dead_reckoning_with_too_few_anchors():
+    """Three robots: the GPS-denied one has only two anchors, so it must dead-reckon."""
+    sc = avtflock.load_scenario(
+        "paper",
+        {
+            "robots.count": 3,
+            "sensors.gps.never": [3],
+            "sensors.gps.lost_at": {},
+            "simulation.duration": 10.0,
+            "simulation.settle_time": 1.0,
+        },
+    )
+    r = avtflock.simulate(sc, seed=0)
+    assert (r.mode[:, 2] == MODE_DEAD_RECKONING).all()
+    assert r.metrics["dead_reckoning_fraction"] == 1.0
+    # Dead reckoning integrates the robot's own applied motion exactly (no odometry noise):
+    np.testing.assert_allclose(r.q_belief[:, 2], r.q_true[:, 2], atol=1e-9)
+
+
+def test_rk4_and_euler_close_on_short_run():
+    base = {"simulation.duration": 5.0, "sensors.range.noise_std": 0.0}
+    a = avtflock.simulate(avtflock.load_scenario("paper", base), seed=0)
+    b = avtflock.simulate(
+        avtflock.load_scenario("paper", {**base, "robots.integrator": "rk4"}), seed=0
+    )
+    assert np.abs(a.q_true - b.q_true).max() < 0.05

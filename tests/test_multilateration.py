@@ -1,0 +1,341 @@
+"""Tests for avtflock.multilateration (paper eq. 18-20, NOTES.md §3)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from avtflock.multilateration import (
+    DegenerateGeometryError,
+    multilaterate,
+    multilaterate_batch,
+    multilateration_condition,
+)
+
+coord = st.floats(-50.0, 50.0, allow_nan=False, allow_infinity=False)
+
+
+def true_ranges(anchors: np.ndarray, point: np.ndarray) -> np.ndarray:
+    return np.linalg.norm(anchors - point, axis=1)
+
+
+@st.composite
+def scenes(draw: st.DrawFn, min_m: int = 3, max_m: int = 8) -> tuple[np.ndarray, np.ndarray]:
+    m = draw(st.integers(min_m, max_m))
+    anchors = draw(arrays(float, (m, 2), elements=coord))
+    point = draw(arrays(float, (2,), elements=coord))
+    return anchors, point
+
+
+def scene_scale(anchors: np.ndarray, point: np.ndarray) -> float:
+    return max(1.0, float(np.max(np.abs(np.vstack([anchors, point])))))
+
+
+def solve_unshifted(anchors: np.ndarray, ranges: np.ndarray, *, seed_sign: bool) -> np.ndarray:
+    """Eq. (18)-(20) literally, in raw coordinates; ``seed_sign`` uses the seed's printed signs."""
+    (x1, y1), d1 = anchors[0], ranges[0]
+    xi, yi, di = anchors[1:, 0], anchors[1:, 1], ranges[1:]
+    x = np.column_stack([2 * (x1 - xi), 2 * (y1 - yi)])
+    if seed_sign:
+        delta = x1**2 + y1**2 + d1**2
+        y = delta - xi**2 - yi**2 - di**2
+    else:
+        delta = x1**2 + y1**2 - d1**2
+        y = delta - xi**2 - yi**2 + di**2
+    return np.linalg.lstsq(x, y, rcond=None)[0]
+
+
+# --- hand-checked values ---------------------------------------------------------------------
+
+
+def test_hand_checked_right_triangle() -> None:
+    # X = [[-8, 0], [0, -8]]; d^2 = (5, 13, 5); Y = (-5 - 16 + 13, -5 - 16 + 5) = (-8, -16).
+    anchors = np.array([[0.0, 0.0], [4.0, 0.0], [0.0, 4.0]])
+    ranges = np.sqrt([5.0, 13.0, 5.0])
+    np.testing.assert_allclose(multilaterate(anchors, ranges), [1.0, 2.0], rtol=0, atol=1e-14)
+
+
+def test_condition_hand_checked() -> None:
+    # X rows (-8, 0), (0, -8): cond 1. X rows (-2, 0), (0, -8): cond 4.
+    assert multilateration_condition(np.array([[0, 0], [4, 0], [0, 4.0]])) == pytest.approx(1.0)
+    assert multilateration_condition(np.array([[0, 0], [1, 0], [0, 4.0]])) == pytest.approx(4.0)
+    assert multilateration_condition(np.array([[0, 0], [1, 0.0]])) == np.inf
+    assert multilateration_condition(np.array([[0, 0], [1, 1], [2, 2.0]])) > 1e12
+
+
+def test_seed_paper_sign_gives_wrong_point() -> None:
+    """Documents NOTES.md §3: the seed's printed signs of d^2 are wrong."""
+    anchors = np.array([[0.0, 0.0], [4.0, 0.0], [0.0, 4.0]])
+    point = np.array([1.0, 2.0])
+    ranges = true_ranges(anchors, point)
+    wrong = solve_unshifted(anchors, ranges, seed_sign=True)
+    right = solve_unshifted(anchors, ranges, seed_sign=False)
+    np.testing.assert_allclose(right, point, atol=1e-12)
+    assert np.linalg.norm(wrong - point) > 1.0
+    # Seed signs: delta = 0 + 0 + 5 = 5, Y = (5 - 16 - 13, 5 - 16 - 5) = (-24, -16),
+    # X = diag(-8, -8), so b = (3, 2) instead of (1, 2).
+    np.testing.assert_allclose(wrong, [3.0, 2.0], atol=1e-12)
+
+
+@settings(max_examples=100, deadline=None)
+@given(scenes())
+def test_origin_shift_is_same_solution(scene: tuple[np.ndarray, np.ndarray]) -> None:
+    anchors, point = scene
+    assume(multilateration_condition(anchors) < 1e3)
+    ranges = true_ranges(anchors, point)
+    scale = scene_scale(anchors, point)
+    shifted = multilaterate(anchors, ranges)
+    raw = solve_unshifted(anchors, ranges, seed_sign=False)
+    np.testing.assert_allclose(shifted, raw, rtol=0, atol=1e-7 * scale)
+
+
+# --- properties ------------------------------------------------------------------------------
+
+
+@settings(max_examples=200, deadline=None)
+@given(scenes())
+def test_noise_free_ranges_give_exact_point(scene: tuple[np.ndarray, np.ndarray]) -> None:
+    anchors, point = scene
+    assume(multilateration_condition(anchors) < 1e3)
+    estimate = multilaterate(anchors, true_ranges(anchors, point))
+    assert np.linalg.norm(estimate - point) <= 1e-7 * scene_scale(anchors, point)
+
+
+def test_exact_far_from_origin() -> None:
+    # The origin shift keeps accuracy when the scene sits far from the origin.
+    offset = np.array([1e6, -2e6])
+    anchors = np.array([[0.0, 0.0], [4.0, 0.0], [0.0, 4.0], [3.0, 5.0]]) + offset
+    point = np.array([1.0, 2.0]) + offset
+    estimate = multilaterate(anchors, true_ranges(anchors, point))
+    np.testing.assert_allclose(estimate, point, rtol=0, atol=1e-6)
+
+
+@settings(max_examples=100, deadline=None)
+@given(scenes(), st.randoms(use_true_random=False))
+def test_permutation_invariance(scene: tuple[np.ndarray, np.ndarray], rnd) -> None:
+    anchors, point = scene
+    perm = np.array(rnd.sample(range(len(anchors)), len(anchors)))
+    assume(multilateration_condition(anchors) < 1e3)
+    assume(multilateration_condition(anchors[perm]) < 1e3)
+    ranges = true_ranges(anchors, point)
+    a = multilaterate(anchors, ranges)
+    b = multilaterate(anchors[perm], ranges[perm])
+    np.testing.assert_allclose(a, b, rtol=0, atol=1e-7 * scene_scale(anchors, point))
+
+
+@pytest.mark.parametrize(
+    "anchors",
+    [
+        np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]]),
+        np.array([[0.0, 0.0], [1.0, 1.0], [3.0, 3.0], [-2.0, -2.0]]),
+        np.array([[1.0, 1.0], [1.0, 1.0], [1.0, 1.0]]),  # coincident
+        np.array([[0.0, 0.0], [1.0, 1e-9], [2.0, 0.0]]),  # within 1e-9 of a line
+        np.array([[0.0, 0.0], [1.0, 0.0], [2.0, -1e-9], [3.0, 1e-9]]),
+    ],
+)
+def test_collinear_anchors_raise(anchors: np.ndarray) -> None:
+    ranges = true_ranges(anchors, np.array([0.5, 2.0]))
+    with pytest.raises(DegenerateGeometryError, match="collinear: condition number"):
+        multilaterate(anchors, ranges)
+
+
+def test_collinear_message_format() -> None:
+    anchors = np.array([[0.0, 0.0], [1.0, 1e-9], [2.0, 0.0]])
+    with pytest.raises(DegenerateGeometryError, match=r"e\+0\d > max_condition 1e\+06"):
+        multilaterate(anchors, np.ones(3))
+
+
+@settings(max_examples=100, deadline=None)
+@given(
+    arrays(float, (2,), elements=coord),
+    arrays(float, (2,), elements=st.floats(-1, 1)),
+    arrays(float, (5,), elements=st.floats(-30, 30)),
+    st.floats(0.0, 1e-9),
+)
+def test_near_collinear_random_raise(p0, direction, ts, eps) -> None:
+    norm = np.linalg.norm(direction)
+    assume(norm > 0.1 and np.ptp(ts) > 1.0)
+    u = direction / norm
+    normal = np.array([-u[1], u[0]])
+    wiggle = eps * np.array([0.0, 1.0, -1.0, 0.5, 0.0])
+    anchors = p0 + ts[:, None] * u + wiggle[:, None] * normal
+    with pytest.raises(DegenerateGeometryError):
+        multilaterate(anchors, np.ones(5))
+
+
+def test_max_condition_threshold_is_used() -> None:
+    anchors = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 4.0]])  # cond exactly 4
+    ranges = true_ranges(anchors, np.array([0.3, 0.7]))
+    np.testing.assert_allclose(multilaterate(anchors, ranges, max_condition=5.0), [0.3, 0.7])
+    with pytest.raises(DegenerateGeometryError, match="max_condition 3e\\+00"):
+        multilaterate(anchors, ranges, max_condition=3.0)
+
+
+@pytest.mark.parametrize("m", [0, 1, 2])
+def test_too_few_anchors_raise(m: int) -> None:
+    anchors = np.array([[0.0, 0.0], [1.0, 0.0]])[:m]
+    with pytest.raises(DegenerateGeometryError, match=f"need at least 3 anchors, got {m}"):
+        multilaterate(anchors.reshape(m, 2), np.ones(m))
+
+
+def test_degenerate_is_value_error() -> None:
+    assert issubclass(DegenerateGeometryError, ValueError)
+
+
+@pytest.mark.parametrize(
+    ("anchors", "ranges", "match"),
+    [
+        (np.zeros((3, 3)), np.ones(3), "anchors must have shape"),
+        (np.zeros(6), np.ones(3), "anchors must have shape"),
+        (np.eye(3, 2), np.ones(4), "ranges must have shape"),
+        (np.eye(3, 2), np.ones((3, 1)), "ranges must have shape"),
+        (np.array([[0, 0], [1, 0], [0, np.nan]]), np.ones(3), "anchors must be finite"),
+        (np.eye(3, 2), np.array([1.0, np.inf, 1.0]), "ranges must be finite"),
+        (np.eye(3, 2), np.array([1.0, -0.1, 1.0]), "ranges must be >= 0"),
+    ],
+)
+def test_invalid_inputs(anchors, ranges, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        multilaterate(anchors, ranges)
+
+
+@pytest.mark.parametrize("bad", [0.5, 0.0, -1.0, np.inf, np.nan])
+def test_invalid_max_condition(bad: float) -> None:
+    anchors = np.array([[0.0, 0.0], [4.0, 0.0], [0.0, 4.0]])
+    with pytest.raises(ValueError, match="max_condition must be"):
+        multilaterate(anchors, np.ones(3), max_condition=bad)
+    with pytest.raises(ValueError, match="max_condition must be"):
+        multilaterate_batch(anchors, np.ones((1, 3)), np.ones((1, 3), bool), max_condition=bad)
+
+
+def test_noise_error_scales_linearly() -> None:
+    rng = np.random.default_rng(1)
+    anchors = np.array([[0.0, 0.0], [4.0, 0.0], [0.0, 4.0], [4.0, 4.0], [2.0, -1.0]])
+    point = np.array([1.3, 2.1])
+    ranges = true_ranges(anchors, point)
+    direction = rng.standard_normal(len(anchors))
+    errors = {}
+    for sigma in (1e-2, 1e-4, 1e-6):
+        estimate = multilaterate(anchors, ranges + sigma * direction)
+        errors[sigma] = np.linalg.norm(estimate - point)
+    # First-order perturbation: error / sigma tends to a constant; small noise, small error.
+    assert errors[1e-6] > 0
+    assert errors[1e-4] / 1e-4 == pytest.approx(errors[1e-6] / 1e-6, rel=1e-3)
+    assert errors[1e-2] / 1e-2 == pytest.approx(errors[1e-6] / 1e-6, rel=5e-2)
+    assert errors[1e-2] < 10 * 1e-2 * np.linalg.norm(direction)
+
+
+def test_noise_error_statistics_small() -> None:
+    rng = np.random.default_rng(2)
+    anchors = np.array([[0.0, 0.0], [4.0, 0.0], [0.0, 4.0], [4.0, 4.0]])
+    point = np.array([1.5, 2.5])
+    ranges = true_ranges(anchors, point)
+    sigma = 0.01
+    n = 2000
+    noisy = ranges + sigma * rng.standard_normal((n, len(anchors)))
+    est, ok = multilaterate_batch(anchors, noisy, np.ones_like(noisy, dtype=bool))
+    assert ok.all()
+    rms = np.sqrt(np.mean(np.sum((est - point) ** 2, axis=1)))
+    assert 0.1 * sigma < rms < 5 * sigma
+
+
+# --- batch vs scalar -------------------------------------------------------------------------
+
+
+@st.composite
+def batch_problems(draw: st.DrawFn):
+    m = draw(st.integers(0, 7))
+    n = draw(st.integers(0, 12))
+    anchors = draw(arrays(float, (m, 2), elements=coord))
+    points = draw(arrays(float, (n, 2), elements=coord))
+    valid = draw(arrays(bool, (n, m)))
+    noise = draw(arrays(float, (n, m), elements=st.floats(-0.1, 0.1)))
+    return anchors, points, valid, noise
+
+
+@settings(max_examples=200, deadline=None)
+@given(batch_problems())
+def test_batch_matches_scalar(problem) -> None:
+    anchors, points, valid, noise = problem
+    n, m = valid.shape
+    ranges = np.linalg.norm(points[:, None, :] - anchors[None, :, :], axis=2) if m else noise
+    ranges = np.abs(ranges + noise)
+    ranges_nan = np.where(valid, ranges, np.nan)  # NaN must not poison valid entries
+    max_condition = 1e4
+    positions, ok = multilaterate_batch(anchors, ranges_nan, valid, max_condition=max_condition)
+    assert positions.shape == (n, 2)
+    assert ok.shape == (n,) and ok.dtype == np.bool_
+    for i in range(n):
+        sub = anchors[valid[i]]
+        cond = multilateration_condition(sub)
+        # Skip rows whose condition number sits on the threshold within rounding.
+        if abs(cond / max_condition - 1.0) < 1e-6:
+            continue
+        try:
+            expected = multilaterate(sub, ranges[i, valid[i]], max_condition=max_condition)
+        except DegenerateGeometryError:
+            assert not ok[i]
+            assert np.all(np.isnan(positions[i]))
+            continue
+        assert ok[i]
+        scale = scene_scale(sub, expected)
+        np.testing.assert_allclose(positions[i], expected, rtol=0, atol=1e-9 * scale * cond)
+
+
+def test_batch_hand_checked_with_masks() -> None:
+    anchors = np.array([[0.0, 0.0], [4.0, 0.0], [0.0, 4.0], [4.0, 4.0], [8.0, 0.0]])
+    points = np.array([[1.0, 2.0], [3.0, 1.0], [2.0, 2.0], [0.5, 0.5]])
+    ranges = np.linalg.norm(points[:, None, :] - anchors[None, :, :], axis=2)
+    valid = np.array(
+        [
+            [True, True, True, False, False],
+            [False, True, True, True, False],  # reference is anchor 1, not 0
+            [True, True, False, False, False],  # too few anchors
+            [True, True, False, False, True],  # collinear
+        ]
+    )
+    ranges = np.where(valid, ranges, np.nan)
+    positions, ok = multilaterate_batch(anchors, ranges, valid)
+    np.testing.assert_array_equal(ok, [True, True, False, False])
+    np.testing.assert_allclose(positions[:2], points[:2], atol=1e-12)
+    assert np.all(np.isnan(positions[2:]))
+
+
+def test_batch_invalid_ranges_are_ignored_even_if_garbage() -> None:
+    anchors = np.array([[0.0, 0.0], [4.0, 0.0], [0.0, 4.0], [4.0, 4.0]])
+    point = np.array([1.0, 2.0])
+    ranges = true_ranges(anchors, point)[None, :].repeat(3, axis=0)
+    ranges[0, 3] = np.nan
+    ranges[1, 3] = -5.0
+    ranges[2, 3] = np.inf
+    valid = np.array([[True, True, True, False]] * 3)
+    positions, ok = multilaterate_batch(anchors, ranges, valid)
+    assert ok.all()
+    np.testing.assert_allclose(positions, np.tile(point, (3, 1)), atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("ranges", "valid", "match"),
+    [
+        (np.ones((2, 4)), np.ones((2, 4), bool), "ranges must have shape"),
+        (np.ones(3), np.ones(3, bool), "ranges must have shape"),
+        (np.ones((2, 3)), np.ones((2, 2), bool), "valid must have the same shape"),
+        (np.ones((2, 3)), np.ones((2, 3)), "valid must be a boolean array"),
+        (np.array([[1, np.nan, 1], [1, 1, 1]]), np.ones((2, 3), bool), "finite wherever"),
+        (np.array([[1, -1, 1], [1, 1, 1]]), np.ones((2, 3), bool), ">= 0 wherever"),
+    ],
+)
+def test_batch_invalid_inputs(ranges, valid, match: str) -> None:
+    anchors = np.array([[0.0, 0.0], [4.0, 0.0], [0.0, 4.0]])
+    with pytest.raises(ValueError, match=match):
+        multilaterate_batch(anchors, ranges, valid)
+
+
+def test_batch_empty_and_too_few_anchor_columns() -> None:
+    positions, ok = multilaterate_batch(np.zeros((3, 2)), np.zeros((0, 3)), np.zeros((0, 3), bool))
+    assert positions.shape == (0, 2) and ok.shape == (0,)
+    positions, ok = multilaterate_batch(np.eye(2), np.ones((4, 2)), np.ones((4, 2), bool))
+    assert positions.shape == (4, 2) and not ok.any() and np.isnan(positions).all()
