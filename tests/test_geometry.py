@@ -184,7 +184,9 @@ def test_sigma_1_hand_values() -> None:
 
 
 @settings(max_examples=200, deadline=None)
-@given(a=st.floats(min_value=0.01, max_value=100.0), ratio=st.floats(min_value=1.0, max_value=100.0))
+@given(
+    a=st.floats(min_value=0.01, max_value=100.0), ratio=st.floats(min_value=1.0, max_value=100.0)
+)
 def test_phi_zero_at_zero(a: float, ratio: float) -> None:
     b = a * ratio  # 0 < a ≤ b
     # c = |a−b|/√(4ab) ⇒ σ₁(c) = |a−b|/(a+b) ⇒ φ(0) = ½[(b−a) + (a−b)] = 0

@@ -123,7 +123,10 @@ def test_no_obstacles_gives_empty_arrays() -> None:
 
 def test_clearance_signs_and_values() -> None:
     obs = Obstacles(
-        circle_centers=[[0.0, 0.0]], circle_radii=[1.0], wall_starts=[[0.0, 0.0]], wall_ends=[[2.0, 0.0]]
+        circle_centers=[[0.0, 0.0]],
+        circle_radii=[1.0],
+        wall_starts=[[0.0, 0.0]],
+        wall_ends=[[2.0, 0.0]],
     )
     q = np.array([[2.0, 0.0], [0.0, 0.5], [0.6, 0.8], [3.0, 4.0]])
     out = obstacle_clearance(obs, q)
@@ -178,6 +181,49 @@ def test_wall_velocity_projection_is_tangent() -> None:
     np.testing.assert_allclose(out @ normal, 0.0, atol=1e-15)
     # (3, 1)·t with t = (1, 1)/√2 is 4/√2 ⇒ p̂ = 4/√2·t = (2, 2); (1, −1) ⊥ t ⇒ 0
     np.testing.assert_allclose(out, [[2.0, 2.0], [0.0, 0.0]], atol=1e-15)
+
+
+def _fd_projection_velocity(obs: Obstacles, q: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """d q̂/dt along q̇ = p by central differences: the β-agent's velocity by definition."""
+    h = 1e-6
+    return (project_on_obstacles(obs, q + h * p) - project_on_obstacles(obs, q - h * p)) / (2 * h)
+
+
+@settings(max_examples=100, deadline=None)
+@given(x=coords, y=coords, vx=coords, vy=coords)
+def test_circle_velocity_is_derivative_of_projection(
+    x: float, y: float, vx: float, vy: float
+) -> None:
+    q = np.array([[x, y]])
+    if np.linalg.norm(q) < 0.1:
+        return
+    p = np.array([[vx, vy]])
+    np.testing.assert_allclose(
+        project_velocity_on_obstacles(UNIT_CIRCLE, q, p),
+        _fd_projection_velocity(UNIT_CIRCLE, q, p),
+        atol=1e-5,
+    )
+
+
+def test_wall_velocity_is_derivative_of_projection_in_interior() -> None:
+    q = np.array([[1.0, 1.0], [0.5, -2.0]])  # feet of the perpendicular inside the segment
+    p = np.array([[0.3, -0.7], [-1.0, 2.0]])
+    np.testing.assert_allclose(
+        project_velocity_on_obstacles(WALL, q, p), _fd_projection_velocity(WALL, q, p), atol=1e-8
+    )
+
+
+@pytest.mark.xfail(
+    reason="BUG: project_velocity_on_obstacles gives a wall's β-agent the robot's tangential "
+    "velocity even where project_on_obstacles clamps q̂ to an end point (the β-agent is then "
+    "fixed, d q̂/dt = 0); robot (3, 1) beyond the end (2, 0) moving (1, 0) gets (1, 0), not 0",
+    strict=True,
+)
+def test_wall_velocity_zero_where_projection_is_clamped() -> None:
+    q = np.array([[3.0, 1.0]])
+    p = np.array([[1.0, 0.0]])
+    np.testing.assert_allclose(_fd_projection_velocity(WALL, q, p), 0.0, atol=1e-12)
+    np.testing.assert_allclose(project_velocity_on_obstacles(WALL, q, p), 0.0, atol=1e-12)
 
 
 # ---------------------------------------------------------------------------

@@ -178,7 +178,11 @@ def simulate(
         ok = np.zeros(n, dtype=bool)
         if denied.size:
             estimate[denied], ok[denied] = multilaterate_batch(
-                anchors, filtered[denied], usable[denied], max_condition=est.max_condition
+                anchors,
+                filtered[denied],
+                usable[denied],
+                max_condition=est.max_condition,
+                check=False,
             )
         belief = np.where(avail[:, None], fix, np.where(ok[:, None], estimate, predicted))
 

@@ -196,6 +196,7 @@ def multilaterate_batch(
     valid: np.ndarray,
     *,
     max_condition: float = 1e6,
+    check: bool = True,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Multilaterate ``N`` robots at once against ``M`` shared anchors with a validity mask.
 
@@ -218,6 +219,9 @@ def multilaterate_batch(
         Which ranges robot ``n`` may use.
     max_condition : float, keyword-only, default 1e6
         Largest accepted condition number of each row's ``X`` (dimensionless, ``>= 1``).
+    check : bool, keyword-only, default True
+        Validate the inputs. The engine passes False for inputs it built itself (finite
+        anchors, valid ranges >= 0), since validation costs as much as the solve for small N.
 
     Returns
     -------
@@ -240,25 +244,28 @@ def multilaterate_batch(
     ----------
     Paper §4.3, eq. (18)-(20); NOTES.md §3 sign correction; Savvides et al. (2001).
     """
-    max_condition = _check_max_condition(max_condition)
-    anchors = _check_anchors(anchors)
+    if check:
+        max_condition = _check_max_condition(max_condition)
+        anchors = _check_anchors(anchors)
     m = anchors.shape[0]
-    ranges = np.asarray(ranges, dtype=float)
-    valid = np.asarray(valid)
-    if ranges.ndim != 2 or ranges.shape[1] != m:
-        raise ValueError(f"ranges must have shape (N, M) with M = {m}, got {ranges.shape}")
-    if valid.shape != ranges.shape:
-        raise ValueError(
-            f"valid must have the same shape as ranges {ranges.shape}, got {valid.shape}"
-        )
-    if valid.dtype != np.bool_:
-        raise ValueError(f"valid must be a boolean array, got dtype {valid.dtype}")
+    if check:
+        ranges = np.asarray(ranges, dtype=float)
+        valid = np.asarray(valid)
+        if ranges.ndim != 2 or ranges.shape[1] != m:
+            raise ValueError(f"ranges must have shape (N, M) with M = {m}, got {ranges.shape}")
+        if valid.shape != ranges.shape:
+            raise ValueError(
+                f"valid must have the same shape as ranges {ranges.shape}, got {valid.shape}"
+            )
+        if valid.dtype != np.bool_:
+            raise ValueError(f"valid must be a boolean array, got dtype {valid.dtype}")
     # Only valid entries are inspected, so NaN placeholders elsewhere are allowed.
     used = np.where(valid, ranges, 0.0)
-    if not np.all(np.isfinite(used)):
-        raise ValueError("ranges must be finite wherever valid is True")
-    if np.any(used < 0.0):
-        raise ValueError("ranges must be >= 0 wherever valid is True")
+    if check:
+        if not np.all(np.isfinite(used)):
+            raise ValueError("ranges must be finite wherever valid is True")
+        if np.any(used < 0.0):
+            raise ValueError("ranges must be >= 0 wherever valid is True")
 
     n = ranges.shape[0]
     positions = np.full((n, 2), np.nan)

@@ -77,9 +77,11 @@ def project_on_obstacles(obstacles: Obstacles, positions: FloatArray) -> FloatAr
     q = np.asarray(positions, dtype=float)
     c = obstacles.circle_centers
     rel = q[:, None, :] - c[None, :, :]
-    dist = np.linalg.norm(rel, axis=-1)
+    dist = np.sqrt(np.einsum("nkj,nkj->nk", rel, rel))
     mu = obstacles.circle_radii[None, :] / np.maximum(dist, 1e-12)
     circ = mu[..., None] * q[:, None, :] + (1.0 - mu[..., None]) * c[None, :, :]
+    if obstacles.wall_starts.shape[0] == 0:
+        return circ
     s, e = obstacles.wall_starts, obstacles.wall_ends
     seg = e - s
     t = np.einsum("nwk,wk->nw", q[:, None, :] - s[None, :, :], seg) / np.einsum(

@@ -180,9 +180,7 @@ def plot_trajectories(result: SimulationResult, ax: Axes | None = None) -> Axes:
     obs = result.scenario.obstacles
 
     for c, rad in zip(obs.circle_centers, obs.circle_radii, strict=True):
-        patch = Circle(
-            tuple(c), rad, facecolor="0.75", edgecolor="0.25", linewidth=1.0, zorder=1
-        )
+        patch = Circle(tuple(c), rad, facecolor="0.75", edgecolor="0.25", linewidth=1.0, zorder=1)
         patch.set_gid("obstacle")
         ax.add_patch(patch)
     for s, e in zip(obs.wall_starts, obs.wall_ends, strict=True):
@@ -227,10 +225,25 @@ def plot_trajectories(result: SimulationResult, ax: Axes | None = None) -> Axes:
     handles, _ = ax.get_legend_handles_labels()
     extra: list[object] = [
         Line2D([], [], label="reference $q_d$", **_REF_STYLE),
-        Line2D([], [], color="0.2", marker="*", markersize=13, markerfacecolor="gold",
-               linestyle="none", label="final goal"),
-        Line2D([], [], color="0.2", marker="o", markerfacecolor="white", linestyle="none",
-               label="start"),
+        Line2D(
+            [],
+            [],
+            color="0.2",
+            marker="*",
+            markersize=13,
+            markerfacecolor="gold",
+            linestyle="none",
+            label="final goal",
+        ),
+        Line2D(
+            [],
+            [],
+            color="0.2",
+            marker="o",
+            markerfacecolor="white",
+            linestyle="none",
+            label="start",
+        ),
         Line2D([], [], color="0.2", marker="x", markeredgewidth=2, linestyle="none", label="end"),
     ]
     if denied:
@@ -239,8 +252,13 @@ def plot_trajectories(result: SimulationResult, ax: Axes | None = None) -> Axes:
         extra.append(Patch(facecolor="0.75", edgecolor="0.25", label="obstacle"))
     if obs.wall_starts.shape[0]:
         extra.append(Line2D([], [], color="0.3", linewidth=4, label="wall"))
-    ax.legend(handles=handles + extra, loc="upper left", bbox_to_anchor=(1.02, 1.0),
-              fontsize=8, frameon=False)
+    ax.legend(
+        handles=handles + extra,
+        loc="upper left",
+        bbox_to_anchor=(1.02, 1.0),
+        fontsize=8,
+        frameon=False,
+    )
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
@@ -388,12 +406,19 @@ def plot_ranges(
         # True range only where robot i ranges (lacks GPS): keeps the scale on the readings.
         true = np.where(gps[:, i], np.nan, np.linalg.norm(q[:, i] - q[:, j], axis=-1))
         (m,) = ax.plot(
-            t, result.range_measured[idx, i, j], color=colors[i], alpha=0.35, linewidth=0.6,
+            t,
+            result.range_measured[idx, i, j],
+            color=colors[i],
+            alpha=0.35,
+            linewidth=0.6,
             label="measured",
         )
         m.set_gid("measured")
         (f,) = ax.plot(
-            t, result.range_filtered[idx, i, j], color=colors[i], linewidth=2.0,
+            t,
+            result.range_filtered[idx, i, j],
+            color=colors[i],
+            linewidth=2.0,
             label=f"filtered ({result.scenario.estimator.kind})",
         )
         f.set_gid("filtered")
@@ -462,7 +487,11 @@ def plot_interrobot_distances(result: SimulationResult, ax: Axes | None = None) 
     settle = result.scenario.settle_time
     if 0.0 < settle < result.t[-1]:
         ax.axvspan(
-            settle, result.t[-1], color="tab:green", alpha=0.07, linewidth=0,
+            settle,
+            result.t[-1],
+            color="tab:green",
+            alpha=0.07,
+            linewidth=0,
             label=f"t ≥ settle time ({settle:g} s)",
         ).set_gid("settled")
     _mark_times(ax, result, robot_colors(n), label=True)
@@ -519,8 +548,13 @@ def plot_estimation_error(result: SimulationResult, ax: Axes | None = None) -> A
         ln.set_gid("error")
         if dr[:, i].any():
             sc = ax.scatter(
-                t[dr[:, i]], np.maximum(err[dr[:, i], i], 1e-6), marker="x", s=14,
-                color=colors[i], linewidths=1.0, zorder=4,
+                t[dr[:, i]],
+                np.maximum(err[dr[:, i], i], 1e-6),
+                marker="x",
+                s=14,
+                color=colors[i],
+                linewidths=1.0,
+                zorder=4,
                 label=None if dr_labelled else "dead reckoning",
             )
             sc.set_gid("dead_reckoning")

@@ -116,9 +116,10 @@ def save_run(result: SimulationResult, out_dir: str | Path) -> Path:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     tmp = out / ".timeseries.npz.partial"
-    np.savez_compressed(
-        tmp, format=np.array(FORMAT), format_version=np.array(FORMAT_VERSION), **result.series()
-    )
+    with open(tmp, "wb") as fh:  # a file object, so numpy does not append ".npz"
+        np.savez_compressed(
+            fh, format=np.array(FORMAT), format_version=np.array(FORMAT_VERSION), **result.series()
+        )
     os.replace(tmp, out / "timeseries.npz")
     if result.scenario.source:
         _atomic_write_bytes(out / "scenario.toml", result.scenario.source.encode())

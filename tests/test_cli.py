@@ -1,0 +1,106 @@
+"""The command line: exit codes, one-line errors without tracebacks, run directory contents."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import pytest
+
+SRC = Path(__file__).resolve().parents[1] / "src"
+
+
+def avtflock(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PYTHONPATH": str(SRC), "COLUMNS": "200"}
+    return subprocess.run(
+        [sys.executable, "-m", "avtflock.cli", *args],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=cwd,
+        timeout=300,
+    )
+
+
+def test_scenarios_lists_builtins():
+    p = avtflock("scenarios")
+    assert p.returncode == 0
+    assert "paper " in p.stdout and "paper-table1" in p.stdout
+
+
+def test_show_prints_every_key_as_valid_toml():
+    p = avtflock("show", "paper", "--set", "flocking.pi.kp_alpha=2.5")
+    assert p.returncode == 0, p.stderr
+    data = tomllib.loads(p.stdout)
+    assert data["flocking"]["pi"]["kp_alpha"] == 2.5
+    assert data["sensors"]["gps"]["never"] == [6]
+    assert data["sensors"]["gps"]["lost_at"] == {"3": 600.0}
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["run", "--set", "flocking.hh=1"], "flocking.hh: unknown key"),
+        (["run", "--set", "flocking.h=1.5"], "flocking.h:"),
+        (["run", "--set", "sensors.gps.never=[9]"], "robot id 9"),
+        (["run", "--set", "estimator.avt.delta_min=0.9"], "delta_min"),
+        (["run", "--set", "sensors.range.noise_std=-1"], "noise_std"),
+        (["run", "--estimator", "kalman"], "estimator.kind"),
+        (["run", "--set", "novalue"], "dotted.key=value"),
+        (["run", "no-such-scenario"], "neither a built-in"),
+        (["show", "paper", "--set", "robots.count=0"], "robots.count"),
+    ],
+)
+def test_bad_input_exits_2_with_one_line(args, needle, tmp_path):
+    p = avtflock(*args, "--out", str(tmp_path)) if args[0] == "run" else avtflock(*args)
+    assert p.returncode == 2, (p.stdout, p.stderr)
+    lines = [ln for ln in p.stderr.strip().splitlines() if ln.strip()]
+    assert len(lines) == 1, p.stderr
+    assert needle in lines[0]
+    assert "Traceback" not in p.stderr
+
+
+def test_run_writes_run_directory(tmp_path):
+    out = tmp_path / "run"
+    p = avtflock(
+        "run",
+        "paper",
+        "--out",
+        str(out),
+        "--seed",
+        "4",
+        "--estimator",
+        "raw",
+        "--set",
+        "simulation.duration=6",
+        "--set",
+        "simulation.settle_time=2",
+    )
+    assert p.returncode == 0, p.stderr
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["seed"] == 4 and metrics["estimator"] == "raw"
+    assert metrics["scenario"] == "paper" and metrics["n_robots"] == 6
+    assert set(metrics["position_rmse_m"]) == {"6"}
+    for name in ("timeseries.npz", "scenario.toml", "trajectories.png", "ranges.png"):
+        assert (out / name).stat().st_size > 0, name
+    assert tomllib.loads((out / "scenario.toml").read_text())["simulation"]["duration"] == 6.0
+    assert str(out) in p.stdout
+
+
+def test_warning_is_printed_but_run_proceeds(tmp_path):
+    p = avtflock(
+        "run",
+        "--out",
+        str(tmp_path),
+        "--no-plots",
+        "--set",
+        "simulation.duration=1",
+        "--set",
+        "estimator.avt.delta_min=0.02",
+    )
+    assert p.returncode == 0, p.stderr
+    assert "warning:" in p.stderr and "delta_min" in p.stderr

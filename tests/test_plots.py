@@ -1,0 +1,351 @@
+"""Tests for avtflock.plots (figures of paper Fig. 4-9 from a SimulationResult)."""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from pathlib import Path
+
+import matplotlib
+import matplotlib.pyplot as plt
+import numpy as np
+import pytest
+from matplotlib.patches import Circle
+
+from avtflock import plots
+from avtflock.engine import simulate
+from avtflock.obstacles import Obstacles
+from avtflock.reference import CircleSegment, PointSegment, Reference
+from avtflock.results import MODE_DEAD_RECKONING, SimulationResult
+from avtflock.scenario import EstimatorParams, InitialConditions, Scenario
+from avtflock.sensing import GPSSchedule
+
+N = 6
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+def _scenario(**kw: object) -> Scenario:
+    base: dict[str, object] = {
+        "name": "plots-test",
+        "n_robots": N,
+        "duration": 20.0,
+        "dt": 0.02,
+        "record_every": 5,
+        "settle_time": 5.0,
+        "reference": Reference(
+            (CircleSegment(0.0, (0.0, 0.0), 4.0, 400.0), PointSegment(15.0, (3.0, 1.0)))
+        ),
+        "gps_schedule": GPSSchedule.from_events(N, never=[5], lost_at={2: 10.0}),
+        "initial": InitialConditions("random", (3.0, 5.0), (-1.0, 1.0), 0.3),
+        "obstacles": Obstacles(circle_centers=[[4.0, 1.5]], circle_radii=[0.3]),
+        "estimator": EstimatorParams(kind="avt"),
+    }
+    base.update(kw)
+    return Scenario(**base)  # type: ignore[arg-type]
+
+
+@pytest.fixture(scope="module")
+def result() -> SimulationResult:
+    """Robot 6 never has GPS, robot 3 loses it at t = 10 s; one circular obstacle."""
+    return simulate(_scenario(), seed=0)
+
+
+@pytest.fixture(scope="module")
+def result_all_gps() -> SimulationResult:
+    """Every robot always has GPS, no obstacle, a single reference segment."""
+    sc = _scenario(
+        duration=4.0,
+        gps_schedule=GPSSchedule.always(N),
+        obstacles=Obstacles(),
+        reference=Reference((CircleSegment(0.0, (0.0, 0.0), 4.0, 400.0),)),
+    )
+    return simulate(sc, seed=1)
+
+
+@pytest.fixture(autouse=True)
+def _close_pyplot():
+    yield
+    plt.close("all")
+
+
+def _by_gid(ax, gid: str) -> list:
+    return [a for a in (*ax.lines, *ax.patches, *ax.collections) if a.get_gid() == gid]
+
+
+# --- helpers ---------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("n", [1, 2, 7, 3999, 4000, 4001, 20_000, 123_457])
+def test_thin_keeps_ends_and_bounds_count(n: int) -> None:
+    idx = plots._thin(n)
+    assert idx[0] == 0 and idx[-1] == n - 1
+    assert np.all(np.diff(idx) > 0)
+    assert idx.size <= plots.MAX_POINTS + 1
+    if n <= plots.MAX_POINTS:
+        np.testing.assert_array_equal(idx, np.arange(n))
+
+
+def test_gps_loss_times(result: SimulationResult) -> None:
+    # Robot 3 (index 2) loses GPS at 10 s; robot 6 never had it, so no loss event.
+    assert plots.gps_loss_times(result) == [(2, pytest.approx(10.0))]
+    np.testing.assert_array_equal(plots.denied_robots(result), [2, 5])
+
+
+def test_choose_links_covers_each_denied_robot(result: SimulationResult) -> None:
+    links = plots.choose_links(result, max_links=4)
+    assert len(links) == 4
+    assert {i for i, _ in links} == {2, 5}
+    valid = np.isfinite(result.range_measured).sum(axis=0)
+    for i, j in links:
+        assert valid[i, j] > 0 and not result.gps[:, i].all() and i != j
+    # Ties (every link of robot 3 has the same count) go to the lowest robot id.
+    assert plots.choose_links(result, max_links=1) == [(2, 0)]
+    assert plots.choose_links(result, max_links=0) == []
+
+
+def test_robot_colors_distinct() -> None:
+    for n in (1, 6, 10, 25):
+        colors = plots.robot_colors(n)
+        assert len(colors) == n and len(set(colors)) == n
+
+
+# --- Fig. 4 ----------------------------------------------------------------------------------
+
+
+def test_trajectories_artists(result: SimulationResult) -> None:
+    ax = plots.plot_trajectories(result)
+    assert len(_by_gid(ax, "trajectory")) == N
+    assert len(_by_gid(ax, "belief")) == 2  # robots 3 and 6
+    assert len(_by_gid(ax, "reference")) == 1
+    obstacles = _by_gid(ax, "obstacle")
+    assert len(obstacles) == 1 and isinstance(obstacles[0], Circle)
+    assert obstacles[0].get_radius() == pytest.approx(0.3)
+    assert len(_by_gid(ax, "start")) == 1 and len(_by_gid(ax, "end")) == 1
+    goal = _by_gid(ax, "goal")[0].get_offsets()[0]
+    np.testing.assert_allclose(goal, [3.0, 1.0])
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert labels[:N] == [
+        "robot 1",
+        "robot 2",
+        "robot 3 (GPS-denied)",
+        "robot 4",
+        "robot 5",
+        "robot 6 (GPS-denied)",
+    ]
+    assert ax.get_aspect() == 1.0
+
+
+def test_trajectories_belief_only_while_denied(result: SimulationResult) -> None:
+    ax = plots.plot_trajectories(result)
+    belief = _by_gid(ax, "belief")
+    robot3 = belief[0].get_xydata()
+    before = result.t < 10.0 - 1e-9
+    assert np.all(np.isnan(robot3[before]))
+    np.testing.assert_allclose(robot3[~before], result.q_belief[~before, 2])
+
+
+def test_reference_breaks_at_segment_switch(result: SimulationResult) -> None:
+    ax = plots.plot_trajectories(result)
+    ref = _by_gid(ax, "reference")[0].get_xydata()
+    assert np.isnan(ref).any(axis=1).sum() == 1  # one break, at the 15 s switch
+
+
+def test_trajectories_walls_and_given_ax(result: SimulationResult) -> None:
+    walls = Obstacles(
+        circle_centers=[[4.0, 1.5], [2.0, 0.0]],
+        circle_radii=[0.3, 0.2],
+        wall_starts=[[0.0, -2.0]],
+        wall_ends=[[6.0, -2.0]],
+    )
+    res = dataclasses.replace(
+        result, scenario=dataclasses.replace(result.scenario, obstacles=walls)
+    )
+    fig, ax = plt.subplots()
+    out = plots.plot_trajectories(res, ax=ax)
+    assert out is ax
+    assert len(_by_gid(ax, "obstacle")) == 2
+    (wall,) = _by_gid(ax, "wall")
+    np.testing.assert_allclose(wall.get_xydata(), [[0.0, -2.0], [6.0, -2.0]])
+
+
+# --- Fig. 5 ----------------------------------------------------------------------------------
+
+
+def test_positions_vs_time_artists(result: SimulationResult) -> None:
+    ax_x, ax_y = plots.plot_positions_vs_time(result)
+    for k, ax in enumerate((ax_x, ax_y)):
+        lines = _by_gid(ax, "trajectory")
+        assert len(lines) == N
+        np.testing.assert_allclose(lines[0].get_ydata(), result.q_true[:, 0, k])
+        assert len(_by_gid(ax, "reference")) == 1
+        (loss,) = _by_gid(ax, "gps_loss")
+        assert loss.get_xdata()[0] == pytest.approx(10.0)
+        (switch,) = _by_gid(ax, "segment_start")
+        assert switch.get_xdata()[0] == pytest.approx(15.0)
+    assert ax_x.get_ylabel().startswith("x") and ax_y.get_ylabel().startswith("y")
+
+
+def test_positions_vs_time_needs_two_axes(result: SimulationResult) -> None:
+    _, ax = plt.subplots()
+    with pytest.raises(ValueError, match="2 axes"):
+        plots.plot_positions_vs_time(result, axes=[ax])
+
+
+# --- Fig. 6 ----------------------------------------------------------------------------------
+
+
+def test_ranges_panels(result: SimulationResult) -> None:
+    axes = plots.plot_ranges(result)
+    assert len(axes) == 4
+    titles = [ax.get_title() for ax in axes]
+    assert titles == [f"robot {i + 1} → robot {j + 1}" for i, j in plots.choose_links(result)]
+    for ax in axes:
+        for gid in ("measured", "filtered", "true"):
+            assert len(_by_gid(ax, gid)) == 1
+
+
+def test_ranges_explicit_links_and_true_range(result: SimulationResult) -> None:
+    axes = plots.plot_ranges(result, links=[(6, 1), (3, 2)])
+    assert [ax.get_title() for ax in axes] == ["robot 6 → robot 1", "robot 3 → robot 2"]
+    true = _by_gid(axes[0], "true")[0].get_ydata()
+    expected = np.linalg.norm(result.q_true[:, 5] - result.q_true[:, 0], axis=-1)
+    np.testing.assert_allclose(true, expected)
+    measured = _by_gid(axes[0], "measured")[0].get_ydata()
+    np.testing.assert_array_equal(measured, result.range_measured[:, 5, 0])
+    with pytest.raises(ValueError, match="1-based"):
+        plots.plot_ranges(result, links=[(0, 1)])
+
+
+def test_ranges_max_links_and_given_axes(result: SimulationResult) -> None:
+    assert len(plots.plot_ranges(result, max_links=1)) == 1
+    fig, axs = plt.subplots(1, 3)
+    used = plots.plot_ranges(result, axes=list(axs), max_links=2)
+    assert len(used) == 2 and not axs[2].get_visible()
+
+
+# --- Fig. 7 ----------------------------------------------------------------------------------
+
+
+def test_interrobot_distances_artists(result: SimulationResult) -> None:
+    ax = plots.plot_interrobot_distances(result)
+    pairs = _by_gid(ax, "pair")
+    assert len(pairs) == N * (N - 1) // 2
+    np.testing.assert_allclose(
+        pairs[0].get_ydata(), np.linalg.norm(result.q_true[:, 0] - result.q_true[:, 1], axis=-1)
+    )
+    d = result.scenario.flocking.d
+    assert _by_gid(ax, "d")[0].get_ydata()[0] == pytest.approx(d)
+    assert _by_gid(ax, "r")[0].get_ydata()[0] == pytest.approx(result.scenario.flocking.r)
+    assert _by_gid(ax, "collision")[0].get_ydata()[0] == pytest.approx(0.5 * d)
+    assert len(_by_gid(ax, "settled")) == 1
+
+
+# --- estimation error ------------------------------------------------------------------------
+
+
+def test_estimation_error_only_while_denied(result: SimulationResult) -> None:
+    ax = plots.plot_estimation_error(result)
+    lines = _by_gid(ax, "error")
+    assert [ln.get_label() for ln in lines] == ["robot 3", "robot 6"]
+    err3 = lines[0].get_ydata()
+    assert np.all(np.isnan(err3[result.gps[:, 2]]))
+    np.testing.assert_allclose(err3[~result.gps[:, 2]], result.position_error[~result.gps[:, 2], 2])
+    assert ax.get_yscale() == "log"
+
+
+def test_estimation_error_marks_dead_reckoning(result: SimulationResult) -> None:
+    mode = np.array(result.mode)
+    mode[50:60, 5] = MODE_DEAD_RECKONING
+    res = dataclasses.replace(result, mode=mode)
+    ax = plots.plot_estimation_error(res)
+    (marks,) = _by_gid(ax, "dead_reckoning")
+    np.testing.assert_allclose(marks.get_offsets()[:, 0], result.t[50:60])
+
+
+# --- no GPS-denied robot, no obstacle --------------------------------------------------------
+
+
+def _texts(ax) -> list[str]:
+    return [t.get_text() for t in ax.texts]
+
+
+def test_all_gps_run(result_all_gps: SimulationResult) -> None:
+    ax = plots.plot_trajectories(result_all_gps)
+    assert len(_by_gid(ax, "trajectory")) == N
+    assert _by_gid(ax, "belief") == [] and _by_gid(ax, "obstacle") == []
+    ax_x, _ = plots.plot_positions_vs_time(result_all_gps)
+    assert _by_gid(ax_x, "gps_loss") == [] and _by_gid(ax_x, "segment_start") == []
+    (ax,) = plots.plot_ranges(result_all_gps)
+    assert _texts(ax) == ["no GPS-denied robot"]
+    ax = plots.plot_estimation_error(result_all_gps)
+    assert _texts(ax) == ["no GPS-denied robot"]
+    assert len(_by_gid(plots.plot_interrobot_distances(result_all_gps), "pair")) == 15
+
+
+# --- saving ----------------------------------------------------------------------------------
+
+
+def _check_pngs(paths: list[Path], out: Path) -> None:
+    assert [p.name for p in paths] == list(plots.FIGURE_FILES)
+    for p in paths:
+        assert p.parent == out and p.stat().st_size > 2_000
+        assert p.read_bytes()[:8] == PNG_MAGIC
+    assert not [p for p in out.iterdir() if p.name.startswith(".")]  # no temporary left
+
+
+def test_save_figures(result: SimulationResult, tmp_path: Path) -> None:
+    plt.close("all")
+    out = tmp_path / "run" / "sub"
+    paths = plots.save_figures(result, out)
+    _check_pngs(paths, out)
+    assert plt.get_fignums() == []
+
+
+def test_save_figures_all_gps(result_all_gps: SimulationResult, tmp_path: Path) -> None:
+    plt.close("all")
+    _check_pngs(plots.save_figures(result_all_gps, tmp_path), tmp_path)
+    assert plt.get_fignums() == []
+
+
+def test_save_figures_overwrites(result: SimulationResult, tmp_path: Path) -> None:
+    first = plots.save_figures(result, str(tmp_path))
+    second = plots.save_figures(result, tmp_path)
+    assert first == second
+    _check_pngs(second, tmp_path)
+
+
+def test_save_figures_long_run_is_fast(result: SimulationResult, tmp_path: Path) -> None:
+    # 20 100 samples × 6 robots, built by repeating the real run's samples.
+    rep = 100
+    kw = {
+        k: np.repeat(getattr(result, k), rep, axis=0)
+        for k in (
+            "q_true",
+            "theta",
+            "q_belief",
+            "gps",
+            "mode",
+            "range_measured",
+            "range_filtered",
+            "command",
+            "inputs",
+            "q_ref",
+        )
+    }
+    kw["t"] = np.linspace(0.0, result.t[-1], kw["q_true"].shape[0])
+    big = dataclasses.replace(result, **kw)
+    start = time.perf_counter()
+    paths = plots.save_figures(big, tmp_path)
+    elapsed = time.perf_counter() - start
+    assert len(paths) == 5
+    assert elapsed < 10.0  # budget 5 s on an idle machine; slack for loaded CI
+    ax = plots.plot_interrobot_distances(big)
+    assert all(ln.get_xdata().size <= plots.MAX_POINTS + 1 for ln in _by_gid(ax, "pair"))
+
+
+def test_plots_do_not_change_backend_or_pyplot_state(result: SimulationResult, tmp_path) -> None:
+    backend = matplotlib.get_backend()
+    plt.close("all")
+    plots.save_figures(result, tmp_path)
+    assert matplotlib.get_backend() == backend
+    assert plt.get_fignums() == []
