@@ -392,12 +392,6 @@ def test_pi_obstacle_no_force_beyond_d_prime() -> None:
     np.testing.assert_array_equal(u, 0.0)
 
 
-@pytest.mark.xfail(
-    reason="BUG (safety): inside a circular obstacle the β-agent is the surface point on the "
-    "outward ray, so φ_β·n̂ (φ_β < 0) points to the centre: pi_control pulls a robot that has "
-    "penetrated the circle deeper in (robot (0.9, 0) in the unit circle gets u_x < 0)",
-    strict=True,
-)
 @pytest.mark.parametrize("repulsion", ["sigma", "unit"])
 def test_pi_obstacle_pushes_robot_out_of_circle_it_penetrated(repulsion: str) -> None:
     params = _with_pi(repulsion=repulsion)

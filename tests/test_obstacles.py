@@ -213,12 +213,6 @@ def test_wall_velocity_is_derivative_of_projection_in_interior() -> None:
     )
 
 
-@pytest.mark.xfail(
-    reason="BUG: project_velocity_on_obstacles gives a wall's β-agent the robot's tangential "
-    "velocity even where project_on_obstacles clamps q̂ to an end point (the β-agent is then "
-    "fixed, d q̂/dt = 0); robot (3, 1) beyond the end (2, 0) moving (1, 0) gets (1, 0), not 0",
-    strict=True,
-)
 def test_wall_velocity_zero_where_projection_is_clamped() -> None:
     q = np.array([[3.0, 1.0]])
     p = np.array([[1.0, 0.0]])

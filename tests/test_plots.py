@@ -207,6 +207,9 @@ def test_ranges_panels(result: SimulationResult) -> None:
 def test_ranges_explicit_links_and_true_range(result: SimulationResult) -> None:
     axes = plots.plot_ranges(result, links=[(6, 1), (3, 2)])
     assert [ax.get_title() for ax in axes] == ["robot 6 → robot 1", "robot 3 → robot 2"]
+    # Each panel spans the time its link has readings: robot 3 only after its GPS loss.
+    assert axes[0].get_xlim() == pytest.approx((0.0, 20.0))
+    assert axes[1].get_xlim() == pytest.approx((10.0, 20.0))
     true = _by_gid(axes[0], "true")[0].get_ydata()
     expected = np.linalg.norm(result.q_true[:, 5] - result.q_true[:, 0], axis=-1)
     np.testing.assert_allclose(true, expected)
@@ -246,11 +249,37 @@ def test_interrobot_distances_artists(result: SimulationResult) -> None:
 def test_estimation_error_only_while_denied(result: SimulationResult) -> None:
     ax = plots.plot_estimation_error(result)
     lines = _by_gid(ax, "error")
-    assert [ln.get_label() for ln in lines] == ["robot 3", "robot 6"]
+    assert len(lines) == 2
+    rms = _by_gid(ax, "error_rms")
+    assert [ln.get_label() for ln in rms] == ["robot 3", "robot 6"]
+    assert np.all(np.isnan(rms[0].get_ydata()[result.gps[:, 2]]))
     err3 = lines[0].get_ydata()
     assert np.all(np.isnan(err3[result.gps[:, 2]]))
     np.testing.assert_allclose(err3[~result.gps[:, 2]], result.position_error[~result.gps[:, 2], 2])
     assert ax.get_yscale() == "log"
+
+
+def test_estimation_error_without_rms(result: SimulationResult) -> None:
+    ax = plots.plot_estimation_error(result, window=0)
+    assert _by_gid(ax, "error_rms") == []
+    assert [ln.get_label() for ln in _by_gid(ax, "error")] == ["robot 3", "robot 6"]
+
+
+def test_moving_rms_matches_loop() -> None:
+    rng = np.random.default_rng(3)
+    x = rng.uniform(0.0, 1.0, 200)
+    x[rng.uniform(size=200) < 0.3] = np.nan
+    x[:20] = np.nan
+    width = 9
+    got = plots._moving_rms(x, width)
+    half = width // 2
+    for k in range(x.size):
+        win = x[max(0, k - half) : k + half + 1]
+        win = win[np.isfinite(win)]
+        if np.isnan(x[k]) or win.size < 2:
+            assert np.isnan(got[k])
+        else:
+            assert got[k] == pytest.approx(np.sqrt(np.mean(win**2)), rel=1e-12)
 
 
 def test_estimation_error_marks_dead_reckoning(result: SimulationResult) -> None:
@@ -295,8 +324,14 @@ def _check_pngs(paths: list[Path], out: Path) -> None:
 
 def test_save_figures(result: SimulationResult, tmp_path: Path) -> None:
     plt.close("all")
+    backend = matplotlib.get_backend()
     out = tmp_path / "run" / "sub"
     paths = plots.save_figures(result, out)
+    _check_pngs(paths, out)
+    assert plt.get_fignums() == []
+    assert matplotlib.get_backend() == backend
+    # Saving again overwrites in place (str path accepted too).
+    assert plots.save_figures(result, str(out)) == paths
     _check_pngs(paths, out)
     assert plt.get_fignums() == []
 
@@ -305,13 +340,6 @@ def test_save_figures_all_gps(result_all_gps: SimulationResult, tmp_path: Path) 
     plt.close("all")
     _check_pngs(plots.save_figures(result_all_gps, tmp_path), tmp_path)
     assert plt.get_fignums() == []
-
-
-def test_save_figures_overwrites(result: SimulationResult, tmp_path: Path) -> None:
-    first = plots.save_figures(result, str(tmp_path))
-    second = plots.save_figures(result, tmp_path)
-    assert first == second
-    _check_pngs(second, tmp_path)
 
 
 def test_save_figures_long_run_is_fast(result: SimulationResult, tmp_path: Path) -> None:
@@ -341,11 +369,3 @@ def test_save_figures_long_run_is_fast(result: SimulationResult, tmp_path: Path)
     assert elapsed < 10.0  # budget 5 s on an idle machine; slack for loaded CI
     ax = plots.plot_interrobot_distances(big)
     assert all(ln.get_xdata().size <= plots.MAX_POINTS + 1 for ln in _by_gid(ax, "pair"))
-
-
-def test_plots_do_not_change_backend_or_pyplot_state(result: SimulationResult, tmp_path) -> None:
-    backend = matplotlib.get_backend()
-    plt.close("all")
-    plots.save_figures(result, tmp_path)
-    assert matplotlib.get_backend() == backend
-    assert plt.get_fignums() == []

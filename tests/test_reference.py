@@ -128,12 +128,6 @@ def test_waypoints_returned_point_is_a_copy() -> None:
     np.testing.assert_array_equal(WAYPOINTS.evaluate(100.0)[0], [3.0, 4.0])
 
 
-@pytest.mark.xfail(
-    reason="BUG: WaypointSegment.evaluate before its start time indexes legs[-1] "
-    "(searchsorted gives k = -1) and extrapolates the last leg backwards from the last point, "
-    "returning (3, -4) instead of holding the first point (0, 0)",
-    strict=True,
-)
 def test_waypoints_before_start_hold_first_point() -> None:
     q, v = WAYPOINTS.evaluate(1.0)  # one second before start = 2 s
     np.testing.assert_allclose(q, [0.0, 0.0], atol=1e-12)
@@ -202,12 +196,6 @@ def test_unsorted_segments_raise() -> None:
         )
 
 
-@pytest.mark.xfail(
-    reason="BUG: Reference's docstring requires the first segment to start at t <= 0 but "
-    "__post_init__ does not check it; Reference((WaypointSegment(start=2, ...),)).evaluate(0) "
-    "silently returns (3, -5), a point off the path",
-    strict=True,
-)
 def test_first_segment_starting_after_zero_raises() -> None:
     with pytest.raises(ValueError):
         Reference(segments=(WAYPOINTS,))  # WAYPOINTS starts at t = 2 s

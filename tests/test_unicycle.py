@@ -191,11 +191,6 @@ def test_euler_step_hand_value() -> None:
     np.testing.assert_allclose(out, [[0.0, 0.2, math.pi / 2 + 0.1]], atol=1e-15)
 
 
-@pytest.mark.xfail(
-    reason="BUG: integrate_pose silently runs RK4 for any integrator name other than 'euler' "
-    "(e.g. a typo 'Euler'); it should raise ValueError like UnicycleParams does",
-    strict=True,
-)
 def test_integrate_pose_rejects_unknown_integrator() -> None:
     with pytest.raises(ValueError):
         integrate_pose(np.zeros((1, 3)), np.array([[1.0, 0.5]]), 0.1, "Euler")  # type: ignore[arg-type]

@@ -176,6 +176,8 @@ class ReferenceConfig(_Model):
         starts = [s.start for s in self.segments]
         if starts != sorted(starts):
             raise ValueError(f"segments: start times must increase (got {starts})")
+        if starts[0] > 0:
+            raise ValueError(f"segments: the first segment must start at 0 (got {starts[0]})")
         return self
 
 

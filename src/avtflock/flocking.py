@@ -26,7 +26,12 @@ from avtflock.geometry import (
     sigma_norm_of_distance_sq,
     sigma_norm_scalar,
 )
-from avtflock.obstacles import Obstacles, project_on_obstacles, project_velocity_on_obstacles
+from avtflock.obstacles import (
+    Obstacles,
+    inside_obstacles,
+    project_on_obstacles,
+    project_velocity_on_obstacles,
+)
 
 FloatArray = NDArray[np.float64]
 ControllerKind = Literal["pi", "olfati-saber"]
@@ -211,6 +216,9 @@ def _obstacle_terms(
     """
     qb = project_on_obstacles(obstacles, positions)
     zb = qb - positions[:, None, :]
+    # A robot inside a circle has its β-agent on the surface *ahead* of it; reflecting it
+    # through the robot makes the repulsion push the robot out instead of further in.
+    zb = np.where(inside_obstacles(obstacles, positions)[..., None], -zb, zb)
     sq = np.einsum("ikc,ikc->ik", zb, zb)
     sig = sigma_norm_of_distance_sq(sq, params.epsilon)
     near = sq < params.r_obstacle**2  # N_i^β, eq. (6)

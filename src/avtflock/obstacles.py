@@ -111,10 +111,24 @@ def project_velocity_on_obstacles(
     mu = obstacles.circle_radii[None, :] / dist
     pa = np.einsum("nkj,nj->nk", a, p)
     circ = mu[..., None] * (p[:, None, :] - pa[..., None] * a)
-    seg = obstacles.wall_ends - obstacles.wall_starts
+    s = obstacles.wall_starts
+    seg = obstacles.wall_ends - s
     tang = seg / np.linalg.norm(seg, axis=1, keepdims=True)
-    wall = np.einsum("nj,wj->nw", p, tang)[..., None] * tang[None, :, :]
+    # Beyond an end point the β-agent is pinned to that end point and does not move.
+    t = np.einsum("nwk,wk->nw", q[:, None, :] - s[None, :, :], seg) / np.einsum(
+        "wk,wk->w", seg, seg
+    )
+    interior = ((t > 0.0) & (t < 1.0)).astype(float)
+    wall = (interior * np.einsum("nj,wj->nw", p, tang))[..., None] * tang[None, :, :]
     return np.concatenate([circ, wall], axis=1)
+
+
+def inside_obstacles(obstacles: Obstacles, positions: FloatArray) -> NDArray[np.bool_]:
+    """Whether each robot is inside each obstacle (walls have no inside), (N, K + W) bool."""
+    q = np.asarray(positions, dtype=float)
+    rel = q[:, None, :] - obstacles.circle_centers[None, :, :]
+    inside = np.einsum("nkj,nkj->nk", rel, rel) < obstacles.circle_radii[None, :] ** 2
+    return np.concatenate([inside, np.zeros((q.shape[0], obstacles.wall_starts.shape[0]), bool)], 1)
 
 
 def obstacle_clearance(obstacles: Obstacles, positions: FloatArray) -> FloatArray:

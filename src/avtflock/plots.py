@@ -209,9 +209,9 @@ def plot_trajectories(result: SimulationResult, ax: Axes | None = None) -> Axes:
                 belief[:, 1],
                 color=colors[i],
                 linestyle=":",
-                linewidth=1.0,
-                alpha=0.85,
-                zorder=4,
+                linewidth=0.8,
+                alpha=0.6,
+                zorder=2.5,  # under the true paths: a noisy belief must not hide them
             )
             bl.set_gid("belief")
     start, end = result.q_true[0], result.q_true[-1]
@@ -388,11 +388,12 @@ def plot_ranges(
         n_panels = max(1, len(chosen))
         ncols = 1 if n_panels == 1 else 2
         nrows = math.ceil(n_panels / ncols)
-        axes = _new_axes(nrows, ncols, (5.0 * ncols, 2.8 * nrows), sharex=True)
+        axes = _new_axes(nrows, ncols, (5.0 * ncols, 2.8 * nrows))
     axes = list(axes)
     if not chosen:
         text = NO_DENIED_TEXT if denied_robots(result).size == 0 else "no range reading"
         _no_data(axes[0], text)
+        axes[0].set_title("Measured vs filtered ranges (cf. paper Fig. 6)")
         for ax in axes[1:]:
             ax.set_visible(False)
         return axes[:1]
@@ -427,14 +428,16 @@ def plot_ranges(
         ax.set_title(f"robot {i + 1} → robot {j + 1}", fontsize=10)
         ax.set_ylabel("range [m]")
         ax.grid(True, linewidth=0.4, alpha=0.5)
-        ax.set_xlim(result.t[0], result.t[-1])
+        ax.set_xlabel("t [s]")
+        # Each panel spans the samples where its link has a reading (robot 3 of the paper
+        # only ranges after losing GPS at 600 s).
+        has = np.flatnonzero(np.isfinite(result.range_measured[:, i, j]))
+        if has.size:
+            ax.set_xlim(result.t[has[0]], result.t[has[-1]])
         ax.legend(loc="best", fontsize=7)
     used = axes[: len(chosen)]
     for ax in axes[len(chosen) :]:
         ax.set_visible(False)
-    # Bottom row of the used panels gets the time label.
-    for ax in used[-2:] if len(used) > 1 else used:
-        ax.set_xlabel("t [s]")
     return used
 
 
@@ -508,22 +511,48 @@ def plot_interrobot_distances(result: SimulationResult, ax: Axes | None = None) 
 # --- estimation error ------------------------------------------------------------------------
 
 
-def plot_estimation_error(result: SimulationResult, ax: Axes | None = None) -> Axes:
+def _moving_rms(x: NDArray[np.float64], width: int) -> NDArray[np.float64]:
+    """Centred moving RMS of ``x`` over ``width`` samples, ignoring NaN (NaN where x is NaN).
+
+    A window with fewer than half its samples valid (the edges of a GPS-denied interval) is
+    still averaged over what it has, but needs at least one valid sample besides the centre.
+    """
+    valid = np.isfinite(x)
+    csum = np.concatenate([[0.0], np.cumsum(np.where(valid, x * x, 0.0))])
+    ccount = np.concatenate([[0], np.cumsum(valid)])
+    half = max(1, width // 2)
+    k = np.arange(x.size)
+    lo = np.clip(k - half, 0, x.size)
+    hi = np.clip(k + half + 1, 0, x.size)
+    count = ccount[hi] - ccount[lo]
+    out = np.sqrt((csum[hi] - csum[lo]) / np.maximum(count, 1))
+    out[~valid | (count < 2)] = np.nan
+    return out
+
+
+def plot_estimation_error(
+    result: SimulationResult, ax: Axes | None = None, window: float | None = None
+) -> Axes:
     """Position error ‖q_belief − q_true‖ of each robot while it lacks GPS (no paper figure).
 
-    Complements paper Fig. 6: what the filtered ranges give after multilateration. Samples in
-    dead-reckoning mode (``mode == 2``: too few anchors or a degenerate geometry) are marked
-    with crosses. Log y axis; the range noise σ is a dotted reference line.
+    Complements paper Fig. 6: what the filtered ranges give after multilateration. Each
+    sample is a thin light line, its centred moving RMS over ``window`` seconds a bold line
+    (a long run is otherwise a solid band). Samples in dead-reckoning mode (``mode == 2``: too
+    few anchors or a degenerate geometry) are marked with crosses. Log y axis; the range
+    noise σ is a dotted reference line.
 
     Parameters
     ----------
     result : SimulationResult
     ax : matplotlib Axes, optional
+    window : float, s, optional
+        Width of the moving RMS; default duration/100, at least 1 s. 0 draws no RMS line.
 
     Returns
     -------
     Axes
-        Error lines have gid ``"error"`` (one per GPS-denied robot), dead-reckoning markers
+        Per GPS-denied robot a line with gid ``"error"`` (every sample, NaN while it has GPS)
+        and one with gid ``"error_rms"`` (moving RMS, legend "robot i"); dead-reckoning markers
         ``"dead_reckoning"``. Says "no GPS-denied robot" when every robot always has GPS.
     """
     if ax is None:
@@ -539,13 +568,25 @@ def plot_estimation_error(result: SimulationResult, ax: Axes | None = None) -> A
     err = result.position_error[idx]
     gps = result.gps[idx]
     dr = (result.mode[idx] == MODE_DEAD_RECKONING) & ~gps
+    if window is None:
+        window = max(1.0, float(result.t[-1] - result.t[0]) / 100.0)
+    dt_rec = float(np.median(np.diff(result.t))) if result.t.size > 1 else 1.0
+    width = int(round(window / dt_rec)) if window > 0 else 0
     dr_labelled = False
     for i in denied:
         e = np.where(gps[:, i], np.nan, err[:, i])
         # A zero error (exact estimate) cannot be drawn on a log axis.
         e = np.where(e > 0.0, e, np.nan)
-        (ln,) = ax.plot(t, e, color=colors[i], linewidth=1.0, label=f"robot {i + 1}")
+        light = {"alpha": 0.35, "linewidth": 0.6} if width > 1 else {"linewidth": 1.0}
+        (ln,) = ax.plot(t, e, color=colors[i], **light)
         ln.set_gid("error")
+        if width > 1:
+            full = np.where(result.gps[:, i], np.nan, result.position_error[:, i])
+            rms = _moving_rms(full, width)[idx]
+            (rl,) = ax.plot(t, rms, color=colors[i], linewidth=2.0, label=f"robot {i + 1}")
+            rl.set_gid("error_rms")
+        else:
+            ln.set_label(f"robot {i + 1}")
         if dr[:, i].any():
             sc = ax.scatter(
                 t[dr[:, i]],
@@ -565,13 +606,21 @@ def plot_estimation_error(result: SimulationResult, ax: Axes | None = None) -> A
             sigma, color="0.4", linestyle=":", linewidth=1.2, label=f"range noise σ = {sigma:g} m"
         ).set_gid("sigma")
     _mark_times(ax, result, colors, label=False)
+    handles, _ = ax.get_legend_handles_labels()
+    if width > 1:
+        handles += [
+            Line2D([], [], color="0.3", alpha=0.5, linewidth=0.6, label="each sample"),
+            Line2D([], [], color="0.3", linewidth=2.0, label=f"moving RMS ({window:.3g} s)"),
+        ]
     ax.set_yscale("log")
     ax.set_xlim(result.t[0], result.t[-1])
     ax.set_xlabel("t [s]")
     ax.set_ylabel(r"$\|\hat q_i - q_i\|$ [m]")
     ax.set_title("Position estimation error while GPS-denied")
-    ax.grid(True, which="both", linewidth=0.4, alpha=0.5)
-    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8, frameon=False)
+    ax.grid(True, which="major", linewidth=0.4, alpha=0.5)
+    ax.legend(
+        handles=handles, loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8, frameon=False
+    )
     return ax
 
 
@@ -602,7 +651,7 @@ def _range_figure(result: SimulationResult) -> Figure:
     ncols = 1 if n_panels == 1 else 2
     nrows = math.ceil(n_panels / ncols)
     fig = _agg_figure((5.0 * ncols, 1.0 + 2.6 * nrows))
-    plot_ranges(result, axes=list(fig.subplots(nrows, ncols, squeeze=False, sharex=True).ravel()))
+    plot_ranges(result, axes=list(fig.subplots(nrows, ncols, squeeze=False).ravel()))
     return fig
 
 
@@ -630,7 +679,9 @@ def save_figures(result: SimulationResult, out_dir: str | Path) -> list[Path]:
     sc = result.scenario
     suptitle = f"{sc.name} — estimator {sc.estimator.kind}, seed {result.seed}"
 
-    def single(figsize: tuple[float, float], draw: Callable[[SimulationResult, Axes], Axes]):
+    def single(
+        figsize: tuple[float, float], draw: Callable[[SimulationResult, Axes], Axes]
+    ) -> Callable[[SimulationResult], Figure]:
         def make(res: SimulationResult) -> Figure:
             fig = _agg_figure(figsize)
             draw(res, fig.subplots())

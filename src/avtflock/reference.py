@@ -63,6 +63,8 @@ class WaypointSegment:
         lengths = np.linalg.norm(legs, axis=1)
         cum = np.concatenate([[0.0], np.cumsum(lengths)])
         s = self.speed * (t - self.start)
+        if s < 0.0:  # before the segment starts: wait at the first point
+            return pts[0].copy(), np.zeros(2)
         if s >= cum[-1] or len(legs) == 0:
             return pts[-1].copy(), np.zeros(2)
         k = int(np.searchsorted(cum, s, side="right") - 1)
@@ -85,6 +87,8 @@ class Reference:
         starts = [s.start for s in self.segments]
         if starts != sorted(starts):
             raise ValueError("reference segments must be sorted by start time")
+        if starts[0] > 0:
+            raise ValueError(f"the first reference segment must start at t <= 0 (got {starts[0]})")
 
     def evaluate(self, t: float) -> tuple[FloatArray, FloatArray]:
         """Reference position q_d (2,) m and velocity v_d (2,) m/s at time t."""

@@ -139,6 +139,8 @@ def integrate_pose(
     """
     if integrator == "euler":
         return pose + dt * unicycle_rhs(pose, inputs)
+    if integrator != "rk4":
+        raise ValueError(f"integrator must be 'euler' or 'rk4' (got {integrator!r})")
     k1 = unicycle_rhs(pose, inputs)
     k2 = unicycle_rhs(pose + 0.5 * dt * k1, inputs)
     k3 = unicycle_rhs(pose + 0.5 * dt * k2, inputs)
