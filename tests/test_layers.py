@@ -25,10 +25,17 @@ LAYERS = {
     "metrics": 5,
     "engine": 6,
     "config": 7,
-    "plots": 8,
-    "cli": 9,
-    "__init__": 10,
+    "rundir": 8,
+    "sweep": 9,
+    "plots": 10,
+    "animate": 10,
+    "export": 10,
+    "report": 11,
+    "cli": 12,
+    "__init__": 13,
 }
+# The only modules that may import matplotlib (figures and videos).
+MATPLOTLIB_OK = {"plots", "animate"}
 
 
 def _imports(path: Path) -> set[str]:
@@ -68,7 +75,7 @@ def test_imports_only_go_down(path: Path):
 @pytest.mark.parametrize("path", _modules(), ids=lambda p: p.stem)
 def test_matplotlib_only_in_plots_and_parsing_only_in_cli(path: Path):
     imports = _imports(path)
-    if path.stem != "plots":
+    if path.stem not in MATPLOTLIB_OK:
         assert not any(i.startswith("matplotlib") for i in imports), path.stem
     if path.stem != "cli":
         assert not any(i.split(".")[0] in {"typer", "argparse", "click"} for i in imports), (

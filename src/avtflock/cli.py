@@ -193,6 +193,9 @@ def show(
     sys.stdout.write(to_toml(cfg))
 
 
+# ---- further commands (animate, report, export, sweep, ...) are added above this line ----
+
+
 def main() -> None:
     """Entry point of the ``avtflock`` console script."""
     try:

@@ -200,7 +200,7 @@ class SensorsConfig(_Model):
 
 class AVTConfig(_Model):
     delta_min: PosFloat = 0.001
-    delta_max: PosFloat = 0.5
+    delta_max: PosFloat = 0.05
     increase_factor: Annotated[float, Field(gt=1)] = 2.0
     decrease_factor: Annotated[float, Field(gt=1)] = 3.0
     boost_after_preserve: bool = False

@@ -63,7 +63,7 @@ class EstimatorParams:
 
     kind: EstimatorKind = "avt"
     delta_min: float = 0.001
-    delta_max: float = 0.5
+    delta_max: float = 0.05
     increase_factor: float = 2.0
     decrease_factor: float = 3.0
     boost_after_preserve: bool = False
