@@ -21,10 +21,12 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
-from avtflock.avt import AVTParams, avt_init, avt_reset, avt_track
+from avtflock.avt import NO_FEEDBACK, AVTParams, AVTState, avt_reset, avt_track
 from avtflock.flocking import ControllerState, flocking_command
 from avtflock.metrics import compute_metrics
 from avtflock.multilateration import multilaterate_batch
@@ -35,7 +37,7 @@ from avtflock.results import (
     SimulationResult,
 )
 from avtflock.scenario import InitialConditions, Scenario
-from avtflock.sensing import measure_ranges, read_gps
+from avtflock.sensing import gps_fixes, range_readings
 from avtflock.unicycle import (
     integrate_pose,
     inverse_offset_map,
@@ -91,7 +93,11 @@ def _avt_params(scenario: Scenario) -> AVTParams:
 
 
 def simulate(
-    scenario: Scenario, *, seed: int = 0, progress: ProgressCallback | None = None
+    scenario: Scenario,
+    *,
+    seed: int = 0,
+    progress: ProgressCallback | None = None,
+    backend: Backend = "auto",
 ) -> SimulationResult:
     """Run one simulation of ``scenario``.
 
@@ -100,10 +106,14 @@ def simulate(
     scenario : Scenario
         Usually from :func:`avtflock.load_scenario`.
     seed : int
-        Seed of every random draw (initial positions, range and GPS noise). The same seed gives
-        bit-identical results on the same machine.
+        Seed of every random draw (initial positions, range noise, range dropout, GPS noise).
+        The same seed gives bit-identical results on the same machine and backend.
     progress : callable(step, n_steps), optional
         Called every few hundred steps.
+    backend : {"auto", "numba", "numpy"}
+        "numpy" runs the reference kernels step by step; "numba" runs the same pipeline
+        compiled (:mod:`avtflock.compiled`), equal to the reference to floating-point
+        tolerance and much faster; "auto" takes numba when it is installed.
 
     Returns
     -------
@@ -112,26 +122,19 @@ def simulate(
         the last at t = duration) and ``.metrics`` (the ``metrics.json`` content).
     """
     start_wall = time.perf_counter()
+    backend = _resolve_backend(backend)
     n = scenario.n_robots
     dt = scenario.dt
     n_steps = scenario.n_steps
     every = scenario.record_every
-    uni = scenario.unicycle
-    l_off = uni.offset
-    est = scenario.estimator
-    use_avt = est.kind == "avt"
-    sched = scenario.gps_schedule
 
-    init_ss, range_ss, gps_ss = np.random.SeedSequence(seed).spawn(3)
+    # Four independent streams, each drawn in chunks of fixed shape whatever the estimator
+    # or backend, so that every configuration of a seed sees the same noise.
+    init_ss, range_ss, drop_ss, gps_ss = np.random.SeedSequence(seed).spawn(4)
     rng_range = np.random.default_rng(range_ss)
+    rng_drop = np.random.default_rng(drop_ss)
     rng_gps = np.random.default_rng(gps_ss)
     pose = initial_poses(scenario.initial, n, np.random.default_rng(init_ss))
-
-    avt_p = _avt_params(scenario)
-    avt_state = avt_init(avt_p, np.zeros((n, n)), initial_delta=est.delta_min)
-    last_seen = np.full((n, n), -np.inf)
-    ctrl = ControllerState.zeros(n)
-    predicted = offset_point(pose, l_off)  # deployment position known at t = 0
 
     k_rec = np.arange(0, n_steps + 1, every)
     if k_rec[-1] != n_steps:
@@ -150,15 +153,106 @@ def simulate(
         "inputs": np.empty((t_n, n, 2)),
         "q_ref": np.empty((t_n, 2)),
     }
+    state = _EngineState.initial(scenario, pose)
+    chunk = max(1, min(CHUNK_STEPS, (1 << 22) // max(1, n * n)))
     row = 0
-    report_every = max(1, n_steps // 200)
-    for k in range(n_steps + 1):
+    for k0 in range(0, n_steps + 1, chunk):
+        k1 = min(k0 + chunk, n_steps + 1)
+        size = k1 - k0
+        draws = (
+            rng_range.standard_normal((size, n, n)),
+            rng_drop.random((size, n, n)),
+            rng_gps.standard_normal((size, n, 2)),
+        )
+        refs = [scenario.reference.evaluate(k * dt) for k in range(k0, k1)]
+        q_ref = np.array([r[0] for r in refs])
+        v_ref = np.array([r[1] for r in refs])
+        if backend == "numba":
+            row = _run_chunk_numba(scenario, state, k0, k1, draws, q_ref, v_ref, k_rec, row, rec)
+        else:
+            row = _run_chunk_numpy(scenario, state, k0, k1, draws, q_ref, v_ref, k_rec, row, rec)
+        if progress is not None:
+            progress(min(k1, n_steps), n_steps)
+
+    for arr in rec.values():
+        arr.setflags(write=False)
+    result = SimulationResult(scenario=scenario, seed=seed, **rec)
+    metrics = compute_metrics(result)
+    metrics["backend"] = backend
+    metrics["wall_time_s"] = time.perf_counter() - start_wall
+    object.__setattr__(result, "wall_time_s", metrics["wall_time_s"])
+    result.metrics.update(metrics)
+    return result
+
+
+CHUNK_STEPS = 1024
+Backend = Literal["auto", "numba", "numpy"]
+
+
+def _resolve_backend(backend: str) -> str:
+    if backend not in ("auto", "numba", "numpy"):
+        raise ValueError(f"backend must be 'auto', 'numba' or 'numpy' (got {backend!r})")
+    if backend == "numpy":
+        return backend
+    try:
+        import avtflock.compiled  # noqa: F401
+    except ImportError:
+        if backend == "numba":
+            raise
+        return "numpy"
+    return "numba"
+
+
+@dataclass
+class _EngineState:
+    """Mutable per-run state carried from chunk to chunk (arrays over all robots)."""
+
+    pose: np.ndarray  # (N, 3)
+    predicted: np.ndarray  # (N, 2) dead-reckoned belief for the next step
+    integral: np.ndarray  # (N, 2) PI integral
+    velocity: np.ndarray  # (N, 2) commanded velocity (Olfati-Saber law)
+    avt_value: np.ndarray  # (N, N)
+    avt_delta: np.ndarray  # (N, N)
+    avt_last: np.ndarray  # (N, N) int8
+    last_seen: np.ndarray  # (N, N) time of each channel's last reading, s
+
+    @classmethod
+    def initial(cls, scenario: Scenario, pose: np.ndarray) -> _EngineState:
+        n = pose.shape[0]
+        return cls(
+            pose=pose,
+            predicted=offset_point(pose, scenario.unicycle.offset),  # deployment point known
+            integral=np.zeros((n, 2)),
+            velocity=np.zeros((n, 2)),
+            avt_value=np.zeros((n, n)),
+            avt_delta=np.full((n, n), scenario.estimator.delta_min),
+            avt_last=np.full((n, n), NO_FEEDBACK, dtype=np.int8),
+            last_seen=np.full((n, n), -np.inf),
+        )
+
+
+def _run_chunk_numpy(scenario, state, k0, k1, draws, q_refs, v_refs, k_rec, row, rec) -> int:
+    """Reference path: steps k0 … k1−1 with the NumPy kernels, one step at a time."""
+    n = scenario.n_robots
+    dt = scenario.dt
+    n_steps = scenario.n_steps
+    uni = scenario.unicycle
+    l_off = uni.offset
+    est = scenario.estimator
+    use_avt = est.kind == "avt"
+    avt_p = _avt_params(scenario)
+    avt_state = AVTState(state.avt_value, state.avt_delta, state.avt_last)
+    ctrl = ControllerState(state.integral, state.velocity)
+    pose, predicted, last_seen = state.pose, state.predicted, state.last_seen
+    z_range, u_drop, z_gps = draws
+    for k in range(k0, k1):
+        c = k - k0
         t = k * dt
-        avail = sched.available(t)
+        avail = scenario.gps_schedule.available(t)
         q = offset_point(pose, l_off)
-        fix = read_gps(scenario.gps, q, avail, rng_gps)
+        fix = gps_fixes(scenario.gps, q, avail, z_gps[c])
         requested = ~avail[:, None] & avail[None, :]
-        measured, valid = measure_ranges(scenario.range_sensor, q, rng_range, requested)
+        measured, valid = range_readings(scenario.range_sensor, q, z_range[c], u_drop[c], requested)
 
         if use_avt:
             restart = valid & (t - last_seen > est.reset_after)
@@ -186,13 +280,13 @@ def simulate(
             )
         belief = np.where(avail[:, None], fix, np.where(ok[:, None], estimate, predicted))
 
-        q_ref, v_ref = scenario.reference.evaluate(t)
+        q_ref, v_ref = q_refs[c], v_refs[c]
         command, ctrl = flocking_command(
             scenario.flocking, scenario.obstacles, ctrl, belief, q_ref, v_ref, dt
         )
         inputs = saturate_inputs(inverse_offset_map(pose[:, 2], command, l_off), uni)
 
-        if row < t_n and k == k_rec[row]:
+        if row < k_rec.size and k == k_rec[row]:
             rec["q_true"][row] = q
             rec["theta"][row] = pose[:, 2]
             rec["q_belief"][row] = belief
@@ -214,18 +308,96 @@ def simulate(
         believed_pose[:, :2] += belief - q
         predicted = offset_point(integrate_pose(believed_pose, inputs, dt, uni.integrator), l_off)
         pose = integrate_pose(pose, inputs, dt, uni.integrator)
-        if progress is not None and k % report_every == 0:
-            progress(k, n_steps)
-    if progress is not None:
-        progress(n_steps, n_steps)
-
-    for arr in rec.values():
-        arr.setflags(write=False)
-    result = SimulationResult(
-        scenario=scenario, seed=seed, wall_time_s=time.perf_counter() - start_wall, **rec
+    state.pose, state.predicted, state.last_seen = pose, predicted, last_seen
+    state.avt_value, state.avt_delta, state.avt_last = (
+        avt_state.value,
+        avt_state.delta,
+        avt_state.last_feedback,
     )
-    metrics = compute_metrics(result)
-    metrics["wall_time_s"] = time.perf_counter() - start_wall
-    object.__setattr__(result, "wall_time_s", metrics["wall_time_s"])
-    result.metrics.update(metrics)
-    return result
+    state.integral, state.velocity = ctrl.integral, ctrl.velocity
+    return row
+
+
+def _packed_params(scenario: Scenario) -> tuple[np.ndarray, ...]:
+    """Scenario parameters packed as the float arrays :func:`compiled.run_chunk` takes."""
+    from avtflock import compiled as c
+
+    f = scenario.flocking
+    pi, os_ = f.pi, f.olfati_saber
+    fp = np.empty(c.N_F)
+    fp[[c.F_A, c.F_B, c.F_EPS, c.F_H, c.F_D, c.F_R, c.F_D_OBS, c.F_R_OBS]] = (
+        f.a,
+        f.b,
+        f.epsilon,
+        f.h,
+        f.d,
+        f.r,
+        f.d_obstacle,
+        f.r_obstacle,
+    )
+    fp[[c.F_KP_A, c.F_KI_A, c.F_KP_B, c.F_KP_G, c.F_NAV_X, c.F_NAV_Y, c.F_INT_LIM]] = (
+        pi.kp_alpha,
+        pi.ki_alpha,
+        pi.kp_beta,
+        pi.kp_gamma,
+        *pi.nav_limit,
+        pi.integral_limit,
+    )
+    fp[c.F_UNIT] = pi.repulsion == "unit"
+    fp[c.F_SHARE] = pi.share_obstacle_terms
+    fp[c.F_CONTROLLER] = 0.0 if f.controller == "pi" else 1.0
+    fp[[c.F_C1A, c.F_C2A, c.F_C1B, c.F_C2B, c.F_C1G, c.F_C2G, c.F_SPEED_LIM]] = (
+        os_.c1_alpha,
+        os_.c2_alpha,
+        os_.c1_beta,
+        os_.c2_beta,
+        os_.c1_gamma,
+        os_.c2_gamma,
+        os_.speed_limit,
+    )
+    fp[[c.F_R_ALPHA, c.F_D_ALPHA, c.F_D_BETA]] = f.r_alpha, f.d_alpha, f.d_beta
+    u = scenario.unicycle
+    up = np.array([u.offset, u.omega_max, u.speed_max, float(u.integrator == "rk4")])
+    rs = scenario.range_sensor
+    sp = np.array([rs.noise_std, rs.max_range, rs.dropout, scenario.gps.noise_std])
+    e = scenario.estimator
+    avt_p = _avt_params(scenario)
+    ep = np.array(
+        [
+            float(e.kind == "avt"),
+            e.delta_min,
+            e.delta_max,
+            e.increase_factor,
+            e.decrease_factor,
+            float(e.boost_after_preserve),
+            e.tolerance,
+            e.reset_after,
+            e.max_condition,
+            avt_p.v_min,
+            avt_p.v_max,
+        ]
+    )
+    return fp, up, sp, ep
+
+
+def _run_chunk_numba(scenario, state, k0, k1, draws, q_ref, v_ref, k_rec, row, rec) -> int:
+    """Fast path: the same steps through :func:`avtflock.compiled.run_chunk`."""
+    from avtflock.compiled import run_chunk
+
+    fp, up, sp, ep = _packed_params(scenario)
+    obs = scenario.obstacles
+    sched = scenario.gps_schedule
+    return run_chunk(
+        k0, k1, scenario.n_steps, scenario.dt,
+        state.pose, state.predicted, state.integral, state.velocity,
+        state.avt_value, state.avt_delta, state.avt_last, state.last_seen,
+        np.ascontiguousarray(sched.available_from, dtype=float),
+        np.ascontiguousarray(sched.available_until, dtype=float),
+        *draws, q_ref, v_ref, fp, up, sp, ep,
+        np.ascontiguousarray(obs.circle_centers), np.ascontiguousarray(obs.circle_radii),
+        np.ascontiguousarray(obs.wall_starts), np.ascontiguousarray(obs.wall_ends),
+        k_rec, row,
+        rec["q_true"], rec["theta"], rec["q_belief"], rec["gps"], rec["mode"],
+        rec["range_measured"], rec["range_filtered"], rec["command"], rec["inputs"],
+        rec["q_ref"],
+    )  # fmt: skip

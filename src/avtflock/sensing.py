@@ -163,12 +163,35 @@ def measure_ranges(
     n = positions.shape[0]
     if requested is not None:
         requested = _check_mask("requested", requested, (n, n))
-    true = pairwise_ranges(positions)
-
     # Fixed draw order and size: the stream must not depend on masks or parameter values.
     z = rng.standard_normal((n, n))
     u = rng.random((n, n))
+    return range_readings(params, positions, z, u, requested)
 
+
+def range_readings(
+    params: RangeSensorParams,
+    positions: np.ndarray,
+    noise: np.ndarray,
+    uniform: np.ndarray,
+    requested: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Range readings from pre-drawn noise: the deterministic part of :func:`measure_ranges`.
+
+    Parameters
+    ----------
+    params : RangeSensorParams
+    positions : numpy.ndarray, shape (N, 2), true positions in m (not validated here)
+    noise : numpy.ndarray, shape (N, N), standard normal draws z_ij
+    uniform : numpy.ndarray, shape (N, N), U[0, 1) draws u_ij (dropout when u_ij < dropout)
+    requested : numpy.ndarray of bool, shape (N, N), optional
+
+    Returns
+    -------
+    ranges, valid : as :func:`measure_ranges`.
+    """
+    true = pairwise_ranges(positions)
+    z, u = noise, uniform
     reading = np.maximum(0.0, true + params.noise_std * z)
     valid = (true <= params.max_range) & (u >= params.dropout)
     np.fill_diagonal(valid, False)
@@ -406,6 +429,13 @@ def read_gps(
     """
     positions = _check_positions(positions)
     available = _check_mask("available", available, (positions.shape[0],))
-    z = rng.standard_normal(positions.shape)
-    fixes = positions + params.noise_std * z
+    return gps_fixes(params, positions, available, rng.standard_normal(positions.shape))
+
+
+def gps_fixes(
+    params: GPSParams, positions: np.ndarray, available: np.ndarray, noise: np.ndarray
+) -> np.ndarray:
+    """GPS fixes from pre-drawn standard normal ``noise`` (N, 2): the deterministic part of
+    :func:`read_gps`; NaN rows where ``available`` is False."""
+    fixes = positions + params.noise_std * noise
     return np.where(available[:, None], fixes, np.nan)
