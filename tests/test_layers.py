@@ -45,6 +45,8 @@ def _imports(path: Path) -> set[str]:
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
             names.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module == "avtflock":
+            names.update(f"avtflock.{a.name}" for a in node.names)  # from avtflock import X
         elif isinstance(node, ast.ImportFrom) and node.module:
             names.add(node.module)
     return names

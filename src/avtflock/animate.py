@@ -1,0 +1,737 @@
+"""A video of one run (MP4 through imageio-ffmpeg, GIF through Pillow).
+
+Each frame shows, on the left, the whole arena (obstacles, the reference path, the goal, the
+recent trail of every robot and a box around the flock) and, on the right, a view that
+follows the flock, zoomed so that the gap between a GPS-denied robot's estimate and its true
+position can be seen. Robots are arrowheads pointing along their heading ``theta``, filled
+with the colour of their GPS state (GPS / never had GPS / GPS lost); the estimate
+``q_belief`` of a robot without GPS is a hollow circle joined to the true position ``q_true``
+by a thin line; neighbours (true distance < ``flocking.r``) are joined by grey links; the
+current reference ``q_ref`` is a black cross. A clock, a timeline and the list of events
+(GPS losses and regains, reference switches) complete the frame; an event is announced in a
+banner when it happens.
+
+Frames are the samples nearest to ``t0 + k · speed / fps`` (see :func:`frame_indices`): a
+video of ``(t_end − t0) · fps / speed + 1`` frames played at ``fps`` runs ``speed`` times
+faster than the simulation. Drawing uses blitting: the static part of the figure is rendered
+once and every frame only restores it and draws the moving artists, then hands the RGBA
+buffer straight to the encoder (no figure redraw, no intermediate image files).
+
+Robot labels are the paper's 1-based ids.
+
+References
+----------
+Seed paper §5 (the experiment the default ``paper`` scenario reproduces).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.collections import LineCollection, PathCollection
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Circle, Patch, Rectangle
+from matplotlib.path import Path as MplPath
+from numpy.typing import NDArray
+
+from avtflock.results import SimulationResult
+
+Format = Literal["mp4", "gif"]
+FORMATS: tuple[str, ...] = ("mp4", "gif")
+DEFAULT_FPS = 20.0
+DEFAULT_SPEED = 20.0
+MAX_FPS = 120.0
+
+STATE_GPS, STATE_NEVER, STATE_LOST = 0, 1, 2
+STATE_LABELS = ("GPS", "never had GPS", "GPS lost")
+STATE_COLORS = ("#2b7bba", "#d7301f", "#f28e2b")
+"""Fill colour per GPS state (index = state): blue GPS, red never had GPS, orange GPS lost."""
+
+FIG_SIZE = (12.8, 7.2)
+"""Inches; at the default 100 dpi (MP4) a 1280 × 720 video, at 62.5 dpi (GIF) 800 × 450."""
+DPI = {"mp4": 100.0, "gif": 62.5}
+TRAIL_S = 40.0
+"""Seconds of recent true path drawn behind each robot in the overview."""
+BANNER_VIDEO_S = 2.5
+"""Seconds of video an event banner stays up."""
+LABEL_MAX_ROBOTS = 30
+"""Robot ids are written next to the robots up to this many robots."""
+
+_ARROW = np.array([[1.0, 0.0], [-0.7, 0.62], [-0.35, 0.0], [-0.7, -0.62], [1.0, 0.0]])
+_ARROW_CODES = [MplPath.MOVETO, MplPath.LINETO, MplPath.LINETO, MplPath.LINETO, MplPath.CLOSEPOLY]
+
+
+class AnimationError(ValueError):
+    """Invalid animation options (frame rate, speed, format)."""
+
+
+@dataclass(frozen=True)
+class Event:
+    """Something that happens at one instant of a run.
+
+    Attributes
+    ----------
+    t : float, s
+    kind : {"gps_lost", "gps_regained", "goal_switch"}
+    robot : int or None
+        0-based robot index (None for a reference switch).
+    text : str
+        What happened, for people ("robot 3 loses GPS", "reference → goal (-4, 4)").
+    """
+
+    t: float
+    kind: str
+    robot: int | None
+    text: str
+
+
+@dataclass(frozen=True)
+class AnimationInfo:
+    """What :func:`animate` wrote: the file, its format, frames, frame rate and timings."""
+
+    path: Path
+    format: str
+    n_frames: int
+    fps: float
+    speed: float
+    size: tuple[int, int]
+    wall_time_s: float
+
+    @property
+    def duration_s(self) -> float:
+        """Length of the video, s."""
+        return self.n_frames / self.fps
+
+
+# --- what is shown -------------------------------------------------------------------------
+
+
+def gps_states(gps: NDArray[np.bool_]) -> NDArray[np.int8]:
+    """GPS state per sample and robot, (T, N) → (T, N) int8.
+
+    ``STATE_GPS`` while ``gps`` is True, ``STATE_NEVER`` before the robot's first GPS fix
+    (it never had GPS so far), ``STATE_LOST`` once it had GPS and lost it.
+    """
+    had = np.logical_or.accumulate(gps, axis=0)
+    return np.where(gps, STATE_GPS, np.where(had, STATE_LOST, STATE_NEVER)).astype(np.int8)
+
+
+def _describe_segment(seg: object) -> str:
+    if hasattr(seg, "position"):
+        x, y = seg.position  # type: ignore[attr-defined]
+        return f"goal ({x:g}, {y:g})"
+    if hasattr(seg, "radius"):
+        cx, cy = seg.center  # type: ignore[attr-defined]
+        return f"circle r = {seg.radius:g} m about ({cx:g}, {cy:g})"  # type: ignore[attr-defined]
+    if hasattr(seg, "points"):
+        x, y = seg.points[-1]  # type: ignore[attr-defined]
+        return f"waypoints to ({x:g}, {y:g})"
+    return type(seg).__name__
+
+
+def run_events(result: SimulationResult) -> list[Event]:
+    """Every event of a run, sorted by time.
+
+    GPS losses (``gps`` True → False) and regains (False → True) at the first sample after
+    the change, and reference switches (segment starts > 0 within the run).
+    """
+    events = []
+    gps = result.gps
+    for kind, change, verb in (
+        ("gps_lost", gps[:-1] & ~gps[1:], "loses GPS"),
+        ("gps_regained", ~gps[:-1] & gps[1:], "regains GPS"),
+    ):
+        for k, i in zip(*np.nonzero(change), strict=True):
+            t = float(result.t[k + 1])
+            events.append(Event(t, kind, int(i), f"robot {int(i) + 1} {verb}"))
+    t_end = float(result.t[-1]) if result.t.size else 0.0
+    for seg in result.scenario.reference.segments:
+        if 0.0 < seg.start <= t_end:
+            events.append(
+                Event(float(seg.start), "goal_switch", None, f"reference → {_describe_segment(seg)}")
+            )
+    return sorted(events, key=lambda e: (e.t, e.robot if e.robot is not None else -1))
+
+
+def check_options(fps: float, speed: float, fmt: str | None = None) -> None:
+    """Raise :class:`AnimationError` (one line) for a bad frame rate, speed or format."""
+    if not (isinstance(fps, int | float) and math.isfinite(fps) and 0 < fps <= MAX_FPS):
+        raise AnimationError(f"--fps {fps}: must be a number in (0, {MAX_FPS:g}]")
+    if not (isinstance(speed, int | float) and math.isfinite(speed) and speed > 0):
+        raise AnimationError(f"--speed {speed}: must be a positive number (20 = 20× real time)")
+    if fmt is not None and fmt not in FORMATS:
+        raise AnimationError(f"--format {fmt!r}: must be one of {', '.join(FORMATS)}")
+
+
+def frame_times(t: NDArray[np.float64], fps: float, speed: float) -> NDArray[np.float64]:
+    """Simulation times of the frames: ``t0 + k · speed / fps`` for k = 0 … ⌊(t_end − t0)·fps/speed⌋."""
+    check_options(fps, speed)
+    if t.size == 0:
+        return np.zeros(0)
+    span = float(t[-1] - t[0])
+    n = int(math.floor(span * fps / speed + 1e-9)) + 1
+    return float(t[0]) + np.arange(n) * (speed / fps)
+
+
+def frame_indices(t: NDArray[np.float64], fps: float, speed: float) -> NDArray[np.intp]:
+    """Index of the recorded sample nearest to each frame time (see :func:`frame_times`)."""
+    tf = frame_times(t, fps, speed)
+    if tf.size == 0:
+        return np.zeros(0, dtype=np.intp)
+    hi = np.clip(np.searchsorted(t, tf), 1, max(1, t.size - 1))
+    lo = hi - 1
+    if t.size == 1:
+        return np.zeros(tf.size, dtype=np.intp)
+    return np.where(np.abs(t[hi] - tf) < np.abs(tf - t[lo]), hi, lo).astype(np.intp)
+
+
+def _format_of(path: Path | None, fmt: str | None) -> str:
+    suffix = path.suffix.lower().lstrip(".") if path is not None else ""
+    if fmt is None:
+        if not suffix:
+            return "mp4"
+        if suffix not in FORMATS:
+            raise AnimationError(
+                f"{path}: unknown video format {suffix!r} (use .mp4 or .gif, or --format)"
+            )
+        return suffix
+    if fmt not in FORMATS:
+        raise AnimationError(f"--format {fmt!r}: must be one of {', '.join(FORMATS)}")
+    if suffix and suffix != fmt:
+        raise AnimationError(f"{path}: file name ends in .{suffix} but --format is {fmt}")
+    return fmt
+
+
+def _smooth_max(x: NDArray[np.float64], half: int) -> NDArray[np.float64]:
+    """Running maximum over ±half samples, then a running mean over the same window."""
+    if half < 1 or x.size < 2:
+        return x
+    pad = np.pad(x, half, mode="edge")
+    windows = np.lib.stride_tricks.sliding_window_view(pad, 2 * half + 1)
+    m = windows.max(axis=1)
+    pad = np.pad(m, half, mode="edge")
+    return np.lib.stride_tricks.sliding_window_view(pad, 2 * half + 1).mean(axis=1)
+
+
+def _nice_length(span: float) -> float:
+    """A round scale-bar length of about a quarter of ``span``."""
+    target = span / 4.0
+    best = 0.01
+    for mag in (0.01, 0.1, 1.0, 10.0, 100.0):
+        for f in (1.0, 2.0, 2.5, 5.0):
+            if f * mag <= target:
+                best = f * mag
+    return best
+
+
+def _reference_path(result: SimulationResult, max_points: int = 4000) -> NDArray[np.float64]:
+    """Thinned q_ref with NaN rows where the segment changes (no spurious jump line)."""
+    step = max(1, math.ceil(result.t.size / max_points))
+    idx = np.arange(0, result.t.size, step)
+    q = result.q_ref[idx].astype(float)
+    starts = np.array([s.start for s in result.scenario.reference.segments])
+    seg = np.searchsorted(starts, result.t[idx], side="right")
+    cut = np.flatnonzero(np.diff(seg) != 0) + 1
+    return np.insert(q, cut, np.nan, axis=0)
+
+
+# --- the scene -----------------------------------------------------------------------------
+
+
+class _Scene:
+    """A figure with a static background and the moving artists; ``draw(k)`` renders frame k.
+
+    ``frames`` are sample indices; every per-frame quantity is precomputed in ``__init__``.
+    """
+
+    def __init__(self, result: SimulationResult, frames: NDArray[np.intp], fps: float, dpi: float):
+        self.result = result
+        self.frames = frames
+        self.fps = fps
+        sc = result.scenario
+        n = result.n_robots
+        self.n = n
+        self.states = gps_states(result.gps)
+        self.events = run_events(result)
+        self.r = float(sc.flocking.r)
+        self.iu = np.triu_indices(n, 1)
+        self.ref_path = _reference_path(result)
+        t = result.t
+        self.t0 = float(t[0])
+        self.t_end = float(t[-1])
+        self.labels = n <= LABEL_MAX_ROBOTS
+        self.dt_rec = float(np.median(np.diff(t))) if t.size > 1 else 1.0
+        self.trail_samples = max(2, int(round(TRAIL_S / self.dt_rec)))
+        self.trail_stride = max(1, self.trail_samples // 200)
+        sim_per_frame = float(t[frames[1]] - t[frames[0]]) if frames.size > 1 else 1.0
+        self.banner_sim_s = max(BANNER_VIDEO_S * fps * sim_per_frame, 1e-9)
+
+        # Zoom window following the flock: centroid of the true positions, half-width from the
+        # flock radius, smoothed over ±1 s of video so that it breathes instead of jittering.
+        q = result.q_true[frames]
+        self.centre = q.mean(axis=1)
+        radius = np.linalg.norm(q - self.centre[:, None, :], axis=-1).max(axis=1)
+        half = np.maximum(radius + 0.35, 0.8)
+        self.half = _smooth_max(half, int(round(fps)))
+
+        self.fig = Figure(figsize=FIG_SIZE, dpi=dpi)
+        self.canvas = FigureCanvasAgg(self.fig)
+        self.size = self.canvas.get_width_height()
+        self._build()
+        self.canvas.draw()
+        self.background = self.canvas.copy_from_bbox(self.fig.bbox)
+
+    # -- layout and static artists --
+
+    def _obstacles(self, ax, zorder: float = 1.0) -> list:
+        obs = self.result.scenario.obstacles
+        artists = []
+        for c, rad in zip(obs.circle_centers, obs.circle_radii, strict=True):
+            patch = Circle(
+                tuple(c), rad, facecolor="0.75", edgecolor="0.25", linewidth=1.0, zorder=zorder
+            )
+            ax.add_patch(patch)
+            artists.append(patch)
+        for s, e in zip(obs.wall_starts, obs.wall_ends, strict=True):
+            (ln,) = ax.plot(
+                [s[0], e[0]], [s[1], e[1]], color="0.3", lw=4, solid_capstyle="butt", zorder=zorder
+            )
+            artists.append(ln)
+        return artists
+
+    def _build(self) -> None:
+        res = self.result
+        sc = res.scenario
+        fig = self.fig
+        w, h = FIG_SIZE
+        self.dynamic: list = []
+        fig.patch.set_facecolor("white")
+
+        # Overview: the left square.
+        side = 0.82 * h
+        ov = fig.add_axes((0.55 / w, 0.08, side / w, side / h))
+        self.ov = ov
+        self._obstacles(ov)
+        ov.plot(self.ref_path[:, 0], self.ref_path[:, 1], color="0.35", ls="--", lw=1.0, zorder=1)
+        goal = res.q_ref[-1]
+        ov.scatter([goal[0]], [goal[1]], marker="*", s=260, c="gold", edgecolors="k", zorder=2)
+        pts = [res.q_true.reshape(-1, 2), res.q_ref]
+        obs = sc.obstacles
+        if obs.circle_radii.size:
+            pts.append(obs.circle_centers + obs.circle_radii[:, None])
+            pts.append(obs.circle_centers - obs.circle_radii[:, None])
+        if obs.wall_starts.size:
+            pts += [obs.wall_starts, obs.wall_ends]
+        allp = np.concatenate([p for p in pts if p.size])
+        allp = allp[np.all(np.isfinite(allp), axis=1)]
+        lo, hi = allp.min(axis=0), allp.max(axis=0)
+        mid, span = (lo + hi) / 2, max(float((hi - lo).max()), 1.0) * 1.08 + 0.6
+        ov.set_xlim(mid[0] - span / 2, mid[0] + span / 2)
+        ov.set_ylim(mid[1] - span / 2, mid[1] + span / 2)
+        ov.set_aspect("equal", adjustable="box")
+        ov.grid(True, lw=0.4, alpha=0.5)
+        ov.set_xlabel("x [m]")
+        ov.set_ylabel("y [m]", labelpad=2)
+        ov.tick_params(labelsize=9)
+        ov.set_title("arena", fontsize=11, loc="left")
+
+        # Follow view: the middle square.
+        zx = (0.55 + side + 0.5) / w
+        zv = fig.add_axes((zx, 0.08, side / w, side / h))
+        self.zv = zv
+        zv.set_xticks([])
+        zv.set_yticks([])
+        zv.set_facecolor("#fbfbfb")
+        zv.set_title("following the flock", fontsize=11, loc="left")
+        for spine in zv.spines.values():
+            spine.set_edgecolor("0.4")
+
+        # Right column: clock, legend, events, timeline.
+        cx = zx + side / w + 0.15 / w
+        self.clock = fig.text(
+            cx, 0.93, "", fontsize=20, family="monospace", fontweight="bold", va="center"
+        )
+        fig.text(
+            cx,
+            0.875,
+            f"{sc.name} · {sc.estimator.kind} · seed {res.seed} · {self._speed_text()}",
+            fontsize=9,
+            color="0.3",
+            va="center",
+        )
+        handles = [
+            Line2D([], [], marker=MplPath(_ARROW, _ARROW_CODES), markersize=13, ls="none",
+                   markerfacecolor=c, markeredgecolor="k", label=f"robot: {lab}")
+            for c, lab in zip(STATE_COLORS, STATE_LABELS, strict=True)
+        ]  # fmt: skip
+        handles += [
+            Line2D([], [], marker="o", markersize=8, ls="none", markerfacecolor="none",
+                   markeredgecolor="0.2", markeredgewidth=1.6, label="its estimate (no GPS)"),
+            Line2D([], [], color="0.55", lw=1.2, label=f"neighbours (< r = {self.r:g} m)"),
+            Line2D([], [], color="k", marker="P", markersize=9, ls="none",
+                   label="reference $q_d$ now"),
+            Line2D([], [], color="0.35", ls="--", lw=1.0, label="reference path"),
+            Line2D([], [], color="k", marker="*", markersize=13, markerfacecolor="gold",
+                   ls="none", label="final goal"),
+        ]  # fmt: skip
+        if obs.circle_radii.size:
+            handles.append(Patch(facecolor="0.75", edgecolor="0.25", label="obstacle"))
+        if obs.wall_starts.size:
+            handles.append(Line2D([], [], color="0.3", lw=4, label="wall"))
+        fig.legend(
+            handles=handles,
+            loc="upper left",
+            bbox_to_anchor=(cx - 0.005, 0.85),
+            fontsize=9,
+            frameon=False,
+            handlelength=1.6,
+            borderaxespad=0.0,
+        )
+        fig.text(cx, 0.40, "events", fontsize=11, fontweight="bold", va="bottom")
+        self.event_log = fig.text(
+            cx, 0.385, "", fontsize=9, va="top", family="monospace", linespacing=1.35
+        )
+
+        tl = fig.add_axes((cx, 0.08, 1.0 - cx - 0.12 / w, 0.05))
+        self.tl = tl
+        tl.set_xlim(self.t0, max(self.t_end, self.t0 + 1e-9))
+        tl.set_ylim(0, 1)
+        tl.set_yticks([])
+        tl.tick_params(labelsize=8)
+        tl.set_xlabel("t [s]", fontsize=8, labelpad=1)
+        for e in self.events:
+            color = STATE_COLORS[STATE_LOST] if e.kind == "gps_lost" else "0.3"
+            tl.axvline(e.t, color=color, lw=1.5)
+        self.progress = Rectangle((self.t0, 0), 0, 1, facecolor="#2b7bba", alpha=0.35, lw=0)
+        tl.add_patch(self.progress)
+
+        # Moving artists.
+        self.trails = LineCollection([], colors="0.55", linewidths=1.0, alpha=0.7, zorder=2)
+        ov.add_collection(self.trails, autolim=False)
+        self.zoom_box = Rectangle((0, 0), 0, 0, fill=False, edgecolor="0.2", lw=0.8, ls=":")
+        ov.add_patch(self.zoom_box)
+        self.views = []
+        for ax, size, link_lw in ((ov, 110.0, 0.8), (zv, 330.0, 1.3)):
+            links = LineCollection([], colors="0.55", linewidths=link_lw, zorder=3)
+            ax.add_collection(links, autolim=False)
+            errs = LineCollection([], colors="0.15", linewidths=1.0, zorder=4)
+            ax.add_collection(errs, autolim=False)
+            belief = ax.scatter(
+                [], [], s=size * 0.5, facecolors="none", edgecolors="k", linewidths=1.6, zorder=6
+            )
+            robots = PathCollection(
+                [MplPath(_ARROW, _ARROW_CODES)] * self.n,
+                sizes=[size],
+                offsets=np.zeros((self.n, 2)),
+                offset_transform=ax.transData,
+                edgecolors="k",
+                linewidths=0.8,
+                zorder=5,
+            )
+            ax.add_collection(robots, autolim=False)
+            (ref,) = ax.plot([], [], marker="P", color="k", markersize=11 if ax is zv else 8,
+                             markeredgecolor="white", ls="none", zorder=7)  # fmt: skip
+            self.views.append({"links": links, "errs": errs, "belief": belief,
+                               "robots": robots, "ref": ref})  # fmt: skip
+            self.dynamic += [links, errs, belief, robots, ref]
+        # The follow view redraws its own copy of the static scene (its limits move).
+        self.zoom_static = self._obstacles(zv)
+        (zref,) = zv.plot(
+            self.ref_path[:, 0], self.ref_path[:, 1], color="0.35", ls="--", lw=1.0, zorder=1
+        )
+        zgoal = zv.scatter([goal[0]], [goal[1]], marker="*", s=500, c="gold", edgecolors="k")
+        self.zoom_static += [zref, zgoal]
+        self.robot_text = []
+        if self.labels:
+            for i in range(self.n):
+                txt = zv.annotate(
+                    str(i + 1), (0, 0), xytext=(9, 7), textcoords="offset points",
+                    fontsize=10, fontweight="bold", color="0.1", zorder=8,
+                    annotation_clip=True,
+                )  # fmt: skip
+                self.robot_text.append(txt)
+        (self.scale_bar,) = zv.plot([], [], color="k", lw=3, solid_capstyle="butt", zorder=8)
+        self.scale_text = zv.text(0, 0, "", fontsize=9, ha="center", va="bottom", zorder=8)
+        self.banner = ov.text(
+            0.5, 0.965, "", transform=ov.transAxes, ha="center", va="top", fontsize=13,
+            fontweight="bold", color="#b2182b", zorder=10,
+            bbox={"boxstyle": "round,pad=0.35", "facecolor": "white", "edgecolor": "#b2182b"},
+        )  # fmt: skip
+        self.dynamic = (
+            [self.trails, self.zoom_box]
+            + self.zoom_static
+            + self.dynamic
+            + self.robot_text
+            + [self.scale_bar, self.scale_text, self.banner, self.clock, self.event_log]
+            + [self.progress]
+        )
+        for a in self.dynamic:
+            a.set_animated(True)
+
+    def _speed_text(self) -> str:
+        return "real time" if self.frames.size < 2 else f"{self._speed():g}× real time"
+
+    def _speed(self) -> float:
+        t = self.result.t
+        return float(t[self.frames[1]] - t[self.frames[0]]) * self.fps
+
+    # -- one frame --
+
+    def update(self, f: int) -> None:
+        """Set every moving artist to frame number ``f``."""
+        res = self.result
+        k = int(self.frames[f])
+        t = float(res.t[k])
+        q = res.q_true[k]
+        b = res.q_belief[k]
+        state = self.states[k]
+        theta = res.theta[k]
+        c, s = np.cos(theta), np.sin(theta)
+        paths = [
+            MplPath(_ARROW @ np.array([[ci, si], [-si, ci]]), _ARROW_CODES)
+            for ci, si in zip(c, s, strict=True)
+        ]
+        colors = [STATE_COLORS[st] for st in state]
+        denied = np.flatnonzero(state != STATE_GPS)
+        d = np.linalg.norm(q[self.iu[0]] - q[self.iu[1]], axis=-1)
+        near = d < self.r
+        links = np.stack([q[self.iu[0][near]], q[self.iu[1][near]]], axis=1)
+        errs = np.stack([q[denied], b[denied]], axis=1)
+        ref = res.q_ref[k]
+        for v in self.views:
+            v["robots"].set_paths(paths)
+            v["robots"].set_offsets(q)
+            v["robots"].set_facecolors(colors)
+            v["links"].set_segments(links)
+            v["errs"].set_segments(errs)
+            v["belief"].set_offsets(b[denied] if denied.size else np.zeros((0, 2)))
+            v["belief"].set_edgecolors([colors[i] for i in denied] or "k")
+            v["ref"].set_data([ref[0]], [ref[1]])
+
+        lo = max(0, k - self.trail_samples)
+        trail = res.q_true[lo : k + 1 : self.trail_stride]
+        if trail.shape[0] >= 1:
+            trail = np.concatenate([trail, q[None]], axis=0)
+        self.trails.set_segments([trail[:, i] for i in range(self.n)])
+
+        cen, half = self.centre[f], float(self.half[f])
+        self.zv.set_xlim(cen[0] - half, cen[0] + half)
+        self.zv.set_ylim(cen[1] - half, cen[1] + half)
+        self.zoom_box.set_bounds(cen[0] - half, cen[1] - half, 2 * half, 2 * half)
+        for i, txt in enumerate(self.robot_text):
+            txt.xy = (q[i, 0], q[i, 1])
+        bar = _nice_length(2 * half)
+        x0, y0 = cen[0] - half * 0.9, cen[1] - half * 0.9
+        self.scale_bar.set_data([x0, x0 + bar], [y0, y0])
+        self.scale_text.set_position((x0 + bar / 2, y0 + half * 0.02))
+        self.scale_text.set_text(f"{bar:g} m")
+
+        self.clock.set_text(f"t = {t:7.1f} s")
+        self.progress.set_width(t - self.t0)
+        past = [e for e in self.events if e.t <= t + 1e-9]
+        shown = past[-12:]
+        lines = [f"{e.t:7.1f} s  {e.text}" for e in shown]
+        if len(past) > len(shown):
+            lines.insert(0, f"(+{len(past) - len(shown)} earlier)")
+        self.event_log.set_text("\n".join(lines) if lines else "—")
+        recent = [e for e in past if t - e.t < self.banner_sim_s]
+        if recent:
+            self.banner.set_text("\n".join(f"t = {e.t:.1f} s: {e.text}" for e in recent[-3:]))
+            self.banner.set_visible(True)
+        else:
+            self.banner.set_visible(False)
+
+    def draw(self, f: int) -> memoryview:
+        """Render frame ``f``; returns the canvas RGBA buffer (valid until the next draw)."""
+        self.update(f)
+        self.canvas.restore_region(self.background)
+        for a in self.dynamic:
+            if a.get_visible():
+                a.axes.draw_artist(a) if a.axes is not None else self.fig.draw_artist(a)
+        return self.canvas.buffer_rgba()
+
+    def close(self) -> None:
+        self.fig.clear()
+
+
+# --- writing -------------------------------------------------------------------------------
+
+
+def _check_run(result: SimulationResult) -> None:
+    if result.t.size == 0:
+        raise AnimationError("the run has no samples to animate")
+
+
+def animate(
+    result: SimulationResult,
+    path: str | Path,
+    *,
+    fps: float = DEFAULT_FPS,
+    speed: float = DEFAULT_SPEED,
+    fmt: str | None = None,
+    dpi: float | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> AnimationInfo:
+    """Write a video of a run.
+
+    Parameters
+    ----------
+    result : SimulationResult
+    path : str or Path
+        Output file (``.mp4`` or ``.gif``); written via a temporary file and renamed.
+    fps : float
+        Frames per second of the video, in (0, 120].
+    speed : float
+        Simulated seconds per second of video (20: the 950 s paper run is a ~48 s video).
+    fmt : {"mp4", "gif"}, optional
+        Default: from the file name's suffix, else ``"mp4"``.
+    dpi : float, optional
+        Resolution of the 12.8 × 7.2 in frame; default 100 (1280 × 720) for MP4 and 62.5
+        (800 × 450) for GIF.
+    progress : callable(step, total), optional
+        Called after every frame.
+
+    Returns
+    -------
+    AnimationInfo
+        ``n_frames = ⌊(t_end − t0) · fps / speed⌋ + 1`` (see :func:`frame_indices`).
+
+    Raises
+    ------
+    AnimationError
+        Bad ``fps``, ``speed`` or format (one line).
+
+    Notes
+    -----
+    Pillow merges a GIF frame identical to the previous one into it (longer duration); with
+    the clock on every frame this only happens when ``speed / fps`` is below 0.05 s.
+    """
+    import time
+
+    out = Path(path)
+    kind = _format_of(out, fmt)
+    check_options(fps, speed, kind)
+    _check_run(result)
+    frames = frame_indices(result.t, fps, speed)
+    start = time.perf_counter()
+    scene = _Scene(result, frames, fps, DPI[kind] if dpi is None else float(dpi))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp_name = tempfile.mkstemp(dir=out.parent, prefix=f".{out.stem}.", suffix=f".{kind}")
+    os.close(fd)
+    tmp = Path(tmp_name)
+    try:
+        if kind == "mp4":
+            _write_mp4(scene, tmp, fps, progress)
+        else:
+            _write_gif(scene, tmp, fps, progress)
+        os.replace(tmp, out)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    finally:
+        scene.close()
+    return AnimationInfo(
+        out, kind, int(frames.size), float(fps), float(speed), scene.size,
+        time.perf_counter() - start,
+    )  # fmt: skip
+
+
+def _write_mp4(
+    scene: _Scene, path: Path, fps: float, progress: Callable[[int, int], None] | None
+) -> None:
+    import imageio_ffmpeg
+
+    n = scene.frames.size
+    writer = imageio_ffmpeg.write_frames(
+        str(path),
+        scene.size,
+        pix_fmt_in="rgba",
+        fps=float(fps),
+        codec="libx264",
+        quality=7,
+        macro_block_size=1,
+        ffmpeg_log_level="error",
+        output_params=["-preset", "veryfast", "-movflags", "+faststart"],
+    )
+    writer.send(None)
+    try:
+        for f in range(n):
+            writer.send(scene.draw(f))
+            if progress is not None:
+                progress(f + 1, n)
+    finally:
+        writer.close()
+
+
+def _write_gif(
+    scene: _Scene, path: Path, fps: float, progress: Callable[[int, int], None] | None
+) -> None:
+    from PIL import Image
+
+    n = scene.frames.size
+    w, h = scene.size
+    images = []
+    palette = None
+    for f in range(n):
+        rgb = Image.frombuffer("RGBA", (w, h), bytes(scene.draw(f)), "raw", "RGBA", 0, 1)
+        rgb = rgb.convert("RGB")
+        if palette is None:
+            # One palette for the whole GIF, from the first frame, whose legend holds every
+            # colour that will appear (the three GPS states included).
+            palette = rgb.quantize(colors=96, method=Image.Quantize.MEDIANCUT)
+        images.append(rgb.quantize(palette=palette, dither=Image.Dither.NONE))
+        if progress is not None:
+            progress(f + 1, n)
+    duration = max(10, int(round(1000.0 / fps / 10.0)) * 10)  # GIF delays are centiseconds
+    images[0].save(
+        path,
+        format="GIF",
+        save_all=True,
+        append_images=images[1:],
+        duration=duration,
+        loop=0,
+        optimize=False,
+        disposal=1,
+    )
+
+
+def save_frame(
+    result: SimulationResult,
+    path: str | Path,
+    t: float | None = None,
+    *,
+    fps: float = DEFAULT_FPS,
+    speed: float = DEFAULT_SPEED,
+    dpi: float = DPI["mp4"],
+) -> Path:
+    """Write the video frame nearest to time ``t`` (default: the last frame) as a PNG.
+
+    The frame is what :func:`animate` with the same ``fps`` and ``speed`` shows then (the
+    banner timing and the zoom smoothing depend on them).
+    """
+    from PIL import Image
+
+    check_options(fps, speed)
+    _check_run(result)
+    frames = frame_indices(result.t, fps, speed)
+    scene = _Scene(result, frames, fps, dpi)
+    try:
+        tf = result.t[frames]
+        f = frames.size - 1 if t is None else int(np.argmin(np.abs(tf - t)))
+        w, h = scene.size
+        img = Image.frombuffer("RGBA", (w, h), bytes(scene.draw(f)), "raw", "RGBA", 0, 1)
+        out = Path(path)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        img.convert("RGB").save(out, format="PNG")
+        return out
+    finally:
+        scene.close()
