@@ -41,6 +41,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch, Rectangle
 from matplotlib.path import Path as MplPath
+from matplotlib.transforms import IdentityTransform
 from numpy.typing import NDArray
 
 from avtflock.results import SimulationResult
@@ -130,11 +131,10 @@ def _describe_segment(seg: object) -> str:
         x, y = seg.position  # type: ignore[attr-defined]
         return f"goal ({x:g}, {y:g})"
     if hasattr(seg, "radius"):
-        cx, cy = seg.center  # type: ignore[attr-defined]
-        return f"circle r = {seg.radius:g} m about ({cx:g}, {cy:g})"  # type: ignore[attr-defined]
+        return f"circle r = {seg.radius:g} m"  # type: ignore[attr-defined]
     if hasattr(seg, "points"):
         x, y = seg.points[-1]  # type: ignore[attr-defined]
-        return f"waypoints to ({x:g}, {y:g})"
+        return f"waypoints → ({x:g}, {y:g})"
     return type(seg).__name__
 
 
@@ -316,9 +316,13 @@ class _Scene:
         self.dynamic: list = []
         fig.patch.set_facecolor("white")
 
-        # Overview: the left square.
-        side = 0.82 * h
-        ov = fig.add_axes((0.55 / w, 0.08, side / w, side / h))
+        # Layout in inches: two squares side by side at the bottom, a column on the right.
+        side, left, gap, bottom = 4.7, 0.5, 0.2, 0.55
+
+        def rect(x: float, y: float, width: float, height: float) -> tuple[float, ...]:
+            return (x / w, y / h, width / w, height / h)
+
+        ov = fig.add_axes(rect(left, bottom, side, side))
         self.ov = ov
         self._obstacles(ov)
         ov.plot(self.ref_path[:, 0], self.ref_path[:, 1], color="0.35", ls="--", lw=1.0, zorder=1)
@@ -334,40 +338,48 @@ class _Scene:
         allp = np.concatenate([p for p in pts if p.size])
         allp = allp[np.all(np.isfinite(allp), axis=1)]
         lo, hi = allp.min(axis=0), allp.max(axis=0)
-        mid, span = (lo + hi) / 2, max(float((hi - lo).max()), 1.0) * 1.08 + 0.6
+        mid, span = (lo + hi) / 2, max(float((hi - lo).max()), 1.0) * 1.06 + 0.6
         ov.set_xlim(mid[0] - span / 2, mid[0] + span / 2)
         ov.set_ylim(mid[1] - span / 2, mid[1] + span / 2)
-        ov.set_aspect("equal", adjustable="box")
         ov.grid(True, lw=0.4, alpha=0.5)
-        ov.set_xlabel("x [m]")
-        ov.set_ylabel("y [m]", labelpad=2)
-        ov.tick_params(labelsize=9)
+        ov.set_xlabel("x [m]", fontsize=9, labelpad=1)
+        ov.set_ylabel("y [m]", fontsize=9, labelpad=0)
+        ov.tick_params(labelsize=8)
         ov.set_title("arena", fontsize=11, loc="left")
 
-        # Follow view: the middle square.
-        zx = (0.55 + side + 0.5) / w
-        zv = fig.add_axes((zx, 0.08, side / w, side / h))
+        zx = left + side + gap
+        zv = fig.add_axes(rect(zx, bottom, side, side))
         self.zv = zv
         zv.set_xticks([])
         zv.set_yticks([])
         zv.set_facecolor("#fbfbfb")
-        zv.set_title("following the flock", fontsize=11, loc="left")
+        zv.set_title("following the flock (dotted box on the left)", fontsize=11, loc="left")
         for spine in zv.spines.values():
             spine.set_edgecolor("0.4")
 
-        # Right column: clock, legend, events, timeline.
-        cx = zx + side / w + 0.15 / w
-        self.clock = fig.text(
-            cx, 0.93, "", fontsize=20, family="monospace", fontweight="bold", va="center"
-        )
+        # Top band: title, clock and the event banner.
         fig.text(
-            cx,
-            0.875,
-            f"{sc.name} · {sc.estimator.kind} · seed {res.seed} · {self._speed_text()}",
-            fontsize=9,
-            color="0.3",
+            left / w,
+            (h - 0.35) / h,
+            f"{sc.name} · estimator {sc.estimator.kind} · seed {res.seed} · {self._speed_text()}",
+            fontsize=12,
             va="center",
         )
+        self.error_text = fig.text(
+            left / w, (h - 0.7) / h, "", fontsize=10, va="center", color="0.15"
+        )
+        self.clock = fig.text(
+            (zx + side) / w, (h - 0.4) / h, "", fontsize=22, family="monospace",
+            fontweight="bold", va="center", ha="right",
+        )  # fmt: skip
+        self.banner = fig.text(
+            (left + side + gap / 2) / w, (bottom + side + 0.75) / h, "", ha="center",
+            va="center", fontsize=14, fontweight="bold", color="#b2182b",
+            bbox={"boxstyle": "round,pad=0.4", "facecolor": "#fff4f0", "edgecolor": "#b2182b"},
+        )  # fmt: skip
+
+        # Right column: legend, events, timeline.
+        cx = zx + side + 0.25
         handles = [
             Line2D([], [], marker=MplPath(_ARROW, _ARROW_CODES), markersize=13, ls="none",
                    markerfacecolor=c, markeredgecolor="k", label=f"robot: {lab}")
@@ -382,6 +394,7 @@ class _Scene:
             Line2D([], [], color="0.35", ls="--", lw=1.0, label="reference path"),
             Line2D([], [], color="k", marker="*", markersize=13, markerfacecolor="gold",
                    ls="none", label="final goal"),
+            Line2D([], [], color="0.55", lw=1.0, alpha=0.7, label=f"last {TRAIL_S:g} s"),
         ]  # fmt: skip
         if obs.circle_radii.size:
             handles.append(Patch(facecolor="0.75", edgecolor="0.25", label="obstacle"))
@@ -390,18 +403,20 @@ class _Scene:
         fig.legend(
             handles=handles,
             loc="upper left",
-            bbox_to_anchor=(cx - 0.005, 0.85),
+            bbox_to_anchor=(cx / w, (h - 0.85) / h),
             fontsize=9,
             frameon=False,
             handlelength=1.6,
             borderaxespad=0.0,
         )
-        fig.text(cx, 0.40, "events", fontsize=11, fontweight="bold", va="bottom")
+        ev_top = bottom + side - 2.05
+        fig.text(cx / w, ev_top / h, "events", fontsize=11, fontweight="bold", va="bottom")
         self.event_log = fig.text(
-            cx, 0.385, "", fontsize=9, va="top", family="monospace", linespacing=1.35
-        )
+            cx / w, (ev_top - 0.06) / h, "", fontsize=8, va="top", family="monospace",
+            linespacing=1.4,
+        )  # fmt: skip
 
-        tl = fig.add_axes((cx, 0.08, 1.0 - cx - 0.12 / w, 0.05))
+        tl = fig.add_axes(rect(cx, bottom + 0.3, w - cx - 0.15, 0.3))
         self.tl = tl
         tl.set_xlim(self.t0, max(self.t_end, self.t0 + 1e-9))
         tl.set_ylim(0, 1)
@@ -420,19 +435,20 @@ class _Scene:
         self.zoom_box = Rectangle((0, 0), 0, 0, fill=False, edgecolor="0.2", lw=0.8, ls=":")
         ov.add_patch(self.zoom_box)
         self.views = []
-        for ax, size, link_lw in ((ov, 110.0, 0.8), (zv, 330.0, 1.3)):
+        for ax, size, link_lw in ((ov, 28.0, 0.8), (zv, 120.0, 1.3)):
             links = LineCollection([], colors="0.55", linewidths=link_lw, zorder=3)
             ax.add_collection(links, autolim=False)
             errs = LineCollection([], colors="0.15", linewidths=1.0, zorder=4)
             ax.add_collection(errs, autolim=False)
             belief = ax.scatter(
-                [], [], s=size * 0.5, facecolors="none", edgecolors="k", linewidths=1.6, zorder=6
+                [], [], s=size * 0.9, facecolors="none", edgecolors="k", linewidths=1.6, zorder=6
             )
             robots = PathCollection(
                 [MplPath(_ARROW, _ARROW_CODES)] * self.n,
                 sizes=[size],
                 offsets=np.zeros((self.n, 2)),
                 offset_transform=ax.transData,
+                transform=IdentityTransform(),  # arrow vertices in points, scaled by sizes
                 edgecolors="k",
                 linewidths=0.8,
                 zorder=5,
@@ -442,7 +458,7 @@ class _Scene:
                              markeredgecolor="white", ls="none", zorder=7)  # fmt: skip
             self.views.append({"links": links, "errs": errs, "belief": belief,
                                "robots": robots, "ref": ref})  # fmt: skip
-            self.dynamic += [links, errs, belief, robots, ref]
+            self.dynamic += [links, errs, robots, belief, ref]  # drawing order
         # The follow view redraws its own copy of the static scene (its limits move).
         self.zoom_static = self._obstacles(zv)
         (zref,) = zv.plot(
@@ -461,17 +477,13 @@ class _Scene:
                 self.robot_text.append(txt)
         (self.scale_bar,) = zv.plot([], [], color="k", lw=3, solid_capstyle="butt", zorder=8)
         self.scale_text = zv.text(0, 0, "", fontsize=9, ha="center", va="bottom", zorder=8)
-        self.banner = ov.text(
-            0.5, 0.965, "", transform=ov.transAxes, ha="center", va="top", fontsize=13,
-            fontweight="bold", color="#b2182b", zorder=10,
-            bbox={"boxstyle": "round,pad=0.35", "facecolor": "white", "edgecolor": "#b2182b"},
-        )  # fmt: skip
         self.dynamic = (
             [self.trails, self.zoom_box]
             + self.zoom_static
             + self.dynamic
             + self.robot_text
             + [self.scale_bar, self.scale_text, self.banner, self.clock, self.event_log]
+            + [self.error_text]
             + [self.progress]
         )
         for a in self.dynamic:
@@ -535,11 +547,18 @@ class _Scene:
         self.scale_text.set_position((x0 + bar / 2, y0 + half * 0.02))
         self.scale_text.set_text(f"{bar:g} m")
 
-        self.clock.set_text(f"t = {t:7.1f} s")
+        self.clock.set_text(f"t = {t:.1f} s")
+        if denied.size:
+            err_cm = 100.0 * np.linalg.norm(b[denied] - q[denied], axis=-1)
+            parts = [f"robot {i + 1}: {e:.1f} cm" for i, e in zip(denied, err_cm, strict=True)]
+            shown_parts = parts[:6] + ([f"+{len(parts) - 6} more"] if len(parts) > 6 else [])
+            self.error_text.set_text("estimate error ‖q̂ − q‖   " + "   ".join(shown_parts))
+        else:
+            self.error_text.set_text("every robot has GPS")
         self.progress.set_width(t - self.t0)
         past = [e for e in self.events if e.t <= t + 1e-9]
         shown = past[-12:]
-        lines = [f"{e.t:7.1f} s  {e.text}" for e in shown]
+        lines = [f"{e.t:.1f} s  {e.text}" for e in shown]
         if len(past) > len(shown):
             lines.insert(0, f"(+{len(past) - len(shown)} earlier)")
         self.event_log.set_text("\n".join(lines) if lines else "—")

@@ -1,0 +1,562 @@
+"""Export a run to tidy CSV files or to an MCAP file (for Foxglove and other robotics tools).
+
+CSV (long format, one row per sample and robot; robots are the paper's 1-based ids; numbers
+written with the shortest representation that reads back to the same float)::
+
+    poses.csv      t, robot, x, y, theta, gps, mode     true pose, GPS (1/0), estimator mode
+    beliefs.csv    t, robot, x, y                       what the robot believes (q_belief)
+    ranges.csv     t, robot, anchor, measured, filtered only where robot measured a range
+    commands.csv   t, robot, ux, uy, v, omega           command u_p and applied [v, ω]
+    reference.csv  t, x, y                              reference q_d
+
+``mode`` is ``gps``, ``multilateration`` or ``dead_reckoning``; an empty field in
+``ranges.csv`` is a missing value. :func:`read_csv` reads a directory back into the arrays of
+:class:`~avtflock.results.SimulationResult` (the ``timeseries.npz`` keys).
+
+MCAP: JSON messages described by JSON schemas (``jsonschema`` encoding), with log_time =
+publish_time = round(t · 10⁹) ns, in time order. Topics (robot ids 1-based, valid ROS 2 names):
+
+=========================  =======================  =============================================
+topic                      schema                   messages
+=========================  =======================  =============================================
+``/robot_<id>/pose``       ``foxglove.PoseInFrame`` true pose, every sample
+``/robot_<id>/estimate``   ``foxglove.PoseInFrame`` q_belief while the robot has no GPS
+                                                    (heading: the true one), robots that lose
+                                                    GPS at some sample only
+``/robot_<id>/ranges``     ``avtflock.Ranges``      samples where it measured ≥ 1 range
+``/robot_<id>/gps``        ``avtflock.GpsState``    GPS available and estimator mode, every
+                                                    sample
+``/reference``             ``foxglove.PoseInFrame`` q_d, every sample
+``/scene``                 ``foxglove.SceneUpdate`` once at t0: obstacles and the reference path
+=========================  =======================  =============================================
+
+Everything is in frame ``world`` (z = 0). The file also holds a metadata record ``avtflock``
+(scenario name, seed, estimator, …), one ``metrics`` record and the scenario TOML as the
+attachment ``scenario.toml``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import tempfile
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from avtflock.results import (
+    MODE_DEAD_RECKONING,
+    MODE_GPS,
+    MODE_MULTILATERATION,
+    SimulationResult,
+)
+
+CSV_FILES = ("poses.csv", "beliefs.csv", "ranges.csv", "commands.csv", "reference.csv")
+MODE_NAMES = {
+    MODE_GPS: "gps",
+    MODE_MULTILATERATION: "multilateration",
+    MODE_DEAD_RECKONING: "dead_reckoning",
+}
+FRAME_ID = "world"
+MCAP_FILE = "run.mcap"
+
+
+class ExportError(ValueError):
+    """An export that cannot be done or read back (one line)."""
+
+
+# --- CSV -----------------------------------------------------------------------------------
+
+
+def _write_rows(path: Path, header: Sequence[str], columns: Sequence[Iterable[Any]]) -> Path:
+    """Write columns (equal-length iterables of Python scalars) via a temporary file."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    try:
+        with os.fdopen(fd, "w", newline="") as fh:
+            writer = csv.writer(fh, lineterminator="\n")
+            writer.writerow(header)
+            writer.writerows(zip(*columns, strict=True))
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def _floats(a: NDArray[Any]) -> list[float]:
+    # Python's float repr (used by csv for floats) is the shortest string that round-trips.
+    return np.asarray(a, dtype=np.float64).ravel().tolist()
+
+
+def _optional(a: NDArray[np.float64]) -> list[float | str]:
+    return ["" if not math.isfinite(x) else x for x in _floats(a)]
+
+
+def export_csv(result: SimulationResult, out_dir: str | Path) -> list[Path]:
+    """Write the CSV files of :data:`CSV_FILES` (columns in the module docstring) into ``out_dir``.
+
+    Returns
+    -------
+    list of Path
+        The files written, in the order of :data:`CSV_FILES`.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    n_t, n = result.gps.shape
+    t_rows = np.repeat(result.t, n)  # (T·N,), time-major like the arrays
+    robot_rows = np.tile(np.arange(1, n + 1), n_t)
+    t_list, robot_list = _floats(t_rows), robot_rows.tolist()
+    modes = [MODE_NAMES.get(int(m), str(int(m))) for m in result.mode.ravel().tolist()]
+    paths = [
+        _write_rows(
+            out / "poses.csv",
+            ("t", "robot", "x", "y", "theta", "gps", "mode"),
+            (
+                t_list,
+                robot_list,
+                _floats(result.q_true[..., 0]),
+                _floats(result.q_true[..., 1]),
+                _floats(result.theta),
+                result.gps.astype(np.int8).ravel().tolist(),
+                modes,
+            ),
+        ),
+        _write_rows(
+            out / "beliefs.csv",
+            ("t", "robot", "x", "y"),
+            (
+                t_list,
+                robot_list,
+                _floats(result.q_belief[..., 0]),
+                _floats(result.q_belief[..., 1]),
+            ),
+        ),
+    ]
+    has = np.isfinite(result.range_measured) | np.isfinite(result.range_filtered)
+    k, i, j = np.nonzero(has)
+    paths.append(
+        _write_rows(
+            out / "ranges.csv",
+            ("t", "robot", "anchor", "measured", "filtered"),
+            (
+                _floats(result.t[k]),
+                (i + 1).tolist(),
+                (j + 1).tolist(),
+                _optional(result.range_measured[k, i, j]),
+                _optional(result.range_filtered[k, i, j]),
+            ),
+        )
+    )
+    paths.append(
+        _write_rows(
+            out / "commands.csv",
+            ("t", "robot", "ux", "uy", "v", "omega"),
+            (
+                t_list,
+                robot_list,
+                _floats(result.command[..., 0]),
+                _floats(result.command[..., 1]),
+                _floats(result.inputs[..., 0]),
+                _floats(result.inputs[..., 1]),
+            ),
+        )
+    )
+    paths.append(
+        _write_rows(
+            out / "reference.csv",
+            ("t", "x", "y"),
+            (_floats(result.t), _floats(result.q_ref[:, 0]), _floats(result.q_ref[:, 1])),
+        )
+    )
+    return paths
+
+
+def _read_table(path: Path, header: Sequence[str]) -> list[list[str]]:
+    if not path.is_file():
+        raise ExportError(f"{path}: missing (not an avtflock CSV export)")
+    with open(path, newline="") as fh:
+        rows = list(csv.reader(fh))
+    if not rows or tuple(rows[0]) != tuple(header):
+        raise ExportError(f"{path}: expected columns {', '.join(header)}")
+    return rows[1:]
+
+
+def _column(rows: list[list[str]], k: int) -> NDArray[np.float64]:
+    return np.array([float(r[k]) if r[k] != "" else np.nan for r in rows], dtype=np.float64)
+
+
+def read_csv(csv_dir: str | Path) -> dict[str, np.ndarray]:
+    """Read a directory written by :func:`export_csv` back into the run's arrays.
+
+    Returns
+    -------
+    dict
+        The ``timeseries.npz`` keys (``t``, ``q_true``, ``theta``, ``q_belief``, ``gps``,
+        ``mode``, ``range_measured``, ``range_filtered``, ``command``, ``inputs``,
+        ``q_ref``) with the shapes of :class:`~avtflock.results.SimulationResult`.
+    """
+    d = Path(csv_dir)
+    ref = _read_table(d / "reference.csv", ("t", "x", "y"))
+    t = _column(ref, 0)
+    n_t = t.size
+    poses = _read_table(d / "poses.csv", ("t", "robot", "x", "y", "theta", "gps", "mode"))
+    if n_t == 0 or len(poses) % n_t:
+        raise ExportError(f"{d}: poses.csv has {len(poses)} rows for {n_t} samples")
+    n = len(poses) // n_t
+    codes = {name: code for code, name in MODE_NAMES.items()}
+
+    def grid(col: NDArray[np.float64]) -> NDArray[np.float64]:
+        return col.reshape(n_t, n)
+
+    beliefs = _read_table(d / "beliefs.csv", ("t", "robot", "x", "y"))
+    commands = _read_table(d / "commands.csv", ("t", "robot", "ux", "uy", "v", "omega"))
+    ranges = _read_table(d / "ranges.csv", ("t", "robot", "anchor", "measured", "filtered"))
+    measured = np.full((n_t, n, n), np.nan)
+    filtered = np.full((n_t, n, n), np.nan)
+    if ranges:
+        k = np.searchsorted(t, _column(ranges, 0))
+        i = np.array([int(r[1]) - 1 for r in ranges])
+        j = np.array([int(r[2]) - 1 for r in ranges])
+        measured[k, i, j] = _column(ranges, 3)
+        filtered[k, i, j] = _column(ranges, 4)
+    return {
+        "t": t,
+        "q_true": np.stack([grid(_column(poses, 2)), grid(_column(poses, 3))], axis=-1),
+        "theta": grid(_column(poses, 4)),
+        "q_belief": np.stack([grid(_column(beliefs, 2)), grid(_column(beliefs, 3))], axis=-1),
+        "gps": np.array([r[5] == "1" for r in poses]).reshape(n_t, n),
+        "mode": np.array([codes.get(r[6], -1) for r in poses], dtype=np.int8).reshape(n_t, n),
+        "range_measured": measured,
+        "range_filtered": filtered,
+        "command": np.stack([grid(_column(commands, 2)), grid(_column(commands, 3))], axis=-1),
+        "inputs": np.stack([grid(_column(commands, 4)), grid(_column(commands, 5))], axis=-1),
+        "q_ref": np.stack([_column(ref, 1), _column(ref, 2)], axis=-1),
+    }
+
+
+# --- MCAP ----------------------------------------------------------------------------------
+
+_NUMBER = {"type": "number"}
+_TIME = {
+    "type": "object",
+    "title": "time",
+    "properties": {
+        "sec": {"type": "integer", "minimum": 0},
+        "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999},
+    },
+}
+_VECTOR3 = {"type": "object", "properties": {k: _NUMBER for k in "xyz"}}
+_QUATERNION = {"type": "object", "properties": {k: _NUMBER for k in "xyzw"}}
+_POSE = {
+    "type": "object",
+    "properties": {"position": _VECTOR3, "orientation": _QUATERNION},
+}
+_COLOR = {"type": "object", "properties": {k: _NUMBER for k in "rgba"}}
+
+SCHEMAS: dict[str, dict[str, Any]] = {
+    "foxglove.PoseInFrame": {
+        "title": "foxglove.PoseInFrame",
+        "description": "A timestamped pose in a named coordinate frame",
+        "type": "object",
+        "properties": {"timestamp": _TIME, "frame_id": {"type": "string"}, "pose": _POSE},
+    },
+    "avtflock.Ranges": {
+        "title": "avtflock.Ranges",
+        "description": "Ranges one GPS-denied robot measured to GPS anchors at one sample, m",
+        "type": "object",
+        "properties": {
+            "timestamp": _TIME,
+            "robot": {"type": "integer", "description": "paper robot id (1-based)"},
+            "readings": {
+                "type": "array",
+                "items": {
+                    "type": "object",
+                    "properties": {
+                        "anchor": {"type": "integer", "description": "anchor robot id"},
+                        "measured": {"type": ["number", "null"], "description": "raw range"},
+                        "filtered": {
+                            "type": ["number", "null"],
+                            "description": "after the estimator (AVT value or raw)",
+                        },
+                    },
+                },
+            },
+        },
+    },
+    "avtflock.GpsState": {
+        "title": "avtflock.GpsState",
+        "description": "Whether a robot has GPS, and how it obtains its position",
+        "type": "object",
+        "properties": {
+            "timestamp": _TIME,
+            "robot": {"type": "integer", "description": "paper robot id (1-based)"},
+            "available": {"type": "boolean"},
+            "mode": {"type": "string", "enum": list(MODE_NAMES.values())},
+        },
+    },
+    "foxglove.SceneUpdate": {
+        "title": "foxglove.SceneUpdate",
+        "description": "Obstacles (cylinders, walls as cubes) and the reference path (line)",
+        "type": "object",
+        "properties": {
+            "deletions": {"type": "array", "items": {"type": "object"}},
+            "entities": {
+                "type": "array",
+                "items": {
+                    "type": "object",
+                    "properties": {
+                        "timestamp": _TIME,
+                        "frame_id": {"type": "string"},
+                        "id": {"type": "string"},
+                        "lifetime": _TIME,
+                        "frame_locked": {"type": "boolean"},
+                        "metadata": {"type": "array", "items": {"type": "object"}},
+                        "cubes": {"type": "array", "items": {"type": "object"}},
+                        "cylinders": {"type": "array", "items": {"type": "object"}},
+                        "lines": {"type": "array", "items": {"type": "object"}},
+                    },
+                },
+            },
+        },
+    },
+}
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("avtflock")
+    except PackageNotFoundError:
+        return "(source tree)"
+
+
+def _ns(t: float) -> int:
+    return int(round(t * 1e9))
+
+
+def _stamp(ns: int) -> dict[str, int]:
+    return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
+
+
+def _quaternion(theta: float) -> dict[str, float]:
+    """Rotation by ``theta`` about z."""
+    return {"x": 0.0, "y": 0.0, "z": math.sin(theta / 2), "w": math.cos(theta / 2)}
+
+
+def _pose_msg(ns: int, x: float, y: float, theta: float) -> bytes:
+    return json.dumps(
+        {
+            "timestamp": _stamp(ns),
+            "frame_id": FRAME_ID,
+            "pose": {"position": {"x": x, "y": y, "z": 0.0}, "orientation": _quaternion(theta)},
+        },
+        separators=(",", ":"),
+    ).encode()
+
+
+def _finite(x: float) -> float | None:
+    return x if math.isfinite(x) else None
+
+
+def _scene_msg(result: SimulationResult, ns: int) -> bytes:
+    obs = result.scenario.obstacles
+    grey = {"r": 0.6, "g": 0.6, "b": 0.6, "a": 1.0}
+    identity = _quaternion(0.0)
+    cylinders = [
+        {
+            "pose": {
+                "position": {"x": float(c[0]), "y": float(c[1]), "z": 0.25},
+                "orientation": identity,
+            },
+            "size": {"x": 2 * float(r), "y": 2 * float(r), "z": 0.5},
+            "bottom_scale": 1.0,
+            "top_scale": 1.0,
+            "color": grey,
+        }
+        for c, r in zip(obs.circle_centers, obs.circle_radii, strict=True)
+    ]
+    cubes = []
+    for s, e in zip(obs.wall_starts, obs.wall_ends, strict=True):
+        mid, d = (s + e) / 2, e - s
+        cubes.append(
+            {
+                "pose": {
+                    "position": {"x": float(mid[0]), "y": float(mid[1]), "z": 0.25},
+                    "orientation": _quaternion(math.atan2(float(d[1]), float(d[0]))),
+                },
+                "size": {"x": float(np.hypot(*d)), "y": 0.05, "z": 0.5},
+                "color": grey,
+            }
+        )
+    step = max(1, math.ceil(result.t.size / 2000))
+    path = result.q_ref[::step]
+    lines = [
+        {
+            "type": 0,  # LINE_STRIP
+            "pose": {"position": {"x": 0.0, "y": 0.0, "z": 0.0}, "orientation": identity},
+            "thickness": 0.02,
+            "scale_invariant": False,
+            "points": [{"x": float(p[0]), "y": float(p[1]), "z": 0.0} for p in path],
+            "color": {"r": 0.2, "g": 0.2, "b": 0.2, "a": 0.8},
+            "colors": [],
+            "indices": [],
+        }
+    ]
+    entity = {
+        "timestamp": _stamp(ns),
+        "frame_id": FRAME_ID,
+        "id": "arena",
+        "lifetime": {"sec": 0, "nsec": 0},
+        "frame_locked": True,
+        "metadata": [],
+        "arrows": [],
+        "cubes": cubes,
+        "spheres": [],
+        "cylinders": cylinders,
+        "lines": lines,
+        "triangles": [],
+        "texts": [],
+        "models": [],
+    }
+    return json.dumps({"deletions": [], "entities": [entity]}, separators=(",", ":")).encode()
+
+
+def mcap_topics(result: SimulationResult) -> dict[str, int]:
+    """Topic → number of messages :func:`export_mcap` writes for this run."""
+    gps = result.gps
+    has_range = (np.isfinite(result.range_measured) | np.isfinite(result.range_filtered)).any(
+        axis=2
+    )
+    topics: dict[str, int] = {}
+    for i in range(result.n_robots):
+        rid = i + 1
+        topics[f"/robot_{rid}/pose"] = int(result.t.size)
+        if (~gps[:, i]).any():
+            topics[f"/robot_{rid}/estimate"] = int((~gps[:, i]).sum())
+        if has_range[:, i].any():
+            topics[f"/robot_{rid}/ranges"] = int(has_range[:, i].sum())
+        topics[f"/robot_{rid}/gps"] = int(result.t.size)
+    topics["/reference"] = int(result.t.size)
+    topics["/scene"] = 1
+    return topics
+
+
+def export_mcap(result: SimulationResult, path: str | Path) -> Path:
+    """Write the run as an MCAP file (topics and schemas in the module docstring).
+
+    Written via a temporary file and renamed. Messages are in time order; at each sample the
+    order is ``/reference``, then per robot pose, gps, estimate, ranges.
+    """
+    from mcap.writer import CompressionType, Writer
+
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    sc = result.scenario
+    n_t, n = result.gps.shape
+    times = [_ns(t) for t in result.t.tolist()]
+    topics = mcap_topics(result)
+    q = result.q_true.tolist()
+    theta = result.theta.tolist()
+    belief = result.q_belief.tolist()
+    gps = result.gps.tolist()
+    mode = result.mode.tolist()
+    ref = result.q_ref.tolist()
+    meas, filt = result.range_measured, result.range_filtered
+    has = np.isfinite(meas) | np.isfinite(filt)
+
+    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            w = Writer(fh, compression=CompressionType.ZSTD)
+            w.start(profile="", library=f"avtflock {_version()}")
+            schema_ids = {
+                name: w.register_schema(name, "jsonschema", json.dumps(schema).encode())
+                for name, schema in SCHEMAS.items()
+            }
+            channel: dict[str, int] = {}
+            for topic in topics:
+                kind = topic.rsplit("/", 1)[1]
+                schema = {
+                    "ranges": "avtflock.Ranges",
+                    "gps": "avtflock.GpsState",
+                    "scene": "foxglove.SceneUpdate",
+                }.get(kind, "foxglove.PoseInFrame")
+                channel[topic] = w.register_channel(topic, "json", schema_ids[schema])
+            seq = dict.fromkeys(topics, 0)
+
+            def put(topic: str, ns: int, data: bytes) -> None:
+                w.add_message(channel[topic], log_time=ns, data=data, publish_time=ns,
+                              sequence=seq[topic])  # fmt: skip
+                seq[topic] += 1
+
+            if n_t:
+                put("/scene", times[0], _scene_msg(result, times[0]))
+            for k in range(n_t):
+                ns = times[k]
+                put("/reference", ns, _pose_msg(ns, ref[k][0], ref[k][1], 0.0))
+                for i in range(n):
+                    rid = i + 1
+                    put(f"/robot_{rid}/pose", ns, _pose_msg(ns, *q[k][i], theta[k][i]))
+                    put(
+                        f"/robot_{rid}/gps",
+                        ns,
+                        json.dumps(
+                            {
+                                "timestamp": _stamp(ns),
+                                "robot": rid,
+                                "available": gps[k][i],
+                                "mode": MODE_NAMES.get(mode[k][i], str(mode[k][i])),
+                            },
+                            separators=(",", ":"),
+                        ).encode(),
+                    )
+                    if not gps[k][i]:
+                        put(f"/robot_{rid}/estimate", ns, _pose_msg(ns, *belief[k][i], theta[k][i]))
+                    anchors = np.flatnonzero(has[k, i])
+                    if anchors.size:
+                        readings = [
+                            {
+                                "anchor": int(j) + 1,
+                                "measured": _finite(float(meas[k, i, j])),
+                                "filtered": _finite(float(filt[k, i, j])),
+                            }
+                            for j in anchors
+                        ]
+                        msg = {"timestamp": _stamp(ns), "robot": rid, "readings": readings}
+                        put(f"/robot_{rid}/ranges", ns, json.dumps(msg).encode())
+            w.add_metadata(
+                "avtflock",
+                {
+                    "scenario": sc.name,
+                    "seed": str(result.seed),
+                    "estimator": sc.estimator.kind,
+                    "controller": sc.flocking.controller,
+                    "n_robots": str(n),
+                    "frame_id": FRAME_ID,
+                    "robot_ids": "1-based (paper ids)",
+                },
+            )
+            w.add_metadata(
+                "metrics",
+                {k: json.dumps(v) for k, v in result.metrics.items()},
+            )
+            if sc.source:
+                w.add_attachment(
+                    create_time=0,
+                    log_time=times[0] if times else 0,
+                    name="scenario.toml",
+                    media_type="application/toml",
+                    data=sc.source.encode(),
+                )
+            w.finish()
+        os.replace(tmp, out)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return out

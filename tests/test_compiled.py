@@ -1,0 +1,76 @@
+"""The compiled (numba) engine path equals the reference NumPy path, configuration by configuration."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import avtflock
+
+pytest.importorskip("numba")
+
+CONFIGS = {
+    "paper-avt": ("paper", {}),
+    "paper-raw": ("paper", {"estimator.kind": "raw"}),
+    "table1-sigma": ("paper-table1", {}),
+    "olfati-saber": ("paper", {"flocking.controller": "olfati-saber"}),
+    "rk4-dropout-gpsnoise-tol0-boost": (
+        "paper",
+        {
+            "robots.integrator": "rk4",
+            "sensors.range.dropout": 0.3,
+            "sensors.gps.noise_std": 0.02,
+            "estimator.avt.tolerance": 0.0,
+            "estimator.avt.boost_after_preserve": True,
+            "robots.speed_max": 0.4,
+        },
+    ),
+    "wall-and-circles-integral-limit": (
+        "paper",
+        {
+            "obstacles.walls": [{"start": [3.0, -2.0], "end": [3.0, 2.0]}],
+            "obstacles.circles": [
+                {"center": [4.0, 0.6], "radius": 0.2},
+                {"center": [4.3, -0.5], "radius": 0.3},
+            ],
+            "flocking.pi.integral_limit": 0.1,
+            "flocking.pi.share_obstacle_terms": False,
+        },
+    ),
+    "dead-reckoning": (
+        "paper",
+        {"robots.count": 4, "sensors.gps.never": [3, 4], "sensors.gps.lost_at": {}},
+    ),
+}
+
+
+@pytest.mark.parametrize("config", sorted(CONFIGS))
+def test_numba_equals_numpy(config):
+    name, overrides = CONFIGS[config]
+    sc = avtflock.load_scenario(name, {"simulation.duration": 12.0, **overrides})
+    ref = avtflock.simulate(sc, seed=5, backend="numpy")
+    fast = avtflock.simulate(sc, seed=5, backend="numba")
+    assert fast.metrics["backend"] == "numba" and ref.metrics["backend"] == "numpy"
+    for key, a in ref.series().items():
+        b = fast.series()[key]
+        if a.dtype.kind in "bi":
+            np.testing.assert_array_equal(a, b, err_msg=key)
+        else:
+            np.testing.assert_allclose(a, b, rtol=0, atol=1e-9, equal_nan=True, err_msg=key)
+
+
+def test_numba_is_deterministic_and_chunking_invariant(monkeypatch):
+    sc = avtflock.load_scenario("paper", {"simulation.duration": 30.0})
+    a = avtflock.simulate(sc, seed=2, backend="numba")
+    import avtflock.engine as engine
+
+    monkeypatch.setattr(engine, "CHUNK_STEPS", 37)  # chunk boundaries must not matter
+    b = avtflock.simulate(sc, seed=2, backend="numba")
+    for key, arr in a.series().items():
+        np.testing.assert_array_equal(arr, b.series()[key], err_msg=key)
+
+
+def test_unknown_backend_rejected():
+    sc = avtflock.load_scenario("paper", {"simulation.duration": 1.0})
+    with pytest.raises(ValueError, match="backend"):
+        avtflock.simulate(sc, backend="cuda")
