@@ -32,12 +32,16 @@ def test_paper_matches_section5():
     assert tuple(q) == (-4.0, 4.0)
 
 
-def test_paper_differs_from_table1_only_in_documented_deviation():
+def test_paper_differs_from_table1_only_in_documented_deviations():
     a = tomllib.loads(to_toml(load_config("paper")))
     b = tomllib.loads(to_toml(load_config("paper-table1")))
-    assert a["flocking"]["pi"].pop("repulsion") == "unit"
-    assert b["flocking"]["pi"].pop("repulsion") == "sigma"
-    a.pop("name"), b.pop("name"), a.pop("description"), b.pop("description")
+    deviations = {"repulsion": ("unit", "sigma"), "kp_beta": (0.6, 0.3)}
+    deviations["integral_limit"] = (0.5, float("inf"))
+    for key, (ours, table1) in deviations.items():
+        assert a["flocking"]["pi"].pop(key) == ours
+        assert b["flocking"]["pi"].pop(key) == table1
+    for key in ("name", "description"):
+        a.pop(key), b.pop(key)
     assert a == b
 
 
