@@ -10,7 +10,10 @@ from __future__ import annotations
 import argparse
 import statistics
 
+import numpy as np
+
 import avtflock
+from avtflock.metrics import pair_distances
 
 HEADLINE = [
     ("position_rmse_m.3", "RMSE robot 3 [m]"),
@@ -48,10 +51,36 @@ def passes(avt: dict, raw: dict, d: float) -> dict[str, bool]:
     }
 
 
+def divergence(n_seeds: int) -> None:
+    """How often robot 3's estimate is off by more than d, or a robot ends the run isolated."""
+    for est in ("raw", "avt"):
+        off = isolated = 0
+        worst = []
+        for seed in range(n_seeds):
+            sc = avtflock.load_scenario("paper", {"estimator.kind": est})
+            r = avtflock.simulate(sc, seed=seed)
+            end = pair_distances(r.q_true[-1:])[0]
+            np.fill_diagonal(end, np.inf)
+            isolated += bool(end.min(axis=1).max() > sc.flocking.r)
+            err = r.position_error[~r.gps[:, 2], 2]
+            off += bool(err.max() > sc.flocking.d)
+            worst.append(err.max())
+        print(
+            f"- {est}: robot 3 error > d in {off}/{n_seeds}, a robot ends > r from all others "
+            f"in {isolated}/{n_seeds}, median worst robot-3 error {np.median(worst):.2f} m"
+        )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--seeds", type=int, default=40)
+    parser.add_argument(
+        "--divergence", action="store_true", help="only count flock breaks, raw vs AVT"
+    )
     args = parser.parse_args()
+    if args.divergence:
+        divergence(args.seeds)
+        return
     runs = {(n, e): run(n, e, 0) for n in ("paper", "paper-table1") for e in ("avt", "raw")}
     print("| scenario | estimator | " + " | ".join(label for _, label in HEADLINE) + " |")
     print("|---|---|" + "---|" * len(HEADLINE))

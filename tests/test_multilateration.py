@@ -34,6 +34,15 @@ def scene_scale(anchors: np.ndarray, point: np.ndarray) -> float:
     return max(1.0, float(np.max(np.abs(np.vstack([anchors, point])))))
 
 
+def well_spread(anchors: np.ndarray, point: np.ndarray) -> bool:
+    """Anchors spread over at least 1e-3 of the scene: otherwise Y of eq. (20) is a difference
+    of nearly equal squared ranges and loses all its digits, whatever cond(X) (hypothesis found
+    anchors 1e-119 apart with the point 1 m away). X's condition number is scale-invariant and
+    cannot see this."""
+    spread = float(np.ptp(anchors, axis=0).max())
+    return spread >= 1e-3 * scene_scale(anchors, point)
+
+
 def solve_unshifted(anchors: np.ndarray, ranges: np.ndarray, *, seed_sign: bool) -> np.ndarray:
     """Eq. (18)-(20) literally, in raw coordinates; ``seed_sign`` uses the seed's printed signs."""
     (x1, y1), d1 = anchors[0], ranges[0]
@@ -85,6 +94,7 @@ def test_seed_paper_sign_gives_wrong_point() -> None:
 def test_origin_shift_is_same_solution(scene: tuple[np.ndarray, np.ndarray]) -> None:
     anchors, point = scene
     assume(multilateration_condition(anchors) < 1e3)
+    assume(well_spread(anchors, point))
     ranges = true_ranges(anchors, point)
     scale = scene_scale(anchors, point)
     shifted = multilaterate(anchors, ranges)
@@ -100,6 +110,7 @@ def test_origin_shift_is_same_solution(scene: tuple[np.ndarray, np.ndarray]) -> 
 def test_noise_free_ranges_give_exact_point(scene: tuple[np.ndarray, np.ndarray]) -> None:
     anchors, point = scene
     assume(multilateration_condition(anchors) < 1e3)
+    assume(well_spread(anchors, point))
     estimate = multilaterate(anchors, true_ranges(anchors, point))
     assert np.linalg.norm(estimate - point) <= 1e-7 * scene_scale(anchors, point)
 
@@ -120,6 +131,7 @@ def test_permutation_invariance(scene: tuple[np.ndarray, np.ndarray], rnd) -> No
     perm = np.array(rnd.sample(range(len(anchors)), len(anchors)))
     assume(multilateration_condition(anchors) < 1e3)
     assume(multilateration_condition(anchors[perm]) < 1e3)
+    assume(well_spread(anchors, point))
     ranges = true_ranges(anchors, point)
     a = multilaterate(anchors, ranges)
     b = multilaterate(anchors[perm], ranges[perm])

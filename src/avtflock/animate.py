@@ -32,21 +32,21 @@ import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection, PathCollection
 from matplotlib.figure import Figure
+from matplotlib.font_manager import FontProperties
 from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch, Rectangle
 from matplotlib.path import Path as MplPath
+from matplotlib.textpath import TextPath
 from matplotlib.transforms import IdentityTransform
 from numpy.typing import NDArray
 
 from avtflock.results import SimulationResult
 
-Format = Literal["mp4", "gif"]
 FORMATS: tuple[str, ...] = ("mp4", "gif")
 DEFAULT_FPS = 20.0
 DEFAULT_SPEED = 20.0
@@ -67,6 +67,8 @@ BANNER_VIDEO_S = 2.5
 LABEL_MAX_ROBOTS = 30
 """Robot ids are written next to the robots up to this many robots."""
 
+_GOAL, _BANNER, _BANNER_BG, _PROGRESS = "#ffd700", "#b2182b", "#fff4f0", "#b5d1e7"
+_KEY_COLORS = (_GOAL, _BANNER, _BANNER_BG, _PROGRESS)
 _ARROW = np.array([[1.0, 0.0], [-0.7, 0.62], [-0.35, 0.0], [-0.7, -0.62], [1.0, 0.0]])
 _ARROW_CODES = [MplPath.MOVETO, MplPath.LINETO, MplPath.LINETO, MplPath.LINETO, MplPath.CLOSEPOLY]
 
@@ -157,7 +159,9 @@ def run_events(result: SimulationResult) -> list[Event]:
     for seg in result.scenario.reference.segments:
         if 0.0 < seg.start <= t_end:
             events.append(
-                Event(float(seg.start), "goal_switch", None, f"reference → {_describe_segment(seg)}")
+                Event(
+                    float(seg.start), "goal_switch", None, f"reference → {_describe_segment(seg)}"
+                )
             )
     return sorted(events, key=lambda e: (e.t, e.robot if e.robot is not None else -1))
 
@@ -173,7 +177,11 @@ def check_options(fps: float, speed: float, fmt: str | None = None) -> None:
 
 
 def frame_times(t: NDArray[np.float64], fps: float, speed: float) -> NDArray[np.float64]:
-    """Simulation times of the frames: ``t0 + k · speed / fps`` for k = 0 … ⌊(t_end − t0)·fps/speed⌋."""
+    """Simulation times of the frames, s: ``t0 + k · speed / fps``.
+
+    For k = 0 … ⌊(t_end − t0) · fps / speed⌋, so a run of D seconds gives
+    ⌊D · fps / speed⌋ + 1 frames (the first sample is always shown).
+    """
     check_options(fps, speed)
     if t.size == 0:
         return np.zeros(0)
@@ -194,7 +202,9 @@ def frame_indices(t: NDArray[np.float64], fps: float, speed: float) -> NDArray[n
     return np.where(np.abs(t[hi] - tf) < np.abs(tf - t[lo]), hi, lo).astype(np.intp)
 
 
-def _format_of(path: Path | None, fmt: str | None) -> str:
+def video_format(path: Path | None, fmt: str | None) -> str:
+    """The format of a video: ``fmt`` if given (checked against the suffix), else the suffix
+    of ``path``, else ``"mp4"``; raises :class:`AnimationError` (one line) on a conflict."""
     suffix = path.suffix.lower().lstrip(".") if path is not None else ""
     if fmt is None:
         if not suffix:
@@ -233,8 +243,11 @@ def _nice_length(span: float) -> float:
     return best
 
 
-def _reference_path(result: SimulationResult, max_points: int = 4000) -> NDArray[np.float64]:
-    """Thinned q_ref with NaN rows where the segment changes (no spurious jump line)."""
+def reference_path(result: SimulationResult, max_points: int = 4000) -> NDArray[np.float64]:
+    """Thinned q_ref, (≤ max_points + segments, 2), NaN rows where the segment changes.
+
+    Without the break a switch to a distant goal would be drawn as a spurious straight leg.
+    """
     step = max(1, math.ceil(result.t.size / max_points))
     idx = np.arange(0, result.t.size, step)
     q = result.q_ref[idx].astype(float)
@@ -264,7 +277,7 @@ class _Scene:
         self.events = run_events(result)
         self.r = float(sc.flocking.r)
         self.iu = np.triu_indices(n, 1)
-        self.ref_path = _reference_path(result)
+        self.ref_path = reference_path(result)
         t = result.t
         self.t0 = float(t[0])
         self.t_end = float(t[-1])
@@ -327,7 +340,7 @@ class _Scene:
         self._obstacles(ov)
         ov.plot(self.ref_path[:, 0], self.ref_path[:, 1], color="0.35", ls="--", lw=1.0, zorder=1)
         goal = res.q_ref[-1]
-        ov.scatter([goal[0]], [goal[1]], marker="*", s=260, c="gold", edgecolors="k", zorder=2)
+        ov.scatter([goal[0]], [goal[1]], marker="*", s=260, c=_GOAL, edgecolors="k", zorder=2)
         pts = [res.q_true.reshape(-1, 2), res.q_ref]
         obs = sc.obstacles
         if obs.circle_radii.size:
@@ -369,33 +382,76 @@ class _Scene:
             left / w, (h - 0.7) / h, "", fontsize=10, va="center", color="0.15"
         )
         self.clock = fig.text(
-            (zx + side) / w, (h - 0.4) / h, "", fontsize=22, family="monospace",
-            fontweight="bold", va="center", ha="right",
-        )  # fmt: skip
+            (zx + side) / w,
+            (h - 0.4) / h,
+            "",
+            fontsize=22,
+            family="monospace",
+            fontweight="bold",
+            va="center",
+            ha="right",
+        )
         self.banner = fig.text(
-            (left + side + gap / 2) / w, (bottom + side + 0.75) / h, "", ha="center",
-            va="center", fontsize=14, fontweight="bold", color="#b2182b",
-            bbox={"boxstyle": "round,pad=0.4", "facecolor": "#fff4f0", "edgecolor": "#b2182b"},
-        )  # fmt: skip
+            (left + side + gap / 2) / w,
+            (bottom + side + 0.75) / h,
+            "",
+            ha="center",
+            va="center",
+            fontsize=14,
+            fontweight="bold",
+            color=_BANNER,
+            bbox={"boxstyle": "round,pad=0.4", "facecolor": _BANNER_BG, "edgecolor": _BANNER},
+        )
 
         # Right column: legend, events, timeline.
         cx = zx + side + 0.25
+        present = set(np.unique(self.states).tolist())
         handles = [
-            Line2D([], [], marker=MplPath(_ARROW, _ARROW_CODES), markersize=13, ls="none",
-                   markerfacecolor=c, markeredgecolor="k", label=f"robot: {lab}")
-            for c, lab in zip(STATE_COLORS, STATE_LABELS, strict=True)
-        ]  # fmt: skip
+            Line2D(
+                [],
+                [],
+                marker=MplPath(_ARROW, _ARROW_CODES),
+                markersize=13,
+                ls="none",
+                markerfacecolor=c,
+                markeredgecolor="k",
+                label=f"robot: {lab}",
+            )
+            for st, (c, lab) in enumerate(zip(STATE_COLORS, STATE_LABELS, strict=True))
+            if st in present  # only the states that occur in this run
+        ]
+        if (self.states != STATE_GPS).any():
+            handles.append(
+                Line2D(
+                    [],
+                    [],
+                    marker="o",
+                    markersize=8,
+                    ls="none",
+                    markerfacecolor="none",
+                    markeredgecolor="0.2",
+                    markeredgewidth=1.6,
+                    label="its estimate (no GPS)",
+                )
+            )
         handles += [
-            Line2D([], [], marker="o", markersize=8, ls="none", markerfacecolor="none",
-                   markeredgecolor="0.2", markeredgewidth=1.6, label="its estimate (no GPS)"),
             Line2D([], [], color="0.55", lw=1.2, label=f"neighbours (< r = {self.r:g} m)"),
-            Line2D([], [], color="k", marker="P", markersize=9, ls="none",
-                   label="reference $q_d$ now"),
+            Line2D(
+                [], [], color="k", marker="P", markersize=9, ls="none", label="reference $q_d$ now"
+            ),
             Line2D([], [], color="0.35", ls="--", lw=1.0, label="reference path"),
-            Line2D([], [], color="k", marker="*", markersize=13, markerfacecolor="gold",
-                   ls="none", label="final goal"),
+            Line2D(
+                [],
+                [],
+                color="k",
+                marker="*",
+                markersize=13,
+                markerfacecolor=_GOAL,
+                ls="none",
+                label="final goal",
+            ),
             Line2D([], [], color="0.55", lw=1.0, alpha=0.7, label=f"last {TRAIL_S:g} s"),
-        ]  # fmt: skip
+        ]
         if obs.circle_radii.size:
             handles.append(Patch(facecolor="0.75", edgecolor="0.25", label="obstacle"))
         if obs.wall_starts.size:
@@ -412,9 +468,14 @@ class _Scene:
         ev_top = bottom + side - 2.05
         fig.text(cx / w, ev_top / h, "events", fontsize=11, fontweight="bold", va="bottom")
         self.event_log = fig.text(
-            cx / w, (ev_top - 0.06) / h, "", fontsize=8, va="top", family="monospace",
+            cx / w,
+            (ev_top - 0.06) / h,
+            "",
+            fontsize=8,
+            va="top",
+            family="monospace",
             linespacing=1.4,
-        )  # fmt: skip
+        )
 
         tl = fig.add_axes(rect(cx, bottom + 0.3, w - cx - 0.15, 0.3))
         self.tl = tl
@@ -423,10 +484,11 @@ class _Scene:
         tl.set_yticks([])
         tl.tick_params(labelsize=8)
         tl.set_xlabel("t [s]", fontsize=8, labelpad=1)
+        self.tl_events = []  # drawn over the progress bar
         for e in self.events:
             color = STATE_COLORS[STATE_LOST] if e.kind == "gps_lost" else "0.3"
-            tl.axvline(e.t, color=color, lw=1.5)
-        self.progress = Rectangle((self.t0, 0), 0, 1, facecolor="#2b7bba", alpha=0.35, lw=0)
+            self.tl_events.append(tl.axvline(e.t, color=color, lw=1.5))
+        self.progress = Rectangle((self.t0, 0), 0, 1, facecolor=_PROGRESS, lw=0)
         tl.add_patch(self.progress)
 
         # Moving artists.
@@ -454,40 +516,59 @@ class _Scene:
                 zorder=5,
             )
             ax.add_collection(robots, autolim=False)
-            (ref,) = ax.plot([], [], marker="P", color="k", markersize=11 if ax is zv else 8,
-                             markeredgecolor="white", ls="none", zorder=7)  # fmt: skip
-            self.views.append({"links": links, "errs": errs, "belief": belief,
-                               "robots": robots, "ref": ref})  # fmt: skip
+            (ref,) = ax.plot(
+                [],
+                [],
+                marker="P",
+                color="k",
+                markersize=11 if ax is zv else 8,
+                markeredgecolor="white",
+                ls="none",
+                zorder=7,
+            )
+            self.views.append(
+                {"links": links, "errs": errs, "belief": belief, "robots": robots, "ref": ref}
+            )
             self.dynamic += [links, errs, robots, belief, ref]  # drawing order
         # The follow view redraws its own copy of the static scene (its limits move).
         self.zoom_static = self._obstacles(zv)
         (zref,) = zv.plot(
             self.ref_path[:, 0], self.ref_path[:, 1], color="0.35", ls="--", lw=1.0, zorder=1
         )
-        zgoal = zv.scatter([goal[0]], [goal[1]], marker="*", s=500, c="gold", edgecolors="k")
+        zgoal = zv.scatter([goal[0]], [goal[1]], marker="*", s=500, c=_GOAL, edgecolors="k")
         self.zoom_static += [zref, zgoal]
-        self.robot_text = []
+        # Robot ids as glyph outlines in one collection: far cheaper to draw every frame than
+        # one text artist per robot (text layout dominates the frame time otherwise).
+        labels = []
         if self.labels:
-            for i in range(self.n):
-                txt = zv.annotate(
-                    str(i + 1), (0, 0), xytext=(9, 7), textcoords="offset points",
-                    fontsize=10, fontweight="bold", color="0.1", zorder=8,
-                    annotation_clip=True,
-                )  # fmt: skip
-                self.robot_text.append(txt)
+            bold = FontProperties(weight="bold")
+            labels = [TextPath((7.0, 5.0), str(i + 1), size=10, prop=bold) for i in range(self.n)]
+        self.robot_labels = PathCollection(
+            labels,
+            sizes=[1.0],  # path units are points
+            offsets=np.zeros((len(labels), 2)),
+            offset_transform=zv.transData,
+            transform=IdentityTransform(),
+            facecolors="0.1",
+            edgecolors="none",
+            zorder=8,
+        )
+        zv.add_collection(self.robot_labels, autolim=False)
         (self.scale_bar,) = zv.plot([], [], color="k", lw=3, solid_capstyle="butt", zorder=8)
         self.scale_text = zv.text(0, 0, "", fontsize=9, ha="center", va="bottom", zorder=8)
         self.dynamic = (
             [self.trails, self.zoom_box]
             + self.zoom_static
             + self.dynamic
-            + self.robot_text
-            + [self.scale_bar, self.scale_text, self.banner, self.clock, self.event_log]
-            + [self.error_text]
-            + [self.progress]
+            + [self.robot_labels, self.scale_bar, self.scale_text, self.banner, self.clock]
+            + [self.error_text, self.progress]
+            + self.tl_events
         )
         for a in self.dynamic:
             a.set_animated(True)
+        # The event log changes only at events: it stays in the background, which is redrawn
+        # when the log changes.
+        self._log_drawn: str | None = None
 
     def _speed_text(self) -> str:
         return "real time" if self.frames.size < 2 else f"{self._speed():g}× real time"
@@ -530,17 +611,16 @@ class _Scene:
             v["ref"].set_data([ref[0]], [ref[1]])
 
         lo = max(0, k - self.trail_samples)
-        trail = res.q_true[lo : k + 1 : self.trail_stride]
-        if trail.shape[0] >= 1:
-            trail = np.concatenate([trail, q[None]], axis=0)
+        # every trail_stride-th recent sample, ending exactly at the robot
+        trail = np.concatenate([res.q_true[lo : k + 1 : self.trail_stride], q[None]], axis=0)
         self.trails.set_segments([trail[:, i] for i in range(self.n)])
 
         cen, half = self.centre[f], float(self.half[f])
         self.zv.set_xlim(cen[0] - half, cen[0] + half)
         self.zv.set_ylim(cen[1] - half, cen[1] + half)
         self.zoom_box.set_bounds(cen[0] - half, cen[1] - half, 2 * half, 2 * half)
-        for i, txt in enumerate(self.robot_text):
-            txt.xy = (q[i, 0], q[i, 1])
+        if self.labels:
+            self.robot_labels.set_offsets(q)
         bar = _nice_length(2 * half)
         x0, y0 = cen[0] - half * 0.9, cen[1] - half * 0.9
         self.scale_bar.set_data([x0, x0 + bar], [y0, y0])
@@ -572,6 +652,10 @@ class _Scene:
     def draw(self, f: int) -> memoryview:
         """Render frame ``f``; returns the canvas RGBA buffer (valid until the next draw)."""
         self.update(f)
+        if self.event_log.get_text() != self._log_drawn:
+            self.canvas.draw()  # animated artists are left out of a full draw
+            self.background = self.canvas.copy_from_bbox(self.fig.bbox)
+            self._log_drawn = self.event_log.get_text()
         self.canvas.restore_region(self.background)
         for a in self.dynamic:
             if a.get_visible():
@@ -637,7 +721,7 @@ def animate(
     import time
 
     out = Path(path)
-    kind = _format_of(out, fmt)
+    kind = video_format(out, fmt)
     check_options(fps, speed, kind)
     _check_run(result)
     frames = frame_indices(result.t, fps, speed)
@@ -652,6 +736,7 @@ def animate(
             _write_mp4(scene, tmp, fps, progress)
         else:
             _write_gif(scene, tmp, fps, progress)
+        os.chmod(tmp, 0o644)
         os.replace(tmp, out)
     except BaseException:
         tmp.unlink(missing_ok=True)
@@ -659,9 +744,14 @@ def animate(
     finally:
         scene.close()
     return AnimationInfo(
-        out, kind, int(frames.size), float(fps), float(speed), scene.size,
+        out,
+        kind,
+        int(frames.size),
+        float(fps),
+        float(speed),
+        scene.size,
         time.perf_counter() - start,
-    )  # fmt: skip
+    )
 
 
 def _write_mp4(
@@ -694,20 +784,29 @@ def _write_mp4(
 def _write_gif(
     scene: _Scene, path: Path, fps: float, progress: Callable[[int, int], None] | None
 ) -> None:
-    from PIL import Image
+    from PIL import Image, ImageColor
 
     n = scene.frames.size
     w, h = scene.size
+
+    def rgb(f: int) -> Image.Image:
+        img = Image.frombuffer("RGBA", (w, h), bytes(scene.draw(f)), "raw", "RGBA", 0, 1)
+        return img.convert("RGB")
+
+    # One palette for the whole GIF (no flicker between frames), from the first, middle and
+    # last frames side by side: the legend holds every state colour, the last frame the
+    # progress bar and the event texts.
+    samples = [rgb(f) for f in sorted({0, n // 2, n - 1})]
+    strip = Image.new("RGB", (w * len(samples), h + 64), "white")
+    for k, img in enumerate(samples):
+        strip.paste(img, (k * w, 0))
+    # Swatches of the key colours, so that small markers keep their exact colour.
+    for k, color in enumerate((*STATE_COLORS, *_KEY_COLORS)):
+        strip.paste(ImageColor.getrgb(color), (k * 100, h, k * 100 + 100, h + 64))
+    palette = strip.quantize(colors=128, method=Image.Quantize.MEDIANCUT)
     images = []
-    palette = None
     for f in range(n):
-        rgb = Image.frombuffer("RGBA", (w, h), bytes(scene.draw(f)), "raw", "RGBA", 0, 1)
-        rgb = rgb.convert("RGB")
-        if palette is None:
-            # One palette for the whole GIF, from the first frame, whose legend holds every
-            # colour that will appear (the three GPS states included).
-            palette = rgb.quantize(colors=96, method=Image.Quantize.MEDIANCUT)
-        images.append(rgb.quantize(palette=palette, dither=Image.Dither.NONE))
+        images.append(rgb(f).quantize(palette=palette, dither=Image.Dither.NONE))
         if progress is not None:
             progress(f + 1, n)
     duration = max(10, int(round(1000.0 / fps / 10.0)) * 10)  # GIF delays are centiseconds

@@ -166,6 +166,7 @@ def run(
         from avtflock.plots import save_figures
 
         files += [p.name for p in save_figures(result, out_dir)]
+    files.append(_write_report(result, out_dir, figures=plots))
     m = result.metrics
     table = Table(title=f"{cfg.name} — estimator {m['estimator']}, seed {seed}", show_header=False)
     for key, label in HEADLINE:
@@ -191,6 +192,210 @@ def show(
     """Print the full TOML of a scenario (every key, defaults included) to copy and edit."""
     cfg = _load(scenario, sets)
     sys.stdout.write(to_toml(cfg))
+
+
+@app.command()
+def sweep(
+    sweep_file: Annotated[
+        Path,
+        typer.Argument(help="Sweep file (TOML): scenario, seeds, set and grid tables, metrics."),
+    ],
+    out_dir: Annotated[
+        Path | None,
+        typer.Option(
+            "--out", help="Sweep directory (default: results/<file stem>); finished runs are kept."
+        ),
+    ] = None,
+    workers: Annotated[
+        int | None,
+        typer.Option(help="Worker processes (default: all cores; 1: in this process).", min=1),
+    ] = None,
+    scheduler: Annotated[
+        str | None,
+        typer.Option(help="Address of a running Dask scheduler (needs the dask extra)."),
+    ] = None,
+    dask_local: Annotated[
+        bool, typer.Option("--dask-local", help="Run on an embedded Dask LocalCluster.")
+    ] = False,
+    plots: Annotated[bool, typer.Option("--plots/--no-plots", help="Write the figures.")] = True,
+) -> None:
+    """Run a grid of overrides × seeds; rerun the same command to resume an interrupted sweep.
+
+    Writes runs/ID.json per run as it finishes, then runs.csv, runs.parquet, aggregate.csv and
+    METRIC.png. Exit codes: 0 done, 1 a run failed, 2 bad input, 130 interrupted.
+    """
+    from rich.markup import escape
+
+    from avtflock.sweep import (
+        SweepError,
+        SweepInterrupted,
+        SweepProgressBar,
+        SweepRunError,
+        load_sweep,
+        run_sweep,
+    )
+
+    if out_dir is None:
+        out_dir = Path("results") / sweep_file.stem
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", ScenarioWarning)
+        try:
+            plan = load_sweep(sweep_file)
+        except SweepError as exc:
+            _fail(escape(str(exc)))
+    for message in dict.fromkeys(str(w.message) for w in caught):
+        err.print(f"[yellow]warning:[/] {escape(message)}", soft_wrap=True)
+    where = f" on Dask at {scheduler}" if scheduler else " on Dask" if dask_local else ""
+    points, seeds = len(plan.points), len(plan.seeds)
+    label = f"{points} point{'s' * (points > 1)} × {seeds} seed{'s' * (seeds > 1)}{where}"
+    bar = SweepProgressBar(console=err, description=label)
+    try:
+        result = run_sweep(
+            plan, out_dir, workers=workers, scheduler=scheduler, dask_local=dask_local, progress=bar
+        )
+    except SweepError as exc:
+        bar.close()
+        _fail(escape(str(exc)))
+    except SweepInterrupted as exc:
+        bar.close()
+        err.print(
+            f"[bold yellow]interrupted:[/] {exc.done} of {exc.total} runs done, kept in "
+            f"{escape(str(out_dir / 'runs'))}; rerun the same command to resume",
+            soft_wrap=True,
+        )
+        raise typer.Exit(code=130) from None
+    except SweepRunError as exc:
+        bar.close()
+        err.print(f"[bold red]error:[/] {escape(str(exc))}; finished runs are kept", soft_wrap=True)
+        raise typer.Exit(code=1) from None
+    finally:
+        bar.close()
+    files = [p.name for p in result.files]
+    if plots:
+        from avtflock.plots import save_sweep_figures
+
+        files += [p.name for p in save_sweep_figures(result)]
+    runs = f"{result.n_total} run{'s' * (result.n_total != 1)}"
+    out.print(
+        f"{runs}: {result.n_run} new, {result.n_skipped} already done ({result.wall_time_s:.1f} s)"
+    )
+    out.print(f"Results in [bold]{out_dir}[/]: {', '.join(files)}", soft_wrap=True)
+
+
+def _run_dir_result(run_dir: Path):
+    """The run in ``run_dir``, or one line on stderr and exit code 2."""
+    from rich.markup import escape
+
+    from avtflock.rundir import load_run
+
+    try:
+        return load_run(run_dir)
+    except RunDirectoryError as exc:
+        _fail(escape(str(exc)))
+
+
+def _write_report(result: Any, out_dir: Path, figures: bool = True) -> str:
+    """Write ``report.html`` of a run into ``out_dir``; returns the file name (for `run`)."""
+    from avtflock.report import write_report
+
+    return write_report(result, out_dir, figures=figures).name
+
+
+@app.command()
+def animate(
+    run_dir: Annotated[Path, typer.Argument(help="A run directory written by `avtflock run`.")],
+    fmt: Annotated[
+        str | None,
+        typer.Option("--format", help="mp4 or gif (default: from --out, else mp4)."),
+    ] = None,
+    fps: Annotated[float, typer.Option(help="Frames per second of the video.")] = 20.0,
+    speed: Annotated[
+        float, typer.Option(help="Simulated seconds per second of video (20 = 20× real time).")
+    ] = 20.0,
+    out_file: Annotated[
+        Path | None,
+        typer.Option("--out", help="Video file (default: RUN_DIR/animation.mp4 or .gif)."),
+    ] = None,
+) -> None:
+    """Make a video of a run: robots, estimates, links, obstacles, reference, clock, events."""
+    from rich.markup import escape
+
+    from avtflock.animate import AnimationError, check_options, video_format
+    from avtflock.animate import animate as make_video
+
+    try:
+        kind = video_format(out_file, fmt)
+        check_options(fps, speed, kind)
+    except AnimationError as exc:
+        _fail(escape(str(exc)))
+    result = _run_dir_result(run_dir)
+    if out_file is None:
+        out_file = run_dir / f"animation.{kind}"
+    progress = _LazyProgress(f"animating {run_dir}")
+    try:
+        info = make_video(result, out_file, fps=fps, speed=speed, fmt=kind, progress=progress)
+    except AnimationError as exc:
+        progress.close()
+        _fail(escape(str(exc)))
+    except OSError as exc:
+        progress.close()
+        _fail(escape(f"{out_file}: {exc.strerror or exc}"))
+    finally:
+        progress.close()
+    out.print(
+        f"Wrote [bold]{escape(str(info.path))}[/]: {info.n_frames} frames "
+        f"({info.duration_s:.1f} s at {info.fps:g} fps, {info.speed:g}× real time), "
+        f"{info.size[0]}×{info.size[1]}, made in {info.wall_time_s:.1f} s"
+    )
+
+
+@app.command()
+def report(
+    run_dir: Annotated[Path, typer.Argument(help="A run directory written by `avtflock run`.")],
+    out_file: Annotated[
+        Path | None, typer.Option("--out", help="HTML file (default: RUN_DIR/report.html).")
+    ] = None,
+) -> None:
+    """(Re)make the self-contained HTML report of a run (metrics, figures, trajectory view)."""
+    from rich.markup import escape
+
+    from avtflock.report import write_report
+
+    result = _run_dir_result(run_dir)
+    try:
+        path = write_report(result, run_dir, out_file)
+    except OSError as exc:
+        _fail(escape(f"{out_file or run_dir}: {exc.strerror or exc}"))
+    out.print(f"Wrote [bold]{escape(str(path))}[/] ({path.stat().st_size / 1e6:.1f} MB)")
+
+
+@app.command()
+def export(
+    run_dir: Annotated[Path, typer.Argument(help="A run directory written by `avtflock run`.")],
+    fmt: Annotated[
+        str, typer.Option("--format", help="csv (one tidy file per signal) or mcap (Foxglove).")
+    ] = "csv",
+    out_dir: Annotated[
+        Path | None, typer.Option("--out", help="Output directory (default: RUN_DIR/export).")
+    ] = None,
+) -> None:
+    """Export a run as tidy CSV files or as an MCAP file (topics per robot, for Foxglove)."""
+    from rich.markup import escape
+
+    from avtflock.export import MCAP_FILE, export_csv, export_mcap
+
+    if fmt not in ("csv", "mcap"):
+        _fail(escape(f"--format {fmt!r}: must be one of csv, mcap"))
+    result = _run_dir_result(run_dir)
+    target = out_dir if out_dir is not None else run_dir / "export"
+    try:
+        if fmt == "csv":
+            paths = export_csv(result, target)
+        else:
+            paths = [export_mcap(result, target / MCAP_FILE)]
+    except OSError as exc:
+        _fail(escape(f"{target}: {exc.strerror or exc}"))
+    out.print(f"Wrote in [bold]{escape(str(target))}[/]: {', '.join(p.name for p in paths)}")
 
 
 # ---- further commands (animate, report, export, sweep, ...) are added above this line ----

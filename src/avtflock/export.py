@@ -16,19 +16,19 @@ written with the shortest representation that reads back to the same float)::
 MCAP: JSON messages described by JSON schemas (``jsonschema`` encoding), with log_time =
 publish_time = round(t · 10⁹) ns, in time order. Topics (robot ids 1-based, valid ROS 2 names):
 
-=========================  =======================  =============================================
-topic                      schema                   messages
-=========================  =======================  =============================================
-``/robot_<id>/pose``       ``foxglove.PoseInFrame`` true pose, every sample
-``/robot_<id>/estimate``   ``foxglove.PoseInFrame`` q_belief while the robot has no GPS
-                                                    (heading: the true one), robots that lose
-                                                    GPS at some sample only
-``/robot_<id>/ranges``     ``avtflock.Ranges``      samples where it measured ≥ 1 range
-``/robot_<id>/gps``        ``avtflock.GpsState``    GPS available and estimator mode, every
-                                                    sample
-``/reference``             ``foxglove.PoseInFrame`` q_d, every sample
-``/scene``                 ``foxglove.SceneUpdate`` once at t0: obstacles and the reference path
-=========================  =======================  =============================================
+==========================  ==========================  ===========================================
+topic                       schema                      messages
+==========================  ==========================  ===========================================
+``/robot_<id>/pose``        ``foxglove.PoseInFrame``    true pose, every sample
+``/robot_<id>/estimate``    ``foxglove.PoseInFrame``    q_belief (heading: the true one) at every
+                                                        sample without GPS; only robots that lack
+                                                        GPS at some sample
+``/robot_<id>/ranges``      ``avtflock.Ranges``         samples where it measured ≥ 1 range
+``/robot_<id>/gps``         ``avtflock.GpsState``       GPS available and estimator mode, every
+                                                        sample
+``/reference``              ``foxglove.PoseInFrame``    q_d, every sample
+``/scene``                  ``foxglove.SceneUpdate``    once at t0: obstacles, reference path
+==========================  ==========================  ===========================================
 
 Everything is in frame ``world`` (z = 0). The file also holds a metadata record ``avtflock``
 (scenario name, seed, estimator, …), one ``metrics`` record and the scenario TOML as the
@@ -81,6 +81,7 @@ def _write_rows(path: Path, header: Sequence[str], columns: Sequence[Iterable[An
             writer = csv.writer(fh, lineterminator="\n")
             writer.writerow(header)
             writer.writerows(zip(*columns, strict=True))
+        os.chmod(tmp, 0o644)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -491,8 +492,9 @@ def export_mcap(result: SimulationResult, path: str | Path) -> Path:
             seq = dict.fromkeys(topics, 0)
 
             def put(topic: str, ns: int, data: bytes) -> None:
-                w.add_message(channel[topic], log_time=ns, data=data, publish_time=ns,
-                              sequence=seq[topic])  # fmt: skip
+                w.add_message(
+                    channel[topic], log_time=ns, data=data, publish_time=ns, sequence=seq[topic]
+                )
                 seq[topic] += 1
 
             if n_t:
@@ -555,6 +557,7 @@ def export_mcap(result: SimulationResult, path: str | Path) -> Path:
                     data=sc.source.encode(),
                 )
             w.finish()
+        os.chmod(tmp, 0o644)
         os.replace(tmp, out)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

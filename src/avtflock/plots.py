@@ -727,6 +727,9 @@ def _is_number(value: object) -> bool:
 
 
 def _sweep_value(value: object) -> str:
+    """A swept value as a label: strings bare, anything else as in TOML."""
+    if isinstance(value, str):
+        return value
     from avtflock.sweep import point_label
 
     return point_label({"v": value}).removeprefix("v = ")
@@ -737,7 +740,8 @@ def plot_sweep(result: SweepResult, metric: str, ax: Axes | None = None) -> Axes
 
     One line per combination of the other swept keys (legend), error bars the Student-t 95 %
     confidence interval of the mean over the seeds (none where n < 2). A numeric first key
-    gives a numeric x axis, any other one evenly spaced categories (lines slightly dodged).
+    gives a numeric x axis, any other one evenly spaced categories; lines are shifted
+    sideways a little so that their error bars stay visible.
 
     Parameters
     ----------
@@ -769,14 +773,19 @@ def plot_sweep(result: SweepResult, metric: str, ax: Axes | None = None) -> Axes
         label = ", ".join(f"{k} = {_sweep_value(r[k])}" for k in others)
         groups.setdefault(label, []).append(r)
     colors = robot_colors(len(groups))
-    dodge = 0.0 if numeric or len(groups) == 1 else 0.25 / len(groups)
+    # Lines side by side by a little, so that their error bars do not hide each other.
+    if numeric:
+        span = np.ptp([float(v) for v in raw_x.values()]) or 1.0
+        dodge = 0.012 * span if len(groups) > 1 else 0.0
+    else:
+        dodge = 0.25 / len(groups) if len(groups) > 1 else 0.0
     for i, (label, members) in enumerate(groups.items()):
         if numeric:
             x = np.array([float(m[xkey]) for m in members])
         else:
             pos = {v: j for j, v in enumerate(xs)}
             x = np.array([pos[_sweep_value(m[xkey])] if xkey else 0 for m in members], float)
-            x = x + (i - (len(groups) - 1) / 2) * dodge
+        x = x + (i - (len(groups) - 1) / 2) * dodge
         y = np.array([m["mean"] for m in members], dtype=float)
         err = np.array([m["ci95"] for m in members], dtype=float)
         ax.errorbar(

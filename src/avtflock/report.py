@@ -30,6 +30,7 @@ from avtflock.animate import (
     STATE_GPS,
     STATE_LABELS,
     gps_states,
+    reference_path,
     run_events,
 )
 from avtflock.plots import FIGURE_FILES, save_figures
@@ -79,8 +80,7 @@ METRIC_MEANINGS: dict[str, tuple[str, str]] = {
     ),
     "final_goal_error_m": (
         "final goal error [m]",
-        "Distance from the flock's centroid at the end of the run to the final reference "
-        "position.",
+        "Distance from the flock's centroid at the end of the run to the final reference position.",
     ),
     "connected_fraction": (
         "connected fraction",
@@ -107,6 +107,7 @@ RUN_KEYS = (
     "dt_s",
     "settle_time_s",
     "samples",
+    "backend",
 )
 """Metrics keys that describe the run rather than measure it (shown in the summary)."""
 
@@ -131,7 +132,7 @@ td.meaning { color: #444; }
 figure { margin: 16px 0; }
 figure img { max-width: 100%; height: auto; border: 1px solid #eceff3; }
 figcaption { color: #555; font-size: 0.9em; }
-pre { background: #f6f8fa; padding: 12px; overflow: auto; max-height: 560px;
+pre { background: #f6f8fa; padding: 12px; overflow: auto; white-space: pre-wrap;
       font-size: 0.85em; border: 1px solid #eceff3; }
 .muted { color: #666; }
 footer { text-align: center; color: #777; font-size: 0.85em; padding: 16px; }
@@ -312,9 +313,12 @@ def metrics_table_html(metrics: Mapping[str, Any], *, table_id: str = "metrics")
             continue
         label, meaning = METRIC_MEANINGS.get(key, (key, ""))
         rows.append(
-            [f"{escape(label)}<br><code class='muted'>{escape(key)}</code>",
-             escape(format_value(value)), escape(meaning)]
-        )  # fmt: skip
+            [
+                f"{escape(label)}<br><code class='muted'>{escape(key)}</code>",
+                escape(format_value(value)),
+                escape(meaning),
+            ]
+        )
     return table_html(
         rows, ["metric", "value", "meaning"], classes=["", "value", "meaning"], table_id=table_id
     )
@@ -366,8 +370,7 @@ def summary_html(result: SimulationResult) -> str:
         ("controller", f"{fl.controller}; spacing d = {fl.d:g} m, neighbour range r = {fl.r:g} m"),
         (
             "range sensor",
-            f"noise σ = {sc.range_sensor.noise_std:g} m, "
-            f"max range {sc.range_sensor.max_range:g} m",
+            f"noise σ = {sc.range_sensor.noise_std:g} m, max range {sc.range_sensor.max_range:g} m",
         ),
         ("never have GPS", _ids(never)),
         ("lose GPS during the run", _ids(lost)),
@@ -375,12 +378,12 @@ def summary_html(result: SimulationResult) -> str:
         ("reference", "<br>".join(escape(_segment_text(s)) for s in sc.reference.segments)),
         ("settle time", f"{sc.settle_time:g} s (lattice metrics after it)"),
     ]
-    if result.wall_time_s:
-        rows.append(("wall time", f"{result.wall_time_s:.3g} s"))
+    if "backend" in result.metrics:
+        rows.append(("engine backend", str(result.metrics["backend"])))
     table = table_html(
         [[escape(k), v if k == "reference" else escape(v)] for k, v in rows], table_id="summary"
     )
-    desc = f"<p>{escape(sc.description)}</p>" if sc.description else ""
+    desc = "".join(f"<p>{escape(p)}</p>" for p in sc.description.split("\n\n") if p.strip())
     events = run_events(result)
     if events:
         ev = "<ul>" + "".join(f"<li>t = {e.t:g} s: {escape(e.text)}</li>" for e in events)
@@ -431,9 +434,10 @@ def trajectory_figure(result: SimulationResult, max_frames: int = MAX_FRAMES) ->
         denied = np.flatnonzero(st != STATE_GPS)
         ex, ey = _segments_xy(q[denied], b[denied])
         err = np.linalg.norm(b - q, axis=-1)
+        heading = np.degrees(np.angle(np.exp(1j * result.theta[k])))  # wrapped to (−180, 180]
         hover = [
             f"robot {i + 1}<br>{STATE_LABELS[st[i]]}<br>q = ({q[i, 0]:.3f}, {q[i, 1]:.3f}) m"
-            f"<br>θ = {np.degrees(result.theta[k, i]):.0f}°"
+            f"<br>θ = {heading[i]:.0f}°"
             + (f"<br>estimate error {100 * err[i]:.1f} cm" if st[i] != STATE_GPS else "")
             for i in range(n)
         ]
@@ -449,81 +453,195 @@ def trajectory_figure(result: SimulationResult, max_frames: int = MAX_FRAMES) ->
                 "marker": {"color": [STATE_COLORS[s] for s in st], "angle": angle},
                 "hovertext": hover,
             },
-            {"type": "scatter", "x": _round(b[denied, 0]), "y": _round(b[denied, 1]),
-             "marker": {"color": "rgba(0,0,0,0)",
-                        "line": {"color": [STATE_COLORS[s] for s in st[denied]], "width": 2}}},
+            {
+                "type": "scatter",
+                "x": _round(b[denied, 0]),
+                "y": _round(b[denied, 1]),
+                "marker": {
+                    "color": "rgba(0,0,0,0)",
+                    "line": {"color": [STATE_COLORS[s] for s in st[denied]], "width": 2},
+                },
+            },
             {"type": "scatter", "x": [float(result.q_ref[k, 0])], "y": [float(result.q_ref[k, 1])]},
-        ]  # fmt: skip
+        ]
 
     first = moving(int(frames_idx[0]))
     fig = go.Figure()
-    fig.add_trace(go.Scatter(**first[0], mode="lines", line={"color": "#999", "width": 1.2},
-                             name=f"neighbours (< r = {r:g} m)", hoverinfo="skip"))  # fmt: skip
-    fig.add_trace(go.Scatter(**first[1], mode="lines", line={"color": "#333", "width": 1},
-                             name="estimate error", hoverinfo="skip", showlegend=False))  # fmt: skip
     fig.add_trace(
         go.Scatter(
-            x=first[2]["x"], y=first[2]["y"], mode="markers+text",
-            marker={"symbol": "triangle-up", "size": 16, "line": {"color": "black", "width": 1},
-                    **first[2]["marker"]},
-            text=[str(i + 1) for i in range(n)] if n <= 30 else None,
-            textposition="top right", hovertext=first[2]["hovertext"], hoverinfo="text",
-            name="robots", showlegend=False,
+            **first[0],
+            mode="lines",
+            line={"color": "#999", "width": 1.2},
+            name=f"neighbours (< r = {r:g} m)",
+            hoverinfo="skip",
         )
-    )  # fmt: skip
+    )
     fig.add_trace(
-        go.Scatter(x=first[3]["x"], y=first[3]["y"], mode="markers", name="estimate (no GPS)",
-                   marker={"symbol": "circle", "size": 11, **first[3]["marker"]},
-                   hoverinfo="skip")
-    )  # fmt: skip
+        go.Scatter(
+            **first[1],
+            mode="lines",
+            line={"color": "#333", "width": 1},
+            name="estimate error",
+            hoverinfo="skip",
+            showlegend=False,
+        )
+    )
     fig.add_trace(
-        go.Scatter(x=first[4]["x"], y=first[4]["y"], mode="markers", name="reference q_d now",
-                   marker={"symbol": "cross", "size": 12, "color": "black",
-                           "line": {"color": "white", "width": 1}}, hoverinfo="skip")
-    )  # fmt: skip
+        go.Scatter(
+            x=first[2]["x"],
+            y=first[2]["y"],
+            mode="markers+text",
+            marker={
+                "symbol": "triangle-up",
+                "size": 16,
+                "line": {"color": "black", "width": 1},
+                **first[2]["marker"],
+            },
+            text=[str(i + 1) for i in range(n)] if n <= 30 else None,
+            textposition="top right",
+            hovertext=first[2]["hovertext"],
+            hoverinfo="text",
+            name="robots",
+            showlegend=False,
+        )
+    )
+    fig.add_trace(
+        go.Scatter(
+            x=first[3]["x"],
+            y=first[3]["y"],
+            mode="markers",
+            name="estimate (no GPS)",
+            marker={"symbol": "circle", "size": 11, **first[3]["marker"]},
+            hoverinfo="skip",
+        )
+    )
+    fig.add_trace(
+        go.Scatter(
+            x=first[4]["x"],
+            y=first[4]["y"],
+            mode="markers",
+            name="reference q_d now",
+            marker={
+                "symbol": "cross",
+                "size": 12,
+                "color": "black",
+                "line": {"color": "white", "width": 1},
+            },
+            hoverinfo="skip",
+        )
+    )
     n_moving = 5
 
     for s, label in zip(STATE_COLORS, STATE_LABELS, strict=True):
-        fig.add_trace(go.Scatter(x=[None], y=[None], mode="markers", name=f"robot: {label}",
-                                 marker={"symbol": "triangle-up", "size": 13, "color": s,
-                                         "line": {"color": "black", "width": 1}}))  # fmt: skip
+        fig.add_trace(
+            go.Scatter(
+                x=[None],
+                y=[None],
+                mode="markers",
+                name=f"robot: {label}",
+                marker={
+                    "symbol": "triangle-up",
+                    "size": 13,
+                    "color": s,
+                    "line": {"color": "black", "width": 1},
+                },
+            )
+        )
     step = max(1, math.ceil(t.size / 3000))
     for i in range(n):
-        fig.add_trace(go.Scatter(x=_round(result.q_true[::step, i, 0], 3),
-                                 y=_round(result.q_true[::step, i, 1], 3), mode="lines",
-                                 line={"color": "rgba(120,120,120,0.35)", "width": 1},
-                                 hoverinfo="skip", name="true paths", legendgroup="paths",
-                                 showlegend=i == 0))  # fmt: skip
-    ref = result.q_ref[::step]
-    fig.add_trace(go.Scatter(x=_round(ref[:, 0], 3), y=_round(ref[:, 1], 3), mode="lines",
-                             line={"color": "#555", "dash": "dash", "width": 1},
-                             name="reference path", hoverinfo="skip"))  # fmt: skip
+        fig.add_trace(
+            go.Scatter(
+                x=_round(result.q_true[::step, i, 0], 3),
+                y=_round(result.q_true[::step, i, 1], 3),
+                mode="lines",
+                line={"color": "rgba(120,120,120,0.35)", "width": 1},
+                hoverinfo="skip",
+                name="true paths",
+                legendgroup="paths",
+                showlegend=i == 0,
+            )
+        )
+    ref = reference_path(result, 3000)
+    ref_x = [None if math.isnan(v) else v for v in _round(ref[:, 0], 3)]
+    ref_y = [None if math.isnan(v) else v for v in _round(ref[:, 1], 3)]
+    fig.add_trace(
+        go.Scatter(
+            x=ref_x,
+            y=ref_y,
+            mode="lines",
+            connectgaps=False,
+            line={"color": "#555", "dash": "dash", "width": 1},
+            name="reference path",
+            hoverinfo="skip",
+        )
+    )
     goal = result.q_ref[-1]
-    fig.add_trace(go.Scatter(x=[float(goal[0])], y=[float(goal[1])], mode="markers",
-                             marker={"symbol": "star", "size": 18, "color": "gold",
-                                     "line": {"color": "black", "width": 1}},
-                             name="final goal"))  # fmt: skip
+    fig.add_trace(
+        go.Scatter(
+            x=[float(goal[0])],
+            y=[float(goal[1])],
+            mode="markers",
+            marker={
+                "symbol": "star",
+                "size": 18,
+                "color": "gold",
+                "line": {"color": "black", "width": 1},
+            },
+            name="final goal",
+        )
+    )
 
     obs = result.scenario.obstacles
     shapes = []
     for c, rad in zip(obs.circle_centers, obs.circle_radii, strict=True):
-        shapes.append({"type": "circle", "xref": "x", "yref": "y",
-                       "x0": float(c[0] - rad), "x1": float(c[0] + rad),
-                       "y0": float(c[1] - rad), "y1": float(c[1] + rad),
-                       "fillcolor": "#bfbfbf", "line": {"color": "#404040"}, "layer": "below"})  # fmt: skip
+        shapes.append(
+            {
+                "type": "circle",
+                "xref": "x",
+                "yref": "y",
+                "x0": float(c[0] - rad),
+                "x1": float(c[0] + rad),
+                "y0": float(c[1] - rad),
+                "y1": float(c[1] + rad),
+                "fillcolor": "#bfbfbf",
+                "line": {"color": "#404040"},
+                "layer": "below",
+            }
+        )
     for s, e in zip(obs.wall_starts, obs.wall_ends, strict=True):
-        shapes.append({"type": "line", "xref": "x", "yref": "y", "x0": float(s[0]),
-                       "y0": float(s[1]), "x1": float(e[0]), "y1": float(e[1]),
-                       "line": {"color": "#4d4d4d", "width": 5}})  # fmt: skip
+        shapes.append(
+            {
+                "type": "line",
+                "xref": "x",
+                "yref": "y",
+                "x0": float(s[0]),
+                "y0": float(s[1]),
+                "x1": float(e[0]),
+                "y1": float(e[1]),
+                "line": {"color": "#4d4d4d", "width": 5},
+            }
+        )
 
     frames = []
     steps = []
     for k in frames_idx:
         name = f"{t[k]:.1f}"
         frames.append(go.Frame(name=name, data=moving(int(k)), traces=list(range(n_moving))))
-        steps.append({"label": name, "method": "animate", "execute": False,
-                      "args": [[name], {"mode": "immediate", "frame": {"duration": 0,
-                               "redraw": True}, "transition": {"duration": 0}}]})  # fmt: skip
+        steps.append(
+            {
+                "label": name,
+                "method": "animate",
+                "execute": False,
+                "args": [
+                    [name],
+                    {
+                        "mode": "immediate",
+                        "frame": {"duration": 0, "redraw": True},
+                        "transition": {"duration": 0},
+                    },
+                ],
+            }
+        )
     fig.frames = frames
 
     pts = np.concatenate([result.q_true.reshape(-1, 2), result.q_ref])
@@ -534,37 +652,88 @@ def trajectory_figure(result: SimulationResult, max_frames: int = MAX_FRAMES) ->
         margin={"l": 50, "r": 20, "t": 40, "b": 20},
         plot_bgcolor="white",
         title={"text": "Robots over time (drag the slider or press play)", "x": 0.01},
-        xaxis={"title": "x [m]", "range": [float(lo[0]), float(hi[0])], "gridcolor": "#eee",
-               "zeroline": False},
-        yaxis={"title": "y [m]", "range": [float(lo[1]), float(hi[1])], "gridcolor": "#eee",
-               "scaleanchor": "x", "scaleratio": 1, "zeroline": False},
+        xaxis={
+            "title": "x [m]",
+            "range": [float(lo[0]), float(hi[0])],
+            "gridcolor": "#eee",
+            "zeroline": False,
+        },
+        yaxis={
+            "title": "y [m]",
+            "range": [float(lo[1]), float(hi[1])],
+            "gridcolor": "#eee",
+            "scaleanchor": "x",
+            "scaleratio": 1,
+            "zeroline": False,
+        },
         legend={"x": 1.01, "y": 1, "xanchor": "left"},
         shapes=shapes,
-        sliders=[{"active": 0, "steps": steps, "currentvalue": {"prefix": "t = ",
-                  "suffix": " s"}, "pad": {"t": 40}, "x": 0.08, "len": 0.92}],
-        updatemenus=[{"type": "buttons", "direction": "left", "x": 0.0, "y": 0.0,
-                      "xanchor": "left", "yanchor": "top", "pad": {"t": 50},
-                      "buttons": [
-                          {"label": "▶", "method": "animate", "execute": False,
-                           "args": [None, {"frame": {"duration": 60, "redraw": True},
-                                           "transition": {"duration": 0},
-                                           "fromcurrent": True, "mode": "immediate"}]},
-                          {"label": "❚❚", "method": "animate", "execute": False,
-                           "args": [[None], {"frame": {"duration": 0, "redraw": False},
-                                             "mode": "immediate"}]}]}],
-    )  # fmt: skip
+        sliders=[
+            {
+                "active": 0,
+                "steps": steps,
+                "pad": {"t": 40},
+                "x": 0.1,
+                "len": 0.9,
+                "currentvalue": {
+                    "prefix": "t = ",
+                    "suffix": " s",
+                    "xanchor": "right",
+                    "font": {"size": 14},
+                },
+            }
+        ],
+        updatemenus=[
+            {
+                "type": "buttons",
+                "direction": "left",
+                "x": 0.0,
+                "y": 0.0,
+                "xanchor": "left",
+                "yanchor": "top",
+                "pad": {"t": 50},
+                "buttons": [
+                    {
+                        "label": "▶",
+                        "method": "animate",
+                        "execute": False,
+                        "args": [
+                            None,
+                            {
+                                "frame": {"duration": 60, "redraw": True},
+                                "transition": {"duration": 0},
+                                "fromcurrent": True,
+                                "mode": "immediate",
+                            },
+                        ],
+                    },
+                    {
+                        "label": "❚❚",
+                        "method": "animate",
+                        "execute": False,
+                        "args": [
+                            [None],
+                            {"frame": {"duration": 0, "redraw": False}, "mode": "immediate"},
+                        ],
+                    },
+                ],
+            }
+        ],
+    )
     return fig
 
 
-def _figure_pngs(result: SimulationResult, run_dir: Path | None) -> list[tuple[str, bytes]]:
-    """The PNGs of :data:`FIGURE_FILES`: from the run directory, or drawn now if missing."""
+def _figure_pngs(
+    result: SimulationResult, run_dir: Path | None, draw_missing: bool = True
+) -> list[tuple[str, bytes]]:
+    """The PNGs of :data:`FIGURE_FILES`: from the run directory, drawn now if missing."""
     found = {}
     if run_dir is not None:
         for name in FIGURE_FILES:
             p = run_dir / name
             if p.is_file():
                 found[name] = p.read_bytes()
-    if len(found) < len(FIGURE_FILES):
+    if draw_missing and len(found) < len(FIGURE_FILES):
         with tempfile.TemporaryDirectory() as tmp:
             for p in save_figures(result, tmp):
                 found.setdefault(p.name, p.read_bytes())
@@ -572,14 +741,17 @@ def _figure_pngs(result: SimulationResult, run_dir: Path | None) -> list[tuple[s
 
 
 def report_sections(
-    result: SimulationResult, run_dir: str | Path | None = None
+    result: SimulationResult, run_dir: str | Path | None = None, *, figures: bool = True
 ) -> list[tuple[str, str]]:
-    """The ``(heading, html)`` sections of a run's report (for :func:`html_page`)."""
+    """The ``(heading, html)`` sections of a run's report (for :func:`html_page`).
+
+    ``figures=False``: only the figures already in ``run_dir`` are shown (none drawn).
+    """
     rd = Path(run_dir) if run_dir is not None else None
     sc = result.scenario
-    figures = "".join(
+    figures_html = "".join(
         image_html(png, name.removesuffix(".png").replace("_", " "), FIGURE_CAPTIONS.get(name, ""))
-        for name, png in _figure_pngs(result, rd)
+        for name, png in _figure_pngs(result, rd, figures)
     )
     toml_text = sc.source
     if rd is not None and (rd / "scenario.toml").is_file():
@@ -605,18 +777,25 @@ def report_sections(
         ("Scenario", summary_html(result)),
         ("Metrics", metrics_table_html(result.metrics)),
         ("Trajectory view", view + video),
-        ("Figures", figures or "<p class='muted'>no figures</p>"),
+        (
+            "Figures",
+            figures_html
+            or "<p class='muted'>No figures in the run directory (run "
+            "without --no-plots, or remake this page with <code>avtflock report</code>).</p>",
+        ),
         ("Scenario TOML", f"<pre id='scenario-toml'>{escape(toml_text)}</pre>"),
     ]
     return sections
 
 
-def build_report(result: SimulationResult, run_dir: str | Path | None = None) -> str:
-    """The report page of a run as HTML text."""
+def build_report(
+    result: SimulationResult, run_dir: str | Path | None = None, *, figures: bool = True
+) -> str:
+    """The report page of a run as HTML text (``figures`` as in :func:`report_sections`)."""
     sc = result.scenario
     return html_page(
         f"avtflock run: {sc.name}",
-        report_sections(result, run_dir),
+        report_sections(result, run_dir, figures=figures),
         subtitle=f"estimator {sc.estimator.kind} · seed {result.seed} · {sc.n_robots} robots · "
         f"{sc.duration:g} s",
         plotly=True,
@@ -624,17 +803,22 @@ def build_report(result: SimulationResult, run_dir: str | Path | None = None) ->
 
 
 def write_report(
-    result: SimulationResult, run_dir: str | Path, path: str | Path | None = None
+    result: SimulationResult,
+    run_dir: str | Path,
+    path: str | Path | None = None,
+    *,
+    figures: bool = True,
 ) -> Path:
     """Write the report page of a run (default ``RUN_DIR/report.html``); returns its path.
 
     Figures are taken from the run directory; those missing are drawn for the page (the run
-    directory is not changed). Written via a temporary file and renamed.
+    directory is not changed), unless ``figures=False``. Written via a temporary file and
+    renamed.
     """
     rd = Path(run_dir)
     out = Path(path) if path is not None else rd / REPORT_FILE
     out.parent.mkdir(parents=True, exist_ok=True)
-    text = build_report(result, rd)
+    text = build_report(result, rd, figures=figures)
     fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.")
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as fh:
@@ -645,4 +829,3 @@ def write_report(
         Path(tmp).unlink(missing_ok=True)
         raise
     return out
-

@@ -47,7 +47,8 @@ Sweep directory (``OUT``)::
 A run's ``<id>`` is the sha256 of a canonical JSON of the fully resolved scenario TOML, the
 overrides (``[set]`` and the grid point) and the seed: rerunning a sweep skips every run
 whose file exists, so an interrupted sweep (Ctrl-C, a killed worker or process) loses at
-most the runs that were in flight, and sweeps sharing a directory share their common runs.
+most the runs that were in flight, and sweeps sharing a directory share their common runs
+(the tables hold only the current sweep's runs).
 The id does not include the avtflock version: after changing the simulation code, use a new
 directory. Every run is deterministic given its seed, so the tables are bit-identical
 whatever the number of workers or the executor (``wall_time_s`` aside, which is kept in
@@ -164,6 +165,17 @@ def _show(value: Any) -> str:
     return repr(value)
 
 
+def _plain(value: Any) -> Any:
+    """Plain JSON/TOML data: tuples as lists, NumPy scalars and arrays as Python values."""
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    if hasattr(value, "tolist") and not isinstance(value, str | bytes):
+        return _plain(value.tolist())
+    return value
+
+
 def _first_leaf(table: Mapping[str, Any]) -> str:
     """``{"range": {"noise_std": 0.1}}`` → ``"range.noise_std"`` (for hints)."""
     for key, value in table.items():
@@ -180,7 +192,7 @@ def _canonical(value: Any) -> str:
 class SweepFile(BaseModel):
     """The sweep file as written (see the module docstring)."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
+    model_config = ConfigDict(extra="forbid", frozen=True)
 
     scenario: str
     description: str = ""
@@ -193,6 +205,7 @@ class SweepFile(BaseModel):
     @classmethod
     def _seeds(cls, v: Any) -> list[int]:
         hint = "a count (5: seeds 0..4) or a list of seeds ([0, 3, 7])"
+        v = _plain(v)
         if isinstance(v, int) and not isinstance(v, bool):
             if v < 1:
                 raise ValueError(f"seeds: need at least 1 seed (got {v}); {hint}")
@@ -221,6 +234,7 @@ class SweepFile(BaseModel):
     def _set(cls, v: Any) -> Any:
         if not isinstance(v, dict):
             raise ValueError('set: expected a table of "dotted.key" = value')
+        v = _plain(v)
         for key, value in v.items():
             if "." not in key and isinstance(value, dict) and value:
                 inner = _first_leaf(value)
@@ -235,6 +249,7 @@ class SweepFile(BaseModel):
     def _grid(cls, v: Any) -> Any:
         if not isinstance(v, dict):
             raise ValueError('grid: expected a table of "dotted.key" = [values]')
+        v = _plain(v)
         for key, values in v.items():
             if "." not in key and isinstance(values, dict):
                 inner = _first_leaf(values) or "key"
@@ -404,27 +419,30 @@ def load_sweep(spec_or_path: str | Path | Mapping[str, Any] | SweepPlan) -> Swee
             )
         scenario = str(path)
 
-    try:
-        load_config(scenario)
-    except ScenarioError as exc:
-        raise SweepError(f"scenario {spec.scenario!r}: {exc}") from None
-    try:
-        base = load_config(scenario, spec.overrides)
-    except ScenarioError as exc:
-        for key, value in spec.overrides.items():
-            try:
-                load_config(scenario, {key: value})
-            except ScenarioError as one:
-                raise _blame(f'set."{key}"', value, str(one)) from None
-        raise SweepError(f"set: {exc}") from None
-    base_data = config_to_dict(base)
-
-    for key, values in spec.grid.items():
-        for value in values:
-            try:
-                validate_config(apply_overrides(base_data, {key: value}))
-            except ScenarioError as exc:
-                raise _blame(f'grid."{key}"', value, str(exc)) from None
+    # Blame the first culprit: the scenario, a set key, a swept value, then a grid point.
+    # Warnings only from the grid points, which are what will run.
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ScenarioWarning)
+        try:
+            load_config(scenario)
+        except ScenarioError as exc:
+            raise SweepError(f"scenario {spec.scenario!r}: {exc}") from None
+        try:
+            base = load_config(scenario, spec.overrides)
+        except ScenarioError as exc:
+            for key, value in spec.overrides.items():
+                try:
+                    load_config(scenario, {key: value})
+                except ScenarioError as one:
+                    raise _blame(f'set."{key}"', value, str(one)) from None
+            raise SweepError(f"set: {exc}") from None
+        base_data = config_to_dict(base)
+        for key, values in spec.grid.items():
+            for value in values:
+                try:
+                    validate_config(apply_overrides(base_data, {key: value}))
+                except ScenarioError as exc:
+                    raise _blame(f'grid."{key}"', value, str(exc)) from None
 
     keys = tuple(spec.grid)
     points = tuple(
@@ -980,8 +998,9 @@ def run_sweep(
     SweepInterrupted
         Ctrl-C: pending runs cancelled, runs in flight lost, finished runs kept.
     SweepRunError
-        A run raised or a worker died; no new run is started, those in flight finish and
-        are kept, and no table is written.
+        A run raised (or, locally, workers died more than :data:`POOL_RESTARTS` times; Dask
+        retries a run whose worker died by itself): no new run is started, those in flight
+        finish and are kept, and no table is written.
     """
     if scheduler is not None and dask_local:
         raise SweepError("--scheduler and --dask-local exclude each other")
