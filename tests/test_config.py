@@ -40,6 +40,8 @@ def test_paper_differs_from_table1_only_in_documented_deviations():
     for key, (ours, table1) in deviations.items():
         assert a["flocking"]["pi"].pop(key) == ours
         assert b["flocking"]["pi"].pop(key) == table1
+    assert a["robots"].pop("speed_max") == 0.3
+    assert b["robots"].pop("speed_max") == float("inf")
     for key in ("name", "description"):
         a.pop(key), b.pop(key)
     assert a == b

@@ -98,6 +98,48 @@ def test_gps_loss_switches_mode_and_controller_sees_beliefs_only():
     assert np.abs(r.q_belief[after, 2] - r.q_true[after, 2]).max() > 0
 
 
+def test_commands_are_computed_from_beliefs_not_truth():
+    """Recompute the (stateless, K_i = 0) PI command from the recorded beliefs: it matches the
+    recorded command, while the same law on the true positions does not."""
+    from avtflock.flocking import pi_control
+
+    sc = avtflock.load_scenario(
+        "paper",
+        {"simulation.duration": 20.0, "flocking.pi.ki_alpha": 0.0, "sensors.gps.noise_std": 0.02},
+    )
+    r = avtflock.simulate(sc, seed=2)
+    zero = np.zeros((sc.n_robots, 2))
+    for k in range(0, r.t.size, 20):
+        from_belief, _ = pi_control(
+            sc.flocking, sc.obstacles, r.q_belief[k], zero, r.q_ref[k], sc.dt
+        )
+        from_truth, _ = pi_control(sc.flocking, sc.obstacles, r.q_true[k], zero, r.q_ref[k], sc.dt)
+        np.testing.assert_allclose(r.command[k], from_belief, atol=1e-9)
+        assert np.abs(from_truth - r.command[k]).max() > 1e-6
+
+
+def test_channel_reseeded_after_silence():
+    """A range channel silent for longer than reset_after restarts at its next reading; one
+    that was never read is never used."""
+    sc = avtflock.load_scenario(
+        "paper",
+        {
+            "simulation.duration": 30.0,
+            "sensors.range.dropout": 0.9,
+            "estimator.avt.reset_after": 0.05,
+        },
+    )
+    r = avtflock.simulate(sc, seed=0)
+    meas, filt = r.range_measured[:, 5, :], r.range_filtered[:, 5, :]
+    # with reset_after (0.05 s) < record_dt, a usable channel was read at most 0.05 s ago; a
+    # recorded filtered value without a reading in the same sample is therefore rare, and a
+    # restart sets the value to the reading exactly:
+    fresh = np.isfinite(meas) & np.isfinite(filt)
+    assert fresh.any()
+    assert np.isnan(filt[~np.isfinite(meas)]).mean() > 0.5
+    assert np.isnan(r.range_filtered[:, 5, 5]).all()  # no channel to itself
+
+
 def test_dead_reckoning_with_too_few_anchors():
     """Three robots: the GPS-denied one has only two anchors, so it must dead-reckon."""
     sc = avtflock.load_scenario(

@@ -402,12 +402,33 @@ def export(
 
 
 def main() -> None:
-    """Entry point of the ``avtflock`` console script."""
+    """Entry point of the ``avtflock`` console script.
+
+    Usage errors (an unknown option, ``--seed -1``) are reported in one line with exit code 2,
+    like bad scenario values, instead of click's multi-line box.
+    """
     try:
-        app()
+        code = app(standalone_mode=False)
     except (ScenarioError, RunDirectoryError) as exc:
         err.print(f"[bold red]error:[/] {exc}", soft_wrap=True)
         sys.exit(2)
+    except typer.Exit as exc:
+        sys.exit(exc.exit_code)
+    except typer.Abort:
+        err.print("aborted")
+        sys.exit(130)
+    except Exception as exc:
+        # click's UsageError family (vendored by typer): exit code 2 and format_message().
+        if getattr(exc, "exit_code", None) == 2 and hasattr(exc, "format_message"):
+            ctx = getattr(exc, "ctx", None)
+            where = f"avtflock {ctx.info_name}: " if ctx is not None and ctx.info_name else ""
+            err.print(
+                f"[bold red]error:[/] {where}{exc.format_message()} (see --help)", soft_wrap=True
+            )
+            sys.exit(2)
+        raise
+    if isinstance(code, int) and code:
+        sys.exit(code)
 
 
 if __name__ == "__main__":

@@ -344,7 +344,8 @@ def run_chunk(
                     filtered[i, j] = measured[i, j]
                     continue
                 if valid:
-                    if t - last_seen[i, j] > ep[E_RESET_AFTER]:
+                    seen = last_seen[i, j]
+                    if seen == -np.inf or t - seen > ep[E_RESET_AFTER]:
                         avt_value[i, j] = min(max(reading, ep[E_V_MIN]), ep[E_V_MAX])
                         avt_delta[i, j] = ep[E_DELTA_MIN]
                         avt_last[i, j] = NO_FEEDBACK
@@ -377,7 +378,11 @@ def run_chunk(
                         avt_delta[i, j] = d
                         avt_last[i, j] = f
                     last_seen[i, j] = t
-                usable[i, j] = requested and (t - last_seen[i, j] <= ep[E_RESET_AFTER])
+                usable[i, j] = (
+                    requested
+                    and last_seen[i, j] > -np.inf
+                    and t - last_seen[i, j] <= ep[E_RESET_AFTER]
+                )
                 filtered[i, j] = avt_value[i, j] if usable[i, j] else np.nan
         # Beliefs: GPS fix, multilateration (eq. (18)-(20)) or dead reckoning.
         for i in range(n):

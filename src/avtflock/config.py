@@ -18,7 +18,7 @@ from typing import Annotated, Any, Literal
 
 import numpy as np
 import tomli_w
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, StrictInt, ValidationError, model_validator
 
 from avtflock.flocking import FlockingParams, OlfatiSaberGains, PIGains
 from avtflock.obstacles import Obstacles
@@ -28,8 +28,12 @@ from avtflock.sensing import GPSParams, GPSSchedule, RangeSensorParams
 from avtflock.unicycle import UnicycleParams
 
 PosFloat = Annotated[float, Field(gt=0)]
+PosFloatOrInf = Annotated[float, Field(gt=0, allow_inf_nan=True)]  # inf means "no bound"
 NonNegFloat = Annotated[float, Field(ge=0)]
 Point = tuple[float, float]
+
+
+MAX_STEPS = 1e9
 
 
 class ScenarioError(ValueError):
@@ -41,7 +45,8 @@ class ScenarioWarning(UserWarning):
 
 
 class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # NaN and ±inf are rejected everywhere except in fields typed PosFloatOrInf.
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class SimulationConfig(_Model):
@@ -72,7 +77,7 @@ class RobotsConfig(_Model):
     count: Annotated[int, Field(ge=1, le=1_000_000)] = 6
     offset: Annotated[float, Field(gt=0)] = 0.01
     omega_max: PosFloat = math.pi
-    speed_max: PosFloat = math.inf
+    speed_max: PosFloatOrInf = math.inf
     integrator: Literal["euler", "rk4"] = "euler"
     initial: InitialConfig = InitialConfig()
 
@@ -83,7 +88,7 @@ class PIConfig(_Model):
     kp_beta: NonNegFloat = 0.3
     kp_gamma: NonNegFloat = 0.4
     nav_limit: tuple[PosFloat, PosFloat] = (1.75, 1.75)
-    integral_limit: PosFloat = math.inf
+    integral_limit: PosFloatOrInf = math.inf
     repulsion: Literal["sigma", "unit"] = "sigma"
     share_obstacle_terms: bool = True
 
@@ -128,6 +133,12 @@ class CircleObstacleConfig(_Model):
 class WallConfig(_Model):
     start: Point
     end: Point
+
+    @model_validator(mode="after")
+    def _length(self) -> WallConfig:
+        if self.start == self.end:
+            raise ValueError(f"end: a wall needs two distinct end points (got {self.start} twice)")
+        return self
 
 
 class ObstaclesConfig(_Model):
@@ -189,7 +200,7 @@ class RangeConfig(_Model):
 
 class GPSConfig(_Model):
     noise_std: NonNegFloat = 0.0
-    never: list[int] = []
+    never: list[StrictInt] = []
     lost_at: dict[int, NonNegFloat] = {}
 
 
@@ -243,6 +254,17 @@ class ScenarioConfig(_Model):
             raise ValueError(f"simulation.dt: must be <= simulation.duration ({sim.duration})")
         if sim.record_dt < sim.dt:
             raise ValueError(f"simulation.record_dt: must be >= simulation.dt ({sim.dt})")
+        if sim.duration / sim.dt > MAX_STEPS:
+            raise ValueError(
+                f"simulation.dt: duration / dt = {sim.duration / sim.dt:.3g} steps, "
+                f"more than {MAX_STEPS:.0e}"
+            )
+        reset_after = self.estimator.avt.reset_after
+        if reset_after < sim.dt:
+            raise ValueError(
+                f"estimator.avt.reset_after: must be >= simulation.dt ({sim.dt}), or every "
+                f"reading would restart its tracker (got {reset_after})"
+            )
         gps = self.sensors.gps
         for key, ids in (("never", gps.never), ("lost_at", list(gps.lost_at))):
             for i in ids:
@@ -370,6 +392,15 @@ def validate_config(data: Mapping[str, Any]) -> ScenarioConfig:
 
 
 def _warn_doubtful(cfg: ScenarioConfig) -> None:
+    sim = cfg.simulation
+    if sim.settle_time >= sim.duration:
+        warnings.warn(
+            f"simulation.settle_time = {sim.settle_time} s is not below simulation.duration = "
+            f"{sim.duration} s: the after-settling metrics (min distance, lattice deviation, "
+            "connectivity) will be empty",
+            ScenarioWarning,
+            stacklevel=3,
+        )
     avt, noise = cfg.estimator.avt, cfg.sensors.range.noise_std
     if cfg.estimator.kind == "avt" and noise > 0 and avt.delta_min > 0.2 * noise:
         warnings.warn(
@@ -430,6 +461,23 @@ def load_scenario(name_or_path: str | Path, overrides: Mapping[str, Any] | None 
     return build_scenario(load_config(name_or_path, parsed))
 
 
+def _as_scenario_error(func):
+    """Parameter classes validate too; surface their ValueErrors as one-line ScenarioErrors."""
+
+    def wrapper(cfg: ScenarioConfig) -> Scenario:
+        try:
+            return func(cfg)
+        except ScenarioError:
+            raise
+        except ValueError as exc:
+            raise ScenarioError(f"{cfg.name}: {exc}") from None
+
+    wrapper.__doc__ = func.__doc__
+    wrapper.__name__ = func.__name__
+    return wrapper
+
+
+@_as_scenario_error
 def build_scenario(cfg: ScenarioConfig) -> Scenario:
     """Turn a validated config into the frozen :class:`Scenario` the engine runs."""
     n = cfg.robots.count

@@ -12,9 +12,10 @@ Every step, for all robots at once:
 5. The flocking command u_p becomes unicycle inputs [v, ω] = Λ⁻¹(θ) u_p (eq. (16)),
    saturated, and eq. (13) is integrated over dt.
 
-Randomness: ``SeedSequence(seed)`` is split into independent streams for the initial
-positions, the range noise and the GPS noise, each drawn in full every step whatever the
-estimator, so every estimator sees the same noise for the same seed.
+Randomness: ``SeedSequence(seed)`` is split into four independent streams: the initial
+positions, the range noise, the range dropouts and the GPS noise, each drawn in full (all
+pairs, all robots) every step whatever the estimator or backend, so every estimator sees the
+same noise for the same seed.
 """
 
 from __future__ import annotations
@@ -109,7 +110,7 @@ def simulate(
         Seed of every random draw (initial positions, range noise, range dropout, GPS noise).
         The same seed gives bit-identical results on the same machine and backend.
     progress : callable(step, n_steps), optional
-        Called every few hundred steps.
+        Called after every chunk of steps (``CHUNK_STEPS``, 1024 for small swarms).
     backend : {"auto", "numba", "numpy"}
         "numpy" runs the reference kernels step by step; "numba" runs the same pipeline
         compiled (:mod:`avtflock.compiled`), equal to the reference to floating-point
@@ -255,11 +256,12 @@ def _run_chunk_numpy(scenario, state, k0, k1, draws, q_refs, v_refs, k_rec, row,
         measured, valid = range_readings(scenario.range_sensor, q, z_range[c], u_drop[c], requested)
 
         if use_avt:
-            restart = valid & (t - last_seen > est.reset_after)
+            # A channel starts at its first reading, and again after a silence > reset_after.
+            restart = valid & (np.isneginf(last_seen) | (t - last_seen > est.reset_after))
             avt_state = avt_reset(avt_p, avt_state, restart, measured, initial_delta=est.delta_min)
             avt_state = avt_track(avt_p, avt_state, measured, active=valid & ~restart)
             last_seen = np.where(valid, t, last_seen)
-            usable = requested & (t - last_seen <= est.reset_after)
+            usable = requested & np.isfinite(last_seen) & (t - last_seen <= est.reset_after)
             filtered = np.where(usable, avt_state.value, np.nan)
         else:
             usable = valid
