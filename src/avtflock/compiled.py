@@ -77,6 +77,39 @@ N_S = 4
 N_E = 11
 NO_FEEDBACK = 2
 MODE_GPS, MODE_MULTILATERATION, MODE_DEAD_RECKONING = 0, 1, 2
+# Counter-based noise: the numba twin of avtflock.noise (same constants and streams).
+_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+_MIX_1 = np.uint64(0xBF58476D1CE4E5B9)
+_MIX_2 = np.uint64(0x94D049BB133111EB)
+STREAM_RANGE_NOISE, STREAM_DROPOUT, STREAM_GPS_X, STREAM_GPS_Y = 0, 2, 3, 5
+
+
+@njit(cache=True, inline="always")
+def _mix64(z: np.uint64) -> np.uint64:
+    """SplitMix64 finaliser (noise._mix)."""
+    z = z ^ (z >> np.uint64(30))
+    z = z * _MIX_1
+    z = z ^ (z >> np.uint64(27))
+    z = z * _MIX_2
+    return z ^ (z >> np.uint64(31))
+
+
+@njit(cache=True)
+def counter_uniform(key: np.uint64, stream: int, step: int, i: int, j: int) -> float:
+    """Uniform in [0, 1) for (key, stream, step, i, j): noise.counter_uniform."""
+    h = _mix64(key ^ (np.uint64(stream) * _GOLDEN))
+    h = _mix64(h + np.uint64(step) * _GOLDEN)
+    h = _mix64(h + np.uint64(i) * _GOLDEN)
+    h = _mix64(h + np.uint64(j) * _GOLDEN)
+    return float(h >> np.uint64(11)) / 9007199254740992.0
+
+
+@njit(cache=True)
+def counter_normal(key: np.uint64, stream: int, step: int, i: int, j: int) -> float:
+    """Standard normal (Box–Muller on streams ``stream``, ``stream + 1``): noise.counter_normal."""
+    u1 = counter_uniform(key, stream, step, i, j)
+    u2 = counter_uniform(key, stream + 1, step, i, j)
+    return math.sqrt(-2.0 * math.log1p(-u1)) * math.cos(2.0 * math.pi * u2)
 
 
 @njit(cache=True, inline="always")
@@ -261,9 +294,7 @@ def run_chunk(
     last_seen: np.ndarray,
     gps_from: np.ndarray,
     gps_until: np.ndarray,
-    z_range: np.ndarray,
-    u_drop: np.ndarray,
-    z_gps: np.ndarray,
+    key: np.uint64,
     q_ref: np.ndarray,
     v_ref: np.ndarray,
     fp: np.ndarray,
@@ -289,7 +320,8 @@ def run_chunk(
 ) -> int:
     """Run steps k0 … k1−1 of :func:`avtflock.engine.simulate`, updating the state in place.
 
-    Draw arrays and the reference are indexed by ``k − k0``; recorded samples are written at
+    Noise comes from the counter-based generator keyed by ``key`` (see avtflock.noise); the
+    reference arrays are indexed by ``k − k0``; recorded samples are written at
     the steps listed in ``k_rec`` starting at ``row``. Returns the next row. At
     ``k == n_steps`` the step is recorded but the robots are not moved (as in the engine).
     """
@@ -324,8 +356,10 @@ def run_chunk(
             q[i, 1] = pose[i, 1] + l_off * math.sin(th)
         for i in range(n):
             if avail[i]:
-                fix[i, 0] = q[i, 0] + sp[S_GPS_NOISE] * z_gps[c, i, 0]
-                fix[i, 1] = q[i, 1] + sp[S_GPS_NOISE] * z_gps[c, i, 1]
+                gx = counter_normal(key, STREAM_GPS_X, k, i, 0) if sp[S_GPS_NOISE] > 0 else 0.0
+                gy = counter_normal(key, STREAM_GPS_Y, k, i, 0) if sp[S_GPS_NOISE] > 0 else 0.0
+                fix[i, 0] = q[i, 0] + sp[S_GPS_NOISE] * gx
+                fix[i, 1] = q[i, 1] + sp[S_GPS_NOISE] * gy
             else:
                 fix[i, 0] = np.nan
                 fix[i, 1] = np.nan
@@ -333,11 +367,19 @@ def run_chunk(
         for i in range(n):
             for j in range(n):
                 requested = (not avail[i]) and avail[j] and i != j
-                dx = q[j, 0] - q[i, 0]
-                dy = q[j, 1] - q[i, 1]
-                true = math.sqrt(dx * dx + dy * dy)
-                valid = requested and true <= sp[S_MAX_RANGE] and u_drop[c, i, j] >= sp[S_DROPOUT]
-                reading = max(0.0, true + sp[S_RANGE_NOISE] * z_range[c, i, j])
+                valid = False
+                reading = np.nan
+                if requested:
+                    dx = q[j, 0] - q[i, 0]
+                    dy = q[j, 1] - q[i, 1]
+                    true = math.sqrt(dx * dx + dy * dy)
+                    valid = true <= sp[S_MAX_RANGE] and (
+                        sp[S_DROPOUT] == 0.0
+                        or counter_uniform(key, STREAM_DROPOUT, k, i, j) >= sp[S_DROPOUT]
+                    )
+                    if valid:
+                        z = counter_normal(key, STREAM_RANGE_NOISE, k, i, j)
+                        reading = max(0.0, true + sp[S_RANGE_NOISE] * z)
                 measured[i, j] = reading if valid else np.nan
                 if not use_avt:
                     usable[i, j] = valid

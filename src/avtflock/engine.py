@@ -12,10 +12,10 @@ Every step, for all robots at once:
 5. The flocking command u_p becomes unicycle inputs [v, ω] = Λ⁻¹(θ) u_p (eq. (16)),
    saturated, and eq. (13) is integrated over dt.
 
-Randomness: ``SeedSequence(seed)`` is split into four independent streams: the initial
-positions, the range noise, the range dropouts and the GPS noise, each drawn in full (all
-pairs, all robots) every step whatever the estimator or backend, so every estimator sees the
-same noise for the same seed.
+Randomness: initial positions come from ``SeedSequence(seed)``; sensor noise (range noise,
+range dropouts, GPS noise) from the counter-based generator of :mod:`avtflock.noise`, keyed by
+the seed: the noise of a reading is a function of (seed, step, robot, anchor) only, so every
+estimator, backend and neighbour-search method sees the same noise for the same seed.
 """
 
 from __future__ import annotations
@@ -31,6 +31,7 @@ from avtflock.avt import NO_FEEDBACK, AVTParams, AVTState, avt_reset, avt_track
 from avtflock.flocking import ControllerState, flocking_command
 from avtflock.metrics import compute_metrics
 from avtflock.multilateration import multilaterate_batch
+from avtflock.noise import step_draws, stream_key
 from avtflock.results import (
     MODE_DEAD_RECKONING,
     MODE_GPS,
@@ -129,13 +130,11 @@ def simulate(
     n_steps = scenario.n_steps
     every = scenario.record_every
 
-    # Four independent streams, each drawn in chunks of fixed shape whatever the estimator
-    # or backend, so that every configuration of a seed sees the same noise.
-    init_ss, range_ss, drop_ss, gps_ss = np.random.SeedSequence(seed).spawn(4)
-    rng_range = np.random.default_rng(range_ss)
-    rng_drop = np.random.default_rng(drop_ss)
-    rng_gps = np.random.default_rng(gps_ss)
+    # Initial positions from a sequential generator; sensor noise from the counter-based one
+    # (avtflock.noise), so each reading's noise depends only on (seed, step, robot, anchor).
+    init_ss = np.random.SeedSequence(seed).spawn(1)[0]
     pose = initial_poses(scenario.initial, n, np.random.default_rng(init_ss))
+    key = stream_key(seed)
 
     k_rec = np.arange(0, n_steps + 1, every)
     if k_rec[-1] != n_steps:
@@ -159,19 +158,13 @@ def simulate(
     row = 0
     for k0 in range(0, n_steps + 1, chunk):
         k1 = min(k0 + chunk, n_steps + 1)
-        size = k1 - k0
-        draws = (
-            rng_range.standard_normal((size, n, n)),
-            rng_drop.random((size, n, n)),
-            rng_gps.standard_normal((size, n, 2)),
-        )
         refs = [scenario.reference.evaluate(k * dt) for k in range(k0, k1)]
         q_ref = np.array([r[0] for r in refs])
         v_ref = np.array([r[1] for r in refs])
         if backend == "numba":
-            row = _run_chunk_numba(scenario, state, k0, k1, draws, q_ref, v_ref, k_rec, row, rec)
+            row = _run_chunk_numba(scenario, state, k0, k1, key, q_ref, v_ref, k_rec, row, rec)
         else:
-            row = _run_chunk_numpy(scenario, state, k0, k1, draws, q_ref, v_ref, k_rec, row, rec)
+            row = _run_chunk_numpy(scenario, state, k0, k1, key, q_ref, v_ref, k_rec, row, rec)
         if progress is not None:
             progress(min(k1, n_steps), n_steps)
 
@@ -232,7 +225,7 @@ class _EngineState:
         )
 
 
-def _run_chunk_numpy(scenario, state, k0, k1, draws, q_refs, v_refs, k_rec, row, rec) -> int:
+def _run_chunk_numpy(scenario, state, k0, k1, key, q_refs, v_refs, k_rec, row, rec) -> int:
     """Reference path: steps k0 … k1−1 with the NumPy kernels, one step at a time."""
     n = scenario.n_robots
     dt = scenario.dt
@@ -245,15 +238,15 @@ def _run_chunk_numpy(scenario, state, k0, k1, draws, q_refs, v_refs, k_rec, row,
     avt_state = AVTState(state.avt_value, state.avt_delta, state.avt_last)
     ctrl = ControllerState(state.integral, state.velocity)
     pose, predicted, last_seen = state.pose, state.predicted, state.last_seen
-    z_range, u_drop, z_gps = draws
     for k in range(k0, k1):
         c = k - k0
         t = k * dt
         avail = scenario.gps_schedule.available(t)
         q = offset_point(pose, l_off)
-        fix = gps_fixes(scenario.gps, q, avail, z_gps[c])
+        z_range, u_drop, z_gps = step_draws(key, k, n)
+        fix = gps_fixes(scenario.gps, q, avail, z_gps)
         requested = ~avail[:, None] & avail[None, :]
-        measured, valid = range_readings(scenario.range_sensor, q, z_range[c], u_drop[c], requested)
+        measured, valid = range_readings(scenario.range_sensor, q, z_range, u_drop, requested)
 
         if use_avt:
             # A channel starts at its first reading, and again after a silence > reset_after.
@@ -382,7 +375,7 @@ def _packed_params(scenario: Scenario) -> tuple[np.ndarray, ...]:
     return fp, up, sp, ep
 
 
-def _run_chunk_numba(scenario, state, k0, k1, draws, q_ref, v_ref, k_rec, row, rec) -> int:
+def _run_chunk_numba(scenario, state, k0, k1, key, q_ref, v_ref, k_rec, row, rec) -> int:
     """Fast path: the same steps through :func:`avtflock.compiled.run_chunk`."""
     from avtflock.compiled import run_chunk
 
@@ -395,7 +388,7 @@ def _run_chunk_numba(scenario, state, k0, k1, draws, q_ref, v_ref, k_rec, row, r
         state.avt_value, state.avt_delta, state.avt_last, state.last_seen,
         np.ascontiguousarray(sched.available_from, dtype=float),
         np.ascontiguousarray(sched.available_until, dtype=float),
-        *draws, q_ref, v_ref, fp, up, sp, ep,
+        np.uint64(key), q_ref, v_ref, fp, up, sp, ep,
         np.ascontiguousarray(obs.circle_centers), np.ascontiguousarray(obs.circle_radii),
         np.ascontiguousarray(obs.wall_starts), np.ascontiguousarray(obs.wall_ends),
         k_rec, row,
