@@ -37,6 +37,15 @@ CONFIGS = {
             "flocking.pi.share_obstacle_terms": False,
         },
     ),
+    "max-anchors-2-dropout": (
+        "paper",
+        {
+            "sensors.range.max_anchors": 3,
+            "sensors.range.dropout": 0.2,
+            "robots.count": 9,
+            "sensors.gps.never": [6, 9],
+        },
+    ),
     "dead-reckoning": (
         "paper",
         {"robots.count": 4, "sensors.gps.never": [3, 4], "sensors.gps.lost_at": {}},

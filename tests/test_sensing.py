@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from avtflock.sensing import (
+    range_readings,
     GPSParams,
     GPSSchedule,
     RangeSensorParams,
@@ -143,7 +144,7 @@ def test_dropout_fraction(p: float) -> None:
     n = 60
     rng = np.random.default_rng(7)
     positions = rng.uniform(0, 1, (n, 2))
-    params = RangeSensorParams(dropout=p, max_range=10.0)
+    params = RangeSensorParams(dropout=p, max_range=10.0, max_anchors=n)
     k = 10
     kept = sum(np.count_nonzero(measure_ranges(params, positions, rng)[1]) for _ in range(k))
     trials = k * n * (n - 1)
@@ -356,3 +357,19 @@ def test_from_events_matches_per_robot_rule(case) -> None:
     avail = GPSSchedule.from_events(n, never=sorted(never), lost_at=lost).available(t)
     expected = [i not in never and (i not in lost or t < lost[i]) for i in range(n)]
     assert avail.tolist() == expected
+
+
+def test_max_anchors_keeps_the_nearest() -> None:
+    # Robot 0 at the origin, partners at distances 1..5 along x (given in shuffled order).
+    positions = np.array([[0.0, 0.0], [3.0, 0.0], [1.0, 0.0], [5.0, 0.0], [2.0, 0.0], [4.0, 0.0]])
+    params = RangeSensorParams(noise_std=0.0, max_range=10.0, max_anchors=2)
+    requested = np.zeros((6, 6), dtype=bool)
+    requested[0, 1:] = True
+    z = np.zeros((6, 6))
+    u = np.ones((6, 6))
+    ranges, valid = range_readings(params, positions, z, u, requested)
+    assert set(np.flatnonzero(valid[0])) == {2, 4}  # the two nearest: distances 1 and 2
+    np.testing.assert_array_equal(ranges[0, [2, 4]], [1.0, 2.0])
+    assert not valid[1:].any()
+    with pytest.raises(ValueError, match="max_anchors"):
+        RangeSensorParams(max_anchors=0)

@@ -58,8 +58,8 @@ N_F = 28
 U_OFFSET, U_OMEGA_MAX, U_SPEED_MAX, U_RK4 = range(4)
 N_U = 4
 # Sensor parameters.
-S_RANGE_NOISE, S_MAX_RANGE, S_DROPOUT, S_GPS_NOISE = range(4)
-N_S = 4
+S_RANGE_NOISE, S_MAX_RANGE, S_DROPOUT, S_GPS_NOISE, S_MAX_ANCHORS = range(5)
+N_S = 5
 # Estimator parameters.
 (
     E_AVT,
@@ -279,6 +279,71 @@ def _integrate(pose: np.ndarray, inputs: np.ndarray, dt: float, rk4: bool) -> No
 
 
 @njit(cache=True)
+def _select_nearest(
+    cand_j: np.ndarray, cand_d: np.ndarray, ncand: int, max_anchors: int, selected: np.ndarray
+) -> None:
+    """Mark the max_anchors nearest candidates (ties by index), as sensing.range_readings."""
+    for a in range(ncand):
+        if ncand <= max_anchors:
+            selected[a] = True
+            continue
+        rank = 0
+        for b in range(ncand):
+            if cand_d[b] < cand_d[a] or (cand_d[b] == cand_d[a] and cand_j[b] < cand_j[a]):
+                rank += 1
+        selected[a] = rank < max_anchors
+
+
+@njit(cache=True)
+def _avt_channel_step(
+    value: np.ndarray,
+    delta: np.ndarray,
+    last: np.ndarray,
+    last_seen: np.ndarray,
+    i: int,
+    j: int,
+    reading: float,
+    t: float,
+    ep: np.ndarray,
+) -> None:
+    """One reading on AVT channel (i, j): start it, or Algorithm 1 + the step/value rules."""
+    seen = last_seen[i, j]
+    if seen == -np.inf or t - seen > ep[E_RESET_AFTER]:
+        value[i, j] = min(max(reading, ep[E_V_MIN]), ep[E_V_MAX])
+        delta[i, j] = ep[E_DELTA_MIN]
+        last[i, j] = NO_FEEDBACK
+    else:
+        err = value[i, j] - reading
+        if err < -ep[E_TOL]:
+            f = 1
+        elif err > ep[E_TOL]:
+            f = -1
+        else:
+            f = 0
+        p = last[i, j]
+        mul = 1.0
+        div = 1.0
+        if f == 0:
+            div = ep[E_DEC]
+        elif p == NO_FEEDBACK:
+            pass
+        elif p == 0:
+            if ep[E_BOOST] > 0.5:
+                mul = ep[E_INC]
+        elif p == f:
+            mul = ep[E_INC]
+        else:
+            div = ep[E_DEC]
+        d = delta[i, j] * mul / div
+        d = min(max(d, ep[E_DELTA_MIN]), ep[E_DELTA_MAX])
+        v = value[i, j] + f * d
+        value[i, j] = min(max(v, ep[E_V_MIN]), ep[E_V_MAX])
+        delta[i, j] = d
+        last[i, j] = f
+    last_seen[i, j] = t
+
+
+@njit(cache=True)
 def run_chunk(
     k0: int,
     k1: int,
@@ -346,6 +411,9 @@ def run_chunk(
     command = np.empty((n, 2))
     inputs = np.empty((n, 2))
     believed_pose = np.empty((n, 3))
+    cand_j = np.empty(n, dtype=np.int64)
+    cand_d = np.empty(n)
+    selected = np.empty(n, dtype=np.bool_)
     for k in range(k0, k1):
         c = k - k0
         t = k * dt
@@ -363,63 +431,41 @@ def run_chunk(
             else:
                 fix[i, 0] = np.nan
                 fix[i, 1] = np.nan
-        # Ranging of GPS-denied robots to GPS robots, then AVT or raw (§4.2, Algorithm 1).
+        # Ranging of GPS-denied robots to their nearest GPS robots, then AVT or raw (§4.2).
         for i in range(n):
+            ncand = 0
+            if not avail[i]:
+                for j in range(n):
+                    if avail[j] and j != i:
+                        dx = q[j, 0] - q[i, 0]
+                        dy = q[j, 1] - q[i, 1]
+                        true = math.sqrt(dx * dx + dy * dy)
+                        if true <= sp[S_MAX_RANGE]:
+                            cand_j[ncand] = j
+                            cand_d[ncand] = true
+                            ncand += 1
+            _select_nearest(cand_j, cand_d, ncand, int(sp[S_MAX_ANCHORS]), selected)
+            for j in range(n):
+                measured[i, j] = np.nan
+            for c_ in range(ncand):
+                if selected[c_]:
+                    j = cand_j[c_]
+                    if sp[S_DROPOUT] == 0.0 or (
+                        counter_uniform(key, STREAM_DROPOUT, k, i, j) >= sp[S_DROPOUT]
+                    ):
+                        z = counter_normal(key, STREAM_RANGE_NOISE, k, i, j)
+                        measured[i, j] = max(0.0, cand_d[c_] + sp[S_RANGE_NOISE] * z)
             for j in range(n):
                 requested = (not avail[i]) and avail[j] and i != j
-                valid = False
-                reading = np.nan
-                if requested:
-                    dx = q[j, 0] - q[i, 0]
-                    dy = q[j, 1] - q[i, 1]
-                    true = math.sqrt(dx * dx + dy * dy)
-                    valid = true <= sp[S_MAX_RANGE] and (
-                        sp[S_DROPOUT] == 0.0
-                        or counter_uniform(key, STREAM_DROPOUT, k, i, j) >= sp[S_DROPOUT]
-                    )
-                    if valid:
-                        z = counter_normal(key, STREAM_RANGE_NOISE, k, i, j)
-                        reading = max(0.0, true + sp[S_RANGE_NOISE] * z)
-                measured[i, j] = reading if valid else np.nan
+                valid = not np.isnan(measured[i, j])
                 if not use_avt:
                     usable[i, j] = valid
                     filtered[i, j] = measured[i, j]
                     continue
                 if valid:
-                    seen = last_seen[i, j]
-                    if seen == -np.inf or t - seen > ep[E_RESET_AFTER]:
-                        avt_value[i, j] = min(max(reading, ep[E_V_MIN]), ep[E_V_MAX])
-                        avt_delta[i, j] = ep[E_DELTA_MIN]
-                        avt_last[i, j] = NO_FEEDBACK
-                    else:
-                        err = avt_value[i, j] - reading
-                        if err < -ep[E_TOL]:
-                            f = 1
-                        elif err > ep[E_TOL]:
-                            f = -1
-                        else:
-                            f = 0
-                        p = avt_last[i, j]
-                        mul = 1.0
-                        div = 1.0
-                        if f == 0:
-                            div = ep[E_DEC]
-                        elif p == NO_FEEDBACK:
-                            pass
-                        elif p == 0:
-                            if ep[E_BOOST] > 0.5:
-                                mul = ep[E_INC]
-                        elif p == f:
-                            mul = ep[E_INC]
-                        else:
-                            div = ep[E_DEC]
-                        d = avt_delta[i, j] * mul / div
-                        d = min(max(d, ep[E_DELTA_MIN]), ep[E_DELTA_MAX])
-                        v = avt_value[i, j] + f * d
-                        avt_value[i, j] = min(max(v, ep[E_V_MIN]), ep[E_V_MAX])
-                        avt_delta[i, j] = d
-                        avt_last[i, j] = f
-                    last_seen[i, j] = t
+                    _avt_channel_step(
+                        avt_value, avt_delta, avt_last, last_seen, i, j, measured[i, j], t, ep
+                    )
                 usable[i, j] = (
                     requested
                     and last_seen[i, j] > -np.inf

@@ -196,6 +196,7 @@ class RangeConfig(_Model):
     noise_std: NonNegFloat = 0.05
     max_range: PosFloat = 5.0
     dropout: Annotated[float, Field(ge=0, lt=1)] = 0.0
+    max_anchors: Annotated[StrictInt, Field(ge=1)] = 8
 
 
 class GPSConfig(_Model):

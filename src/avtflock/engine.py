@@ -354,7 +354,7 @@ def _packed_params(scenario: Scenario) -> tuple[np.ndarray, ...]:
     u = scenario.unicycle
     up = np.array([u.offset, u.omega_max, u.speed_max, float(u.integrator == "rk4")])
     rs = scenario.range_sensor
-    sp = np.array([rs.noise_std, rs.max_range, rs.dropout, scenario.gps.noise_std])
+    sp = np.array([rs.noise_std, rs.max_range, rs.dropout, scenario.gps.noise_std, rs.max_anchors])
     e = scenario.estimator
     avt_p = _avt_params(scenario)
     ep = np.array(

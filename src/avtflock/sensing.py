@@ -75,6 +75,10 @@ class RangeSensorParams:
     dropout : float, default 0.0
         Probability in ``[0, 1)`` that an otherwise valid reading is lost, independently per
         ordered pair and per call.
+    max_anchors : int, default 8
+        A robot ranges to at most this many of its requested partners, the nearest ones (by
+        true distance, ties by index), ``>= 1`` — a bound real ranging radios have, and what
+        keeps a large swarm's estimation O(N). Dropout applies after this selection.
 
     References
     ----------
@@ -84,8 +88,13 @@ class RangeSensorParams:
     noise_std: float = 0.05
     max_range: float = 5.0
     dropout: float = 0.0
+    max_anchors: int = 8
 
     def __post_init__(self) -> None:
+        if isinstance(self.max_anchors, bool) or not isinstance(self.max_anchors, int | np.integer):
+            raise ValueError(f"max_anchors must be an integer >= 1, got {self.max_anchors!r}")
+        if self.max_anchors < 1:
+            raise ValueError(f"max_anchors must be >= 1, got {self.max_anchors!r}")
         noise_std = _real("noise_std", self.noise_std)
         if not (math.isfinite(noise_std) and noise_std >= 0.0):
             raise ValueError(f"noise_std must be finite and >= 0 (m), got {self.noise_std!r}")
@@ -193,10 +202,18 @@ def range_readings(
     true = pairwise_ranges(positions)
     z, u = noise, uniform
     reading = np.maximum(0.0, true + params.noise_std * z)
-    valid = (true <= params.max_range) & (u >= params.dropout)
-    np.fill_diagonal(valid, False)
+    candidate = true <= params.max_range
+    np.fill_diagonal(candidate, False)
     if requested is not None:
-        valid &= requested
+        candidate &= requested
+    n = true.shape[0]
+    if n > params.max_anchors:
+        # Keep each row's max_anchors nearest candidates (stable sort: ties by index).
+        order = np.argsort(np.where(candidate, true, np.inf), axis=1, kind="stable")
+        rank = np.empty_like(order)
+        np.put_along_axis(rank, order, np.arange(n)[None, :], axis=1)
+        candidate &= rank < params.max_anchors
+    valid = candidate & (u >= params.dropout)
     return np.where(valid, reading, np.nan), valid
 
 
