@@ -83,3 +83,40 @@ def test_unknown_backend_rejected():
     sc = avtflock.load_scenario("paper", {"simulation.duration": 1.0})
     with pytest.raises(ValueError, match="backend"):
         avtflock.simulate(sc, backend="cuda")
+
+
+@pytest.mark.parametrize(
+    ("name", "overrides"),
+    [
+        ("paper", {}),
+        ("paper", {"estimator.kind": "raw"}),
+        ("paper", {"flocking.controller": "olfati-saber"}),
+        (
+            "paper",
+            {
+                "robots.count": 30,
+                "robots.initial.x_range": [0.0, 3.0],
+                "robots.initial.y_range": [0.0, 3.0],
+                "robots.initial.min_spacing": 0.35,
+                "sensors.gps.never": [6, 11, 17, 23, 29],
+                "sensors.range.max_range": 1.2,
+                "sensors.range.max_anchors": 5,
+                "sensors.range.dropout": 0.1,
+            },
+        ),
+    ],
+)
+def test_cell_lists_equal_dense(name, overrides):
+    """The neighbour-list path (cell lists, AVT channels in slots) equals the all-pairs path."""
+    sc = avtflock.load_scenario(name, {"simulation.duration": 15.0, **overrides})
+    dense = avtflock.simulate(sc, seed=1, backend="numba", neighbours="dense")
+    cells = avtflock.simulate(sc, seed=1, backend="numba", neighbours="cells")
+    assert cells.metrics["neighbours"] == "cells" and dense.metrics["neighbours"] == "dense"
+    assert cells.range_measured.shape[-1] == 0  # no (N, N) series in cell mode
+    for key in ("q_true", "theta", "q_belief", "command", "inputs"):
+        np.testing.assert_allclose(
+            cells.series()[key], dense.series()[key], rtol=0, atol=1e-9, err_msg=key
+        )
+    np.testing.assert_array_equal(cells.mode, dense.mode)
+    for key in ("min_interrobot_distance_m", "lattice_deviation", "connected_fraction"):
+        assert cells.metrics[key] == pytest.approx(dense.metrics[key], abs=1e-9)

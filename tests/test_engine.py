@@ -166,3 +166,14 @@ def test_rk4_and_euler_close_on_short_run():
         avtflock.load_scenario("paper", {**base, "robots.integrator": "rk4"}), seed=0
     )
     assert np.abs(a.q_true - b.q_true).max() < 0.05
+
+
+def test_pair_statistics_kdtree_equals_dense(monkeypatch):
+    from avtflock import metrics
+
+    rng = np.random.default_rng(0)
+    q = rng.uniform(0, 6, size=(3, 260, 2))
+    big = metrics._pair_statistics(q, 0.6, 0.41)  # k-d tree path (N > 200)
+    monkeypatch.setattr(metrics, "DENSE_METRICS_MAX_ROBOTS", 10_000)
+    dense = metrics._pair_statistics(q, 0.6, 0.41)
+    assert big == pytest.approx(dense, rel=1e-12)

@@ -344,6 +344,33 @@ def _avt_channel_step(
 
 
 @njit(cache=True)
+def _channel(
+    slot_anchor: np.ndarray, last_seen: np.ndarray, i: int, j: int, t: float, reset_after: float
+) -> int:
+    """Channel index of reading (i, j): j itself (dense, one channel per pair), or a slot.
+
+    Slot mode (``slot_anchor`` has shape (N, S)): the slot already tracking anchor j, else a
+    free slot, else the slot silent the longest (a stale channel would restart anyway; evicting
+    a live one is the only way the two modes can differ, with more than S channels alive).
+    """
+    if slot_anchor.shape[1] == 0:
+        return j
+    best = -1
+    oldest = np.inf
+    for s_ in range(slot_anchor.shape[1]):
+        a = slot_anchor[i, s_]
+        if a == j:
+            return s_
+        seen = last_seen[i, s_] if a >= 0 else -np.inf
+        if seen < oldest:
+            oldest = seen
+            best = s_
+    slot_anchor[i, best] = j
+    last_seen[i, best] = -np.inf  # a new channel starts at its first reading
+    return best
+
+
+@njit(cache=True)
 def run_chunk(
     k0: int,
     k1: int,
@@ -357,6 +384,8 @@ def run_chunk(
     avt_delta: np.ndarray,
     avt_last: np.ndarray,
     last_seen: np.ndarray,
+    slot_anchor: np.ndarray,
+    use_cells: bool,
     gps_from: np.ndarray,
     gps_until: np.ndarray,
     key: np.uint64,
@@ -385,10 +414,14 @@ def run_chunk(
 ) -> int:
     """Run steps k0 … k1−1 of :func:`avtflock.engine.simulate`, updating the state in place.
 
-    Noise comes from the counter-based generator keyed by ``key`` (see avtflock.noise); the
-    reference arrays are indexed by ``k − k0``; recorded samples are written at
-    the steps listed in ``k_rec`` starting at ``row``. Returns the next row. At
-    ``k == n_steps`` the step is recorded but the robots are not moved (as in the engine).
+    Dense mode (``use_cells`` False, AVT arrays (N, N), ``slot_anchor`` (N, 0)) visits all
+    pairs; cell mode finds neighbours with cell lists (O(N) per step) and keeps each robot's
+    AVT channels in S slots (AVT arrays and ``slot_anchor`` (N, S)). Both visit neighbours in
+    increasing index order and so compute the same sums. Noise comes from the counter-based
+    generator keyed by ``key`` (avtflock.noise); reference arrays are indexed by ``k − k0``;
+    samples are written at the steps in ``k_rec`` from ``row`` on (ranges only if ``rec_meas``
+    has N columns). Returns the next row. At ``k == n_steps`` the step is recorded but the
+    robots are not moved (as in the engine).
     """
     n = pose.shape[0]
     l_off = up[U_OFFSET]
@@ -398,12 +431,13 @@ def run_chunk(
     unit = fp[F_UNIT] > 0.5
     pi_law = fp[F_CONTROLLER] < 0.5
     n_obs = circle_r.shape[0] + wall_s.shape[0]
+    record_ranges = rec_meas.shape[2] == n
+    max_anchors = int(sp[S_MAX_ANCHORS])
+    reset_after = ep[E_RESET_AFTER]
     q = np.empty((n, 2))
     avail = np.empty(n, dtype=np.bool_)
+    denied = np.empty(n, dtype=np.bool_)
     fix = np.empty((n, 2))
-    measured = np.empty((n, n))
-    filtered = np.empty((n, n))
-    usable = np.zeros((n, n), dtype=np.bool_)
     belief = np.empty((n, 2))
     mode = np.empty(n, dtype=np.int8)
     grad = np.empty((n, 2))
@@ -411,14 +445,30 @@ def run_chunk(
     command = np.empty((n, 2))
     inputs = np.empty((n, 2))
     believed_pose = np.empty((n, 3))
-    cand_j = np.empty(n, dtype=np.int64)
-    cand_d = np.empty(n)
-    selected = np.empty(n, dtype=np.bool_)
+    cap = n if not use_cells else min(n, 4096)
+    cand_j = np.empty(cap, dtype=np.int64)
+    cand_d = np.empty(cap)
+    selected = np.empty(cap, dtype=np.bool_)
+    # per-robot readings of this step (for the record) and usable anchors (for eq. (18)-(20))
+    n_chan = avt_value.shape[1]
+    read_j = np.empty((n, max_anchors), dtype=np.int64)
+    read_v = np.empty((n, max_anchors))
+    n_read = np.zeros(n, dtype=np.int64)
+    use_j = np.empty(n_chan, dtype=np.int64)
+    use_v = np.empty(n_chan)
+    anchors = np.empty((n_chan, 2))
+    ones = np.ones(n_chan, dtype=np.bool_)
+    nbr_j = np.empty(cap, dtype=np.int64)
+    nbr_d2 = np.empty(cap)
+    nbr_start = np.zeros(n + 1, dtype=np.int64)
+    everyone = np.ones(n, dtype=np.bool_)
+    nbr_idx = np.empty(n * (n - 1) if not use_cells else 64 * n, dtype=np.int64)
     for k in range(k0, k1):
         c = k - k0
         t = k * dt
         for i in range(n):
             avail[i] = gps_from[i] <= t and t < gps_until[i]
+            denied[i] = not avail[i]
             th = pose[i, 2]
             q[i, 0] = pose[i, 0] + l_off * math.cos(th)  # eq. (14)
             q[i, 1] = pose[i, 1] + l_off * math.sin(th)
@@ -431,10 +481,34 @@ def run_chunk(
             else:
                 fix[i, 0] = np.nan
                 fix[i, 1] = np.nan
-        # Ranging of GPS-denied robots to their nearest GPS robots, then AVT or raw (§4.2).
+        # Ranging of GPS-denied robots to their nearest GPS robots (sensor model of
+        # sensing.range_readings), each reading into its AVT channel (§4.2, Algorithm 1).
+        _, g_starts, g_order, gx0, gy0, gcell, gnx, gny = build_cells(q, avail, sp[S_MAX_RANGE])
         for i in range(n):
+            n_read[i] = 0
+            if avail[i]:
+                continue
             ncand = 0
-            if not avail[i]:
+            if use_cells:
+                ncand = _neighbours(
+                    q[i, 0],
+                    q[i, 1],
+                    sp[S_MAX_RANGE],
+                    q,
+                    g_starts,
+                    g_order,
+                    gx0,
+                    gy0,
+                    gcell,
+                    gnx,
+                    gny,
+                    cand_j,
+                    cand_d,
+                    False,
+                )
+                for a in range(ncand):
+                    cand_d[a] = math.sqrt(cand_d[a])
+            else:
                 for j in range(n):
                     if avail[j] and j != i:
                         dx = q[j, 0] - q[i, 0]
@@ -444,34 +518,25 @@ def run_chunk(
                             cand_j[ncand] = j
                             cand_d[ncand] = true
                             ncand += 1
-            _select_nearest(cand_j, cand_d, ncand, int(sp[S_MAX_ANCHORS]), selected)
-            for j in range(n):
-                measured[i, j] = np.nan
-            for c_ in range(ncand):
-                if selected[c_]:
-                    j = cand_j[c_]
-                    if sp[S_DROPOUT] == 0.0 or (
-                        counter_uniform(key, STREAM_DROPOUT, k, i, j) >= sp[S_DROPOUT]
-                    ):
-                        z = counter_normal(key, STREAM_RANGE_NOISE, k, i, j)
-                        measured[i, j] = max(0.0, cand_d[c_] + sp[S_RANGE_NOISE] * z)
-            for j in range(n):
-                requested = (not avail[i]) and avail[j] and i != j
-                valid = not np.isnan(measured[i, j])
-                if not use_avt:
-                    usable[i, j] = valid
-                    filtered[i, j] = measured[i, j]
+            _select_nearest(cand_j, cand_d, ncand, max_anchors, selected)
+            for a in range(ncand):
+                if not selected[a]:
                     continue
-                if valid:
+                j = cand_j[a]
+                if sp[S_DROPOUT] > 0.0 and (
+                    counter_uniform(key, STREAM_DROPOUT, k, i, j) < sp[S_DROPOUT]
+                ):
+                    continue
+                z = counter_normal(key, STREAM_RANGE_NOISE, k, i, j)
+                reading = max(0.0, cand_d[a] + sp[S_RANGE_NOISE] * z)
+                read_j[i, n_read[i]] = j
+                read_v[i, n_read[i]] = reading
+                n_read[i] += 1
+                if use_avt:
+                    ch = _channel(slot_anchor, last_seen, i, j, t, reset_after)
                     _avt_channel_step(
-                        avt_value, avt_delta, avt_last, last_seen, i, j, measured[i, j], t, ep
+                        avt_value, avt_delta, avt_last, last_seen, i, ch, reading, t, ep
                     )
-                usable[i, j] = (
-                    requested
-                    and last_seen[i, j] > -np.inf
-                    and t - last_seen[i, j] <= ep[E_RESET_AFTER]
-                )
-                filtered[i, j] = avt_value[i, j] if usable[i, j] else np.nan
         # Beliefs: GPS fix, multilateration (eq. (18)-(20)) or dead reckoning.
         for i in range(n):
             if avail[i]:
@@ -479,7 +544,37 @@ def run_chunk(
                 belief[i, 1] = fix[i, 1]
                 mode[i] = MODE_GPS
                 continue
-            ok, bx, by = _multilaterate_row(fix, filtered[i], usable[i], ep[E_MAX_COND])
+            m = 0
+            if not use_avt:
+                for a in range(n_read[i]):  # raw: this step's readings
+                    use_j[m] = read_j[i, a]
+                    use_v[m] = read_v[i, a]
+                    m += 1
+            else:  # AVT: every channel read within reset_after whose anchor still has GPS
+                for ch in range(n_chan):
+                    j = ch if slot_anchor.shape[1] == 0 else slot_anchor[i, ch]
+                    if j < 0 or j == i or not avail[j]:
+                        continue
+                    seen = last_seen[i, ch]
+                    if seen > -np.inf and t - seen <= reset_after:
+                        use_j[m] = j
+                        use_v[m] = avt_value[i, ch]
+                        m += 1
+            # increasing anchor index, as the dense reference (first usable = reference)
+            for a in range(1, m):
+                vj = use_j[a]
+                vv = use_v[a]
+                b = a - 1
+                while b >= 0 and use_j[b] > vj:
+                    use_j[b + 1] = use_j[b]
+                    use_v[b + 1] = use_v[b]
+                    b -= 1
+                use_j[b + 1] = vj
+                use_v[b + 1] = vv
+            for a in range(m):
+                anchors[a, 0] = fix[use_j[a], 0]
+                anchors[a, 1] = fix[use_j[a], 1]
+            ok, bx, by = _multilaterate_row(anchors[:m], use_v[:m], ones[:m], ep[E_MAX_COND])
             if ok:
                 belief[i, 0] = bx
                 belief[i, 1] = by
@@ -488,6 +583,42 @@ def run_chunk(
                 belief[i, 0] = predicted[i, 0]
                 belief[i, 1] = predicted[i, 1]
                 mode[i] = MODE_DEAD_RECKONING
+        # Neighbour lists on the beliefs (what robots broadcast): all others, or within r.
+        nnz = 0
+        _, b_starts, b_order, bx0, by0, bcell, bnx, bny = build_cells(belief, everyone, fp[F_R])
+        for i in range(n):
+            nbr_start[i] = nnz
+            if use_cells:
+                cnt = _neighbours(
+                    belief[i, 0],
+                    belief[i, 1],
+                    fp[F_R],
+                    belief,
+                    b_starts,
+                    b_order,
+                    bx0,
+                    by0,
+                    bcell,
+                    bnx,
+                    bny,
+                    nbr_j,
+                    nbr_d2,
+                    True,
+                )
+                if nnz + cnt > nbr_idx.shape[0]:
+                    grown = np.empty(2 * (nnz + cnt), dtype=np.int64)
+                    grown[:nnz] = nbr_idx[:nnz]
+                    nbr_idx = grown
+                for a in range(cnt):
+                    if nbr_j[a] != i:
+                        nbr_idx[nnz] = nbr_j[a]
+                        nnz += 1
+            else:
+                for j in range(n):
+                    if j != i:
+                        nbr_idx[nnz] = j
+                        nnz += 1
+        nbr_start[n] = nnz
         # α term: g_i = Σ_j φ_α(‖b_j − b_i‖_σ) n_ij (eq. (10), (21)), consensus for O-S (eq. (10)).
         qrx, qry = q_ref[c, 0], q_ref[c, 1]
         for i in range(n):
@@ -495,9 +626,8 @@ def run_chunk(
             gy = 0.0
             cx = 0.0
             cy = 0.0
-            for j in range(n):
-                if j == i:
-                    continue
+            for e_ in range(nbr_start[i], nbr_start[i + 1]):
+                j = nbr_idx[e_]
                 zx = belief[j, 0] - belief[i, 0]
                 zy = belief[j, 1] - belief[i, 1]
                 sq = zx * zx + zy * zy
@@ -543,9 +673,8 @@ def run_chunk(
                     bx = own[i, 0]
                     by = own[i, 1]
                     if share:
-                        for j in range(n):
-                            if j == i:
-                                continue
+                        for e_ in range(nbr_start[i], nbr_start[i + 1]):
+                            j = nbr_idx[e_]
                             zx = belief[j, 0] - belief[i, 0]
                             zy = belief[j, 1] - belief[i, 1]
                             if zx * zx + zy * zy < r2:
@@ -592,13 +721,29 @@ def run_chunk(
                 rec_belief[row, i, 1] = belief[i, 1]
                 rec_gps[row, i] = avail[i]
                 rec_mode[row, i] = mode[i]
-                for j in range(n):
-                    rec_meas[row, i, j] = measured[i, j]
-                    rec_filt[row, i, j] = filtered[i, j]
                 rec_cmd[row, i, 0] = command[i, 0]
                 rec_cmd[row, i, 1] = command[i, 1]
                 rec_inputs[row, i, 0] = inputs[i, 0]
                 rec_inputs[row, i, 1] = inputs[i, 1]
+                if record_ranges:
+                    for j in range(n):
+                        rec_meas[row, i, j] = np.nan
+                        rec_filt[row, i, j] = np.nan
+                    for a in range(n_read[i]):
+                        rec_meas[row, i, read_j[i, a]] = read_v[i, a]
+                        if not use_avt:
+                            rec_filt[row, i, read_j[i, a]] = read_v[i, a]
+            if record_ranges and use_avt:
+                for i in range(n):
+                    if avail[i]:
+                        continue
+                    for ch in range(n_chan):
+                        j = ch if slot_anchor.shape[1] == 0 else slot_anchor[i, ch]
+                        if j < 0 or j == i or not avail[j]:
+                            continue
+                        seen = last_seen[i, ch]
+                        if seen > -np.inf and t - seen <= reset_after:
+                            rec_filt[row, i, j] = avt_value[i, ch]
             rec_ref[row, 0] = qrx
             rec_ref[row, 1] = qry
             row += 1
@@ -696,3 +841,108 @@ def _olfati_saber_rest(
         scale = min(1.0, fp[F_SPEED_LIM] / max(speed, 1e-300))
         command[i, 0] = vx * scale
         command[i, 1] = vy * scale
+
+
+# ---------------------------------------------------------------------------------------------
+# Neighbour-list path for large swarms: cell lists instead of all pairs, AVT channels in slots.
+# ---------------------------------------------------------------------------------------------
+
+
+@njit(cache=True)
+def build_cells(
+    pos: np.ndarray, members: np.ndarray, radius: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float, float, int, int]:
+    """Cell list of the robots flagged in ``members`` (counting sort into square cells).
+
+    Cells are at least ``radius`` wide, so all neighbours within ``radius`` of a point are in
+    its cell or the 8 around it; the grid is kept to O(N) cells by widening cells if the
+    swarm is spread out. Returns (cell_of (N,), starts (n_cells + 1,), order, x0, y0, cell,
+    nx, ny); robots not in ``members`` have cell_of = -1.
+    """
+    n = pos.shape[0]
+    x0 = np.inf
+    y0 = np.inf
+    x1 = -np.inf
+    y1 = -np.inf
+    m = 0
+    for i in range(n):
+        if members[i]:
+            m += 1
+            x0 = min(x0, pos[i, 0])
+            y0 = min(y0, pos[i, 1])
+            x1 = max(x1, pos[i, 0])
+            y1 = max(y1, pos[i, 1])
+    if m == 0:
+        x0 = y0 = x1 = y1 = 0.0
+    cell = max(radius, 1e-9)
+    ext = max(x1 - x0, y1 - y0)
+    cell = max(cell, ext / math.sqrt(4.0 * max(m, 1)))
+    nx = int((x1 - x0) / cell) + 1
+    ny = int((y1 - y0) / cell) + 1
+    cell_of = np.full(n, -1, dtype=np.int64)
+    counts = np.zeros(nx * ny + 1, dtype=np.int64)
+    for i in range(n):
+        if members[i]:
+            cx = min(int((pos[i, 0] - x0) / cell), nx - 1)
+            cy = min(int((pos[i, 1] - y0) / cell), ny - 1)
+            c = cx + cy * nx
+            cell_of[i] = c
+            counts[c + 1] += 1
+    starts = np.cumsum(counts)
+    fill = starts[:-1].copy()
+    order = np.empty(m, dtype=np.int64)
+    for i in range(n):
+        c = cell_of[i]
+        if c >= 0:
+            order[fill[c]] = i
+            fill[c] += 1
+    return cell_of, starts, order, x0, y0, cell, nx, ny
+
+
+@njit(cache=True)
+def _neighbours(
+    px: float,
+    py: float,
+    radius: float,
+    pos: np.ndarray,
+    starts: np.ndarray,
+    order: np.ndarray,
+    x0: float,
+    y0: float,
+    cell: float,
+    nx: int,
+    ny: int,
+    out_j: np.ndarray,
+    out_d2: np.ndarray,
+    strict: bool,
+) -> int:
+    """Members within ``radius`` of (px, py) (``<`` if strict else ``<=``), sorted by index."""
+    cx = int(math.floor((px - x0) / cell))
+    cy = int(math.floor((py - y0) / cell))
+    r2 = radius * radius
+    count = 0
+    for gy in range(max(cy - 1, 0), min(cy + 2, ny)):
+        for gx in range(max(cx - 1, 0), min(cx + 2, nx)):
+            c = gx + gy * nx
+            for s in range(starts[c], starts[c + 1]):
+                j = order[s]
+                dx = pos[j, 0] - px
+                dy = pos[j, 1] - py
+                d2 = dx * dx + dy * dy
+                if (d2 < r2) if strict else (d2 <= r2):
+                    if count < out_j.shape[0]:
+                        out_j[count] = j
+                        out_d2[count] = d2
+                        count += 1
+    # insertion sort by index: sums then run in the same order as the dense path
+    for a in range(1, count):
+        vj = out_j[a]
+        vd = out_d2[a]
+        b = a - 1
+        while b >= 0 and out_j[b] > vj:
+            out_j[b + 1] = out_j[b]
+            out_d2[b + 1] = out_d2[b]
+            b -= 1
+        out_j[b + 1] = vj
+        out_d2[b + 1] = vd
+    return count

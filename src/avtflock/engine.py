@@ -100,6 +100,7 @@ def simulate(
     seed: int = 0,
     progress: ProgressCallback | None = None,
     backend: Backend = "auto",
+    neighbours: Neighbours = "auto",
 ) -> SimulationResult:
     """Run one simulation of ``scenario``.
 
@@ -116,6 +117,11 @@ def simulate(
         "numpy" runs the reference kernels step by step; "numba" runs the same pipeline
         compiled (:mod:`avtflock.compiled`), equal to the reference to floating-point
         tolerance and much faster; "auto" takes numba when it is installed.
+    neighbours : {"auto", "dense", "cells"}
+        How the compiled path finds neighbours: all pairs (O(N²) per step) or cell lists with
+        each robot's AVT channels in 2·max_anchors slots (O(N)); "auto" uses cells above
+        ``DENSE_MAX_ROBOTS`` robots. The two agree to floating-point tolerance (tested). The
+        NumPy reference is always dense. Cell runs record no (N, N) range series.
 
     Returns
     -------
@@ -153,7 +159,13 @@ def simulate(
         "inputs": np.empty((t_n, n, 2)),
         "q_ref": np.empty((t_n, 2)),
     }
-    state = _EngineState.initial(scenario, pose)
+    use_cells = _use_cells(neighbours, backend, n)
+    if use_cells:  # no (N, N) range series for large swarms
+        for name in ("range_measured", "range_filtered"):
+            rec[name] = np.empty((t_n, n, 0))
+    state = _EngineState.initial(
+        scenario, pose, slots=2 * scenario.range_sensor.max_anchors if use_cells else 0
+    )
     chunk = max(1, min(CHUNK_STEPS, (1 << 22) // max(1, n * n)))
     row = 0
     for k0 in range(0, n_steps + 1, chunk):
@@ -162,7 +174,9 @@ def simulate(
         q_ref = np.array([r[0] for r in refs])
         v_ref = np.array([r[1] for r in refs])
         if backend == "numba":
-            row = _run_chunk_numba(scenario, state, k0, k1, key, q_ref, v_ref, k_rec, row, rec)
+            row = _run_chunk_numba(
+                scenario, state, k0, k1, key, q_ref, v_ref, k_rec, row, rec, use_cells
+            )
         else:
             row = _run_chunk_numpy(scenario, state, k0, k1, key, q_ref, v_ref, k_rec, row, rec)
         if progress is not None:
@@ -173,6 +187,7 @@ def simulate(
     result = SimulationResult(scenario=scenario, seed=seed, **rec)
     metrics = compute_metrics(result)
     metrics["backend"] = backend
+    metrics["neighbours"] = "cells" if use_cells else "dense"
     metrics["wall_time_s"] = time.perf_counter() - start_wall
     object.__setattr__(result, "wall_time_s", metrics["wall_time_s"])
     result.metrics.update(metrics)
@@ -180,7 +195,19 @@ def simulate(
 
 
 CHUNK_STEPS = 1024
+DENSE_MAX_ROBOTS = 64
 Backend = Literal["auto", "numba", "numpy"]
+Neighbours = Literal["auto", "dense", "cells"]
+
+
+def _use_cells(neighbours: str, backend: str, n: int) -> bool:
+    if neighbours not in ("auto", "dense", "cells"):
+        raise ValueError(f"neighbours must be 'auto', 'dense' or 'cells' (got {neighbours!r})")
+    if neighbours == "cells" and backend != "numba":
+        raise ValueError("neighbours='cells' needs the numba backend")
+    return neighbours == "cells" or (
+        neighbours == "auto" and backend == "numba" and n > DENSE_MAX_ROBOTS
+    )
 
 
 def _resolve_backend(backend: str) -> str:
@@ -209,19 +236,22 @@ class _EngineState:
     avt_delta: np.ndarray  # (N, N)
     avt_last: np.ndarray  # (N, N) int8
     last_seen: np.ndarray  # (N, N) time of each channel's last reading, s
+    slot_anchor: np.ndarray  # (N, S) anchor of each AVT slot (cell mode), (N, 0) when dense
 
     @classmethod
-    def initial(cls, scenario: Scenario, pose: np.ndarray) -> _EngineState:
+    def initial(cls, scenario: Scenario, pose: np.ndarray, slots: int = 0) -> _EngineState:
         n = pose.shape[0]
+        c = slots if slots else n
         return cls(
             pose=pose,
             predicted=offset_point(pose, scenario.unicycle.offset),  # deployment point known
             integral=np.zeros((n, 2)),
             velocity=np.zeros((n, 2)),
-            avt_value=np.zeros((n, n)),
-            avt_delta=np.full((n, n), scenario.estimator.delta_min),
-            avt_last=np.full((n, n), NO_FEEDBACK, dtype=np.int8),
-            last_seen=np.full((n, n), -np.inf),
+            avt_value=np.zeros((n, c)),
+            avt_delta=np.full((n, c), scenario.estimator.delta_min),
+            avt_last=np.full((n, c), NO_FEEDBACK, dtype=np.int8),
+            last_seen=np.full((n, c), -np.inf),
+            slot_anchor=np.full((n, slots), -1, dtype=np.int64),
         )
 
 
@@ -375,7 +405,7 @@ def _packed_params(scenario: Scenario) -> tuple[np.ndarray, ...]:
     return fp, up, sp, ep
 
 
-def _run_chunk_numba(scenario, state, k0, k1, key, q_ref, v_ref, k_rec, row, rec) -> int:
+def _run_chunk_numba(scenario, state, k0, k1, key, q_ref, v_ref, k_rec, row, rec, cells) -> int:
     """Fast path: the same steps through :func:`avtflock.compiled.run_chunk`."""
     from avtflock.compiled import run_chunk
 
@@ -386,6 +416,7 @@ def _run_chunk_numba(scenario, state, k0, k1, key, q_ref, v_ref, k_rec, row, rec
         k0, k1, scenario.n_steps, scenario.dt,
         state.pose, state.predicted, state.integral, state.velocity,
         state.avt_value, state.avt_delta, state.avt_last, state.last_seen,
+        state.slot_anchor, cells,
         np.ascontiguousarray(sched.available_from, dtype=float),
         np.ascontiguousarray(sched.available_until, dtype=float),
         np.uint64(key), q_ref, v_ref, fp, up, sp, ep,

@@ -33,6 +33,51 @@ def connected(adjacency: NDArray[np.bool_]) -> NDArray[np.bool_]:
     return np.all(reach[:, 0, :] > 0, axis=1)
 
 
+DENSE_METRICS_MAX_ROBOTS = 200
+
+
+def _pair_statistics(
+    q: NDArray[np.float64], r: float, d: float
+) -> tuple[float | None, float | None, float | None]:
+    """(min distance, lattice deviation, connected fraction) over samples q (T, N, 2).
+
+    Lattice deviation pools |‖q_i − q_j‖ − d|/d over all pairs closer than r in all samples.
+    Dense pair matrices for small swarms, k-d trees (scipy) for large ones: same numbers.
+    """
+    t, n, _ = q.shape
+    if t == 0 or n < 2:
+        return None, None, None
+    if n <= DENSE_METRICS_MAX_ROBOTS:
+        dist = pair_distances(q)
+        iu = np.triu_indices(n, 1)
+        upper = dist[:, iu[0], iu[1]]
+        near = upper[upper < r]
+        lattice = float(np.mean(np.abs(near - d) / d)) if near.size else None
+        return float(upper.min()), lattice, float(connected(dist < r).mean())
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    min_dist = np.inf
+    dev_sum = 0.0
+    dev_count = 0
+    n_connected = 0
+    for k in range(t):
+        tree = cKDTree(q[k])
+        min_dist = min(min_dist, float(tree.query(q[k], k=2)[0][:, 1].min()))
+        pairs = tree.query_pairs(r, output_type="ndarray")
+        if pairs.size:
+            lengths = np.linalg.norm(q[k, pairs[:, 0]] - q[k, pairs[:, 1]], axis=1)
+            keep = lengths < r
+            pairs, lengths = pairs[keep], lengths[keep]
+            dev_sum += float(np.sum(np.abs(lengths - d) / d))
+            dev_count += lengths.size
+        graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+        n_connected += connected_components(graph, directed=False)[0] == 1
+    lattice = dev_sum / dev_count if dev_count else None
+    return min_dist, lattice, n_connected / t
+
+
 def _rmse(x: NDArray[np.float64]) -> float | None:
     x = x[np.isfinite(x)]
     return float(np.sqrt(np.mean(x * x))) if x.size else None
@@ -55,17 +100,14 @@ def compute_metrics(result: SimulationResult) -> dict[str, Any]:
         max_err[str(i + 1)] = float(e.max())
     pooled = err[no_gps]
 
-    dist = pair_distances(q[settled])
     n = q.shape[1]
-    iu = np.triu_indices(n, 1)
-    upper = dist[:, iu[0], iu[1]]
-    neighbours = upper < fp.r
-    lattice = np.abs(upper[neighbours] - fp.d) / fp.d
-    adjacency = dist < fp.r
+    min_dist, lattice, connected_frac = _pair_statistics(q[settled], fp.r, fp.d)
 
-    true_ranges = pair_distances(q)
-    meas_err = result.range_measured - true_ranges
-    filt_err = result.range_filtered - true_ranges
+    range_measured_rmse = range_filtered_rmse = None
+    if result.range_measured.shape[-1] == n:  # cell-list runs record no (N, N) ranges
+        true_ranges = pair_distances(q)
+        range_measured_rmse = _rmse(result.range_measured - true_ranges)
+        range_filtered_rmse = _rmse(result.range_filtered - true_ranges)
 
     clearance = None
     if sc.obstacles.count:
@@ -85,13 +127,13 @@ def compute_metrics(result: SimulationResult) -> dict[str, Any]:
         "position_rmse_m": rmse,
         "position_rmse_all_m": float(np.sqrt(np.mean(pooled**2))) if pooled.size else None,
         "max_position_error_m": max_err,
-        "range_rmse_measured_m": _rmse(meas_err),
-        "range_rmse_filtered_m": _rmse(filt_err),
-        "min_interrobot_distance_m": float(upper.min()) if upper.size else None,
-        "lattice_deviation": float(lattice.mean()) if lattice.size else None,
+        "range_rmse_measured_m": range_measured_rmse,
+        "range_rmse_filtered_m": range_filtered_rmse,
+        "min_interrobot_distance_m": min_dist,
+        "lattice_deviation": lattice,
         "min_obstacle_clearance_m": clearance,
         "final_goal_error_m": float(np.linalg.norm(q[-1].mean(axis=0) - goal)),
-        "connected_fraction": float(connected(adjacency).mean()) if adjacency.size else None,
+        "connected_fraction": connected_frac,
         "dead_reckoning_fraction": float(dr.mean()) if dr.size else 0.0,
         "wall_time_s": result.wall_time_s,
     }
