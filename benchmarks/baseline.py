@@ -7,8 +7,9 @@ channel matrix with ``np.where``, multilaterates by a Python loop over the GPS-d
 calling :func:`numpy.linalg.lstsq`, then maps the PI command through Λ⁻¹(θ) and takes an
 Euler step. Nothing is preallocated, fused or restricted to neighbours.
 
-It does the same physics per step as :func:`avtflock.simulate` (same robots, sensing,
-AVT/raw estimation, multilateration, dead reckoning, PI flocking law eq. (21)-(22), obstacle
+It does the same physics per step as :func:`avtflock.simulate` (same robots, sensing
+— each GPS-denied robot ranges its ``max_anchors`` nearest GPS robots in range —, AVT/raw
+estimation, multilateration, dead reckoning, PI flocking law eq. (21)-(22), obstacle
 β-terms, unicycle eq. (13)-(17)), with its own noise draws; with zero noise it follows the
 engine's trajectory to rounding (``tests/test_benchmarks_smoke.py``). Only the paper's PI law
 is implemented (the Olfati-Saber law raises ``NotImplementedError``).
@@ -119,7 +120,16 @@ def simulate_baseline(
         u_drop = rng_drop.random((n, n))
         requested = np.logical_and(~avail[:, None], avail[None, :])
         np.fill_diagonal(requested, False)
-        valid = requested & (true <= rs.max_range) & (u_drop >= rs.dropout)
+        candidate = requested & (true <= rs.max_range)
+        denied = np.flatnonzero(~avail)
+        if n > rs.max_anchors and denied.size:
+            # Each GPS-denied robot ranges its max_anchors nearest candidates (ties by index).
+            rows = np.where(candidate[denied], true[denied], np.inf)
+            order = np.argsort(rows, axis=1, kind="stable")
+            keep = np.zeros_like(rows, dtype=bool)
+            np.put_along_axis(keep, order[:, : rs.max_anchors], True, axis=1)
+            candidate[denied] &= keep
+        valid = candidate & (u_drop >= rs.dropout)
         measured = np.where(valid, reading, np.nan)
 
         # AVT (Algorithm 1) on every channel of the (N, N) matrix.
@@ -146,7 +156,7 @@ def simulate_baseline(
 
         # Beliefs: fix, multilateration (eq. (18)-(20), sign-corrected) or dead reckoning.
         belief = np.where(avail[:, None], fix, predicted)
-        for i in np.flatnonzero(~avail):
+        for i in denied:
             idx = np.flatnonzero(usable[i])
             if idx.size < 3:
                 continue

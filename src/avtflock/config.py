@@ -23,7 +23,7 @@ from pydantic import BaseModel, ConfigDict, Field, StrictInt, ValidationError, m
 from avtflock.flocking import FlockingParams, OlfatiSaberGains, PIGains
 from avtflock.obstacles import Obstacles
 from avtflock.reference import CircleSegment, PointSegment, Reference, WaypointSegment
-from avtflock.scenario import EstimatorParams, InitialConditions, Scenario
+from avtflock.scenario import EstimatorParams, InitialConditions, RandomGPSEvents, Scenario
 from avtflock.sensing import GPSParams, GPSSchedule, RangeSensorParams
 from avtflock.unicycle import UnicycleParams
 
@@ -57,10 +57,13 @@ class SimulationConfig(_Model):
 
 
 class InitialConfig(_Model):
-    kind: Literal["random", "given"] = "random"
+    kind: Literal["random", "given", "lattice"] = "random"
     x_range: Point = (-1.0, 1.0)
     y_range: Point = (-1.0, 1.0)
     min_spacing: NonNegFloat = 0.3
+    spacing: PosFloat = 0.41
+    center: Point = (0.0, 0.0)
+    jitter: Annotated[float, Field(ge=0, lt=0.5)] = 0.05
     positions: list[Point] = []
     headings: list[float] = []
 
@@ -203,6 +206,16 @@ class GPSConfig(_Model):
     noise_std: NonNegFloat = 0.0
     never: list[StrictInt] = []
     lost_at: dict[int, NonNegFloat] = {}
+    denied_fraction: Annotated[float, Field(ge=0, lt=1)] = 0.0
+    loss_fraction: Annotated[float, Field(ge=0, le=1)] = 0.0
+    loss_window: Point = (0.0, 0.0)
+
+    @model_validator(mode="after")
+    def _window(self) -> GPSConfig:
+        lo, hi = self.loss_window
+        if not 0 <= lo <= hi:
+            raise ValueError(f"loss_window: need 0 <= start <= end (got [{lo}, {hi}])")
+        return self
 
 
 class SensorsConfig(_Model):
@@ -514,6 +527,9 @@ def build_scenario(cfg: ScenarioConfig) -> Scenario:
             x_range=init.x_range,
             y_range=init.y_range,
             min_spacing=init.min_spacing,
+            spacing=init.spacing,
+            center=init.center,
+            jitter=init.jitter,
             positions=np.array(init.positions, dtype=float).reshape(-1, 2),
             headings=np.array(init.headings, dtype=float),
         ),
@@ -540,6 +556,11 @@ def build_scenario(cfg: ScenarioConfig) -> Scenario:
         reference=Reference(tuple(segments)),
         range_sensor=RangeSensorParams(**cfg.sensors.range.model_dump()),
         gps=GPSParams(noise_std=gps.noise_std),
+        gps_events=RandomGPSEvents(
+            denied_fraction=gps.denied_fraction,
+            loss_fraction=gps.loss_fraction,
+            loss_window=gps.loss_window,
+        ),
         gps_schedule=GPSSchedule.from_events(
             n, never=[i - 1 for i in gps.never], lost_at={i - 1: t for i, t in gps.lost_at.items()}
         ),

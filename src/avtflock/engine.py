@@ -39,7 +39,7 @@ from avtflock.results import (
     SimulationResult,
 )
 from avtflock.scenario import InitialConditions, Scenario
-from avtflock.sensing import gps_fixes, range_readings
+from avtflock.sensing import GPSSchedule, gps_fixes, range_readings
 from avtflock.unicycle import (
     integrate_pose,
     inverse_offset_map,
@@ -56,6 +56,8 @@ class InitialPlacementError(ValueError):
 
 def initial_poses(init: InitialConditions, n: int, rng: np.random.Generator) -> np.ndarray:
     """Initial poses (N, 3): given, or uniform in the box with a minimum spacing (rejection)."""
+    if init.kind == "lattice":
+        return _lattice_poses(init, n, rng)
     if init.kind == "given":
         pos = np.asarray(init.positions, dtype=float).reshape(n, 2)
         head = np.asarray(init.headings, dtype=float)
@@ -78,6 +80,37 @@ def initial_poses(init: InitialConditions, n: int, rng: np.random.Generator) -> 
         f"robots.initial: cannot place {n} robots {init.min_spacing} m apart in "
         f"x {init.x_range} × y {init.y_range}; enlarge the box or lower min_spacing"
     )
+
+
+def _lattice_poses(init: InitialConditions, n: int, rng: np.random.Generator) -> np.ndarray:
+    """The n sites of a hexagonal lattice nearest ``init.center``, jittered; random headings."""
+    side = int(np.ceil(np.sqrt(n))) + 3
+    a, b = np.meshgrid(np.arange(-side, side + 1), np.arange(-side, side + 1))
+    x = (a + 0.5 * (b % 2)) * init.spacing
+    y = b * init.spacing * np.sqrt(3.0) / 2.0
+    sites = np.column_stack([x.ravel(), y.ravel()])
+    order = np.lexsort((sites[:, 1], sites[:, 0], np.round(np.hypot(*sites.T), 9)))
+    pos = sites[order[:n]] + np.asarray(init.center)
+    pos += rng.uniform(-1.0, 1.0, size=(n, 2)) * init.jitter * init.spacing
+    return np.column_stack([pos, rng.uniform(-np.pi, np.pi, size=n)])
+
+
+def resolve_gps_schedule(scenario: Scenario, rng: np.random.Generator) -> GPSSchedule:
+    """The fixed schedule plus this run's random GPS events (robots with fixed events excluded)."""
+    sched = scenario.gps_schedule
+    ev = scenario.gps_events
+    if ev.denied_fraction == 0 and ev.loss_fraction == 0:
+        return sched
+    start = np.array(sched.available_from, dtype=float)
+    until = np.array(sched.available_until, dtype=float)
+    free = np.flatnonzero(np.isneginf(start) & np.isposinf(until))
+    free = rng.permutation(free)
+    n_denied = int(round(ev.denied_fraction * free.size))
+    start[free[:n_denied]] = np.inf
+    rest = free[n_denied:]
+    n_loss = int(round(ev.loss_fraction * rest.size))
+    until[rest[:n_loss]] = rng.uniform(*ev.loss_window, size=n_loss)
+    return GPSSchedule(start, until)
 
 
 def _avt_params(scenario: Scenario) -> AVTParams:
@@ -138,8 +171,9 @@ def simulate(
 
     # Initial positions from a sequential generator; sensor noise from the counter-based one
     # (avtflock.noise), so each reading's noise depends only on (seed, step, robot, anchor).
-    init_ss = np.random.SeedSequence(seed).spawn(1)[0]
+    init_ss, events_ss = np.random.SeedSequence(seed).spawn(2)
     pose = initial_poses(scenario.initial, n, np.random.default_rng(init_ss))
+    schedule = resolve_gps_schedule(scenario, np.random.default_rng(events_ss))
     key = stream_key(seed)
 
     k_rec = np.arange(0, n_steps + 1, every)
@@ -166,7 +200,8 @@ def simulate(
     state = _EngineState.initial(
         scenario, pose, slots=2 * scenario.range_sensor.max_anchors if use_cells else 0
     )
-    chunk = max(1, min(CHUNK_STEPS, (1 << 22) // max(1, n * n)))
+    state.schedule = schedule
+    chunk = CHUNK_STEPS
     row = 0
     for k0 in range(0, n_steps + 1, chunk):
         k1 = min(k0 + chunk, n_steps + 1)
@@ -237,6 +272,7 @@ class _EngineState:
     avt_last: np.ndarray  # (N, N) int8
     last_seen: np.ndarray  # (N, N) time of each channel's last reading, s
     slot_anchor: np.ndarray  # (N, S) anchor of each AVT slot (cell mode), (N, 0) when dense
+    schedule: GPSSchedule  # this run's GPS schedule (fixed events + random ones)
 
     @classmethod
     def initial(cls, scenario: Scenario, pose: np.ndarray, slots: int = 0) -> _EngineState:
@@ -252,6 +288,7 @@ class _EngineState:
             avt_last=np.full((n, c), NO_FEEDBACK, dtype=np.int8),
             last_seen=np.full((n, c), -np.inf),
             slot_anchor=np.full((n, slots), -1, dtype=np.int64),
+            schedule=scenario.gps_schedule,
         )
 
 
@@ -271,7 +308,7 @@ def _run_chunk_numpy(scenario, state, k0, k1, key, q_refs, v_refs, k_rec, row, r
     for k in range(k0, k1):
         c = k - k0
         t = k * dt
-        avail = scenario.gps_schedule.available(t)
+        avail = state.schedule.available(t)
         q = offset_point(pose, l_off)
         z_range, u_drop, z_gps = step_draws(key, k, n)
         fix = gps_fixes(scenario.gps, q, avail, z_gps)
@@ -411,7 +448,7 @@ def _run_chunk_numba(scenario, state, k0, k1, key, q_ref, v_ref, k_rec, row, rec
 
     fp, up, sp, ep = _packed_params(scenario)
     obs = scenario.obstacles
-    sched = scenario.gps_schedule
+    sched = state.schedule
     return run_chunk(
         k0, k1, scenario.n_steps, scenario.dt,
         state.pose, state.predicted, state.integral, state.velocity,

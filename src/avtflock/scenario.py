@@ -29,19 +29,43 @@ class InitialConditions:
 
     Attributes
     ----------
-    kind : {"random", "given"}
+    kind : {"random", "given", "lattice"}
     x_range, y_range : (low, high), m — the box random positions are drawn in.
     min_spacing : float, m — no two random robots closer than this.
+    spacing, center, jitter : "lattice": a hexagonal patch of the N sites nearest ``center``
+        at ``spacing`` m, each moved by a uniform random offset of up to ``jitter``·spacing
+        (connected when spacing < r).
     positions : array (N, 2) — used when kind == "given".
     headings : array (N,) rad — used when kind == "given"; random headings are uniform.
     """
 
-    kind: Literal["random", "given"] = "random"
+    kind: Literal["random", "given", "lattice"] = "random"
     x_range: tuple[float, float] = (-1.0, 1.0)
     y_range: tuple[float, float] = (-1.0, 1.0)
     min_spacing: float = 0.3
+    spacing: float = 0.41
+    center: tuple[float, float] = (0.0, 0.0)
+    jitter: float = 0.05
     positions: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
     headings: FloatArray = field(default_factory=lambda: np.zeros(0))
+
+
+@dataclass(frozen=True)
+class RandomGPSEvents:
+    """GPS outages drawn per run from the seed, on top of the fixed schedule.
+
+    Attributes
+    ----------
+    denied_fraction : float in [0, 1) — this fraction of the robots with no fixed GPS event
+        never has GPS.
+    loss_fraction : float in [0, 1] — this fraction of the remaining GPS robots loses GPS at a
+        time drawn uniformly in ``loss_window``.
+    loss_window : (start, end), s.
+    """
+
+    denied_fraction: float = 0.0
+    loss_fraction: float = 0.0
+    loss_window: tuple[float, float] = (0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -90,7 +114,8 @@ class Scenario:
     reference : Reference
     range_sensor : RangeSensorParams
     gps : GPSParams
-    gps_schedule : GPSSchedule
+    gps_schedule : GPSSchedule (fixed events)
+    gps_events : RandomGPSEvents (drawn per run)
     estimator : EstimatorParams
     source : str — the scenario's TOML text (written to the run directory; may be empty).
     """
@@ -110,6 +135,7 @@ class Scenario:
     obstacles: Obstacles = field(default_factory=Obstacles)
     range_sensor: RangeSensorParams = field(default_factory=RangeSensorParams)
     gps: GPSParams = field(default_factory=GPSParams)
+    gps_events: RandomGPSEvents = field(default_factory=RandomGPSEvents)
     estimator: EstimatorParams = field(default_factory=EstimatorParams)
     source: str = ""
 
