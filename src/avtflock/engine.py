@@ -180,6 +180,8 @@ def simulate(
     if k_rec[-1] != n_steps:
         k_rec = np.append(k_rec, n_steps)
     t_n = k_rec.size
+    use_cells = _use_cells(neighbours, backend, n)
+    n_range = 0 if use_cells else n  # no (N, N) range series for large swarms
     rec = {
         "t": k_rec * dt,
         "q_true": np.empty((t_n, n, 2)),
@@ -187,16 +189,12 @@ def simulate(
         "q_belief": np.empty((t_n, n, 2)),
         "gps": np.empty((t_n, n), dtype=bool),
         "mode": np.empty((t_n, n), dtype=np.int8),
-        "range_measured": np.empty((t_n, n, n)),
-        "range_filtered": np.empty((t_n, n, n)),
+        "range_measured": np.empty((t_n, n, n_range)),
+        "range_filtered": np.empty((t_n, n, n_range)),
         "command": np.empty((t_n, n, 2)),
         "inputs": np.empty((t_n, n, 2)),
         "q_ref": np.empty((t_n, 2)),
     }
-    use_cells = _use_cells(neighbours, backend, n)
-    if use_cells:  # no (N, N) range series for large swarms
-        for name in ("range_measured", "range_filtered"):
-            rec[name] = np.empty((t_n, n, 0))
     state = _EngineState.initial(
         scenario, pose, slots=2 * scenario.range_sensor.max_anchors if use_cells else 0
     )

@@ -92,12 +92,13 @@ def compute_metrics(result: SimulationResult) -> dict[str, Any]:
     err = result.position_error
     settled = result.t >= sc.settle_time
 
-    rmse: dict[str, float] = {}
-    max_err: dict[str, float] = {}
-    for i in np.flatnonzero(no_gps.any(axis=0)):
-        e = err[no_gps[:, i], i]
-        rmse[str(i + 1)] = float(np.sqrt(np.mean(e**2)))
-        max_err[str(i + 1)] = float(e.max())
+    # per robot, over the samples it lacked GPS (vectorised: masked sums over time)
+    denied_counts = no_gps.sum(axis=0)
+    ids = np.flatnonzero(denied_counts)
+    sq_sum = np.where(no_gps, err**2, 0.0).sum(axis=0)
+    worst = np.where(no_gps, err, -np.inf).max(axis=0)
+    rmse = {str(i + 1): float(np.sqrt(sq_sum[i] / denied_counts[i])) for i in ids}
+    max_err = {str(i + 1): float(worst[i]) for i in ids}
     pooled = err[no_gps]
 
     n = q.shape[1]
