@@ -1,4 +1,4 @@
-"""The compiled (numba) engine path equals the reference NumPy path, configuration by configuration."""
+"""The compiled (numba) engine path equals the reference NumPy path, config by config."""
 
 from __future__ import annotations
 

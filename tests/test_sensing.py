@@ -11,12 +11,12 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from avtflock.sensing import (
-    range_readings,
     GPSParams,
     GPSSchedule,
     RangeSensorParams,
     measure_ranges,
     pairwise_ranges,
+    range_readings,
     read_gps,
 )
 
