@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from avtflock.engine import initial_poses, resolve_gps_schedule
 from avtflock.geometry import phi_alpha, phi_beta, sigma_norm_of_distance_sq
 from avtflock.obstacles import inside_obstacles, project_on_obstacles
 from avtflock.scenario import Scenario
@@ -45,28 +46,17 @@ class BaselineResult:
     q_ref: np.ndarray  # (2,) reference point at the last step
 
 
-def _initial_pose(scenario: Scenario, seed: int) -> np.ndarray:
-    """The engine's initial poses for this seed (same stream), else a plain uniform draw."""
-    init_ss = np.random.SeedSequence(seed).spawn(4)[0]
-    try:
-        from avtflock.engine import initial_poses
-    except ImportError:  # pragma: no cover - the engine moved it; any placement will do
-        init = scenario.initial
-        rng = np.random.default_rng(init_ss)
-        n = scenario.n_robots
-        xy = rng.uniform(
-            [init.x_range[0], init.y_range[0]], [init.x_range[1], init.y_range[1]], (n, 2)
-        )
-        return np.column_stack([xy, rng.uniform(-np.pi, np.pi, n)])
-    return initial_poses(scenario.initial, scenario.n_robots, np.random.default_rng(init_ss))
+def _setup(scenario: Scenario, seed: int):
+    """Initial poses and GPS schedule as the engine draws them for this seed (same streams)."""
+    init_ss, events_ss = np.random.SeedSequence(seed).spawn(2)
+    pose = initial_poses(scenario.initial, scenario.n_robots, np.random.default_rng(init_ss))
+    return pose, resolve_gps_schedule(scenario, np.random.default_rng(events_ss))
 
 
 def simulate_baseline(
     scenario: Scenario,
     seed: int = 0,
     n_steps: int | None = None,
-    *,
-    initial_pose: np.ndarray | None = None,
 ) -> BaselineResult:
     """Run ``n_steps`` steps (default: the whole scenario) of the dense NumPy baseline."""
     if scenario.flocking.controller != "pi":
@@ -80,7 +70,6 @@ def simulate_baseline(
     rs = scenario.range_sensor
     est = scenario.estimator
     obstacles = scenario.obstacles
-    sched = scenario.gps_schedule
     l_off = uni.offset
     use_avt = est.kind == "avt"
     v_min, v_max = 0.0, rs.max_range + 6.0 * rs.noise_std
@@ -91,7 +80,7 @@ def simulate_baseline(
     rng_drop = np.random.default_rng(drop_ss)
     rng_gps = np.random.default_rng(gps_ss)
 
-    pose0 = _initial_pose(scenario, seed) if initial_pose is None else initial_pose
+    pose0, sched = _setup(scenario, seed)
     pose = np.array(pose0, dtype=float)
     predicted = pose[:, :2] + l_off * np.column_stack([np.cos(pose[:, 2]), np.sin(pose[:, 2])])
     integral = np.zeros((n, 2))
@@ -115,7 +104,7 @@ def simulate_baseline(
 
         # Ranges: full (N, N) distance matrix and noise block, GPS-denied rows to GPS columns.
         diff = q[None, :, :] - q[:, None, :]
-        true = np.sqrt(np.sum(diff**2, axis=2))
+        true = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
         reading = np.maximum(0.0, true + rs.noise_std * rng_range.standard_normal((n, n)))
         u_drop = rng_drop.random((n, n))
         requested = np.logical_and(~avail[:, None], avail[None, :])
@@ -172,7 +161,7 @@ def simulate_baseline(
 
         # PI flocking law (eq. (21)-(22)) over (N, N) pair matrices of the beliefs.
         z = belief[None, :, :] - belief[:, None, :]
-        sq = np.sum(z**2, axis=2)
+        sq = np.einsum("ijk,ijk->ij", z, z)
         sig = sigma_norm_of_distance_sq(sq, f.epsilon)
         phi = phi_alpha(sig, r_alpha=f.r_alpha, d_alpha=f.d_alpha, h=f.h, a=f.a, b=f.b)
         np.fill_diagonal(phi, 0.0)
@@ -181,7 +170,7 @@ def simulate_baseline(
             dist = np.sqrt(sq)
             unit = z / np.where(dist > 0.0, dist, 1.0)[:, :, None]
             nij = np.where((phi < 0.0)[:, :, None], unit, nij)
-        grad = np.sum(phi[:, :, None] * nij, axis=1)
+        grad = np.einsum("ij,ijk->ik", phi, nij)
         integral = integral + grad * dt
         if np.isfinite(g.integral_limit):
             norm = np.sqrt(np.sum(integral**2, axis=1))
@@ -193,7 +182,7 @@ def simulate_baseline(
             qb = project_on_obstacles(obstacles, belief)
             zb = qb - belief[:, None, :]
             zb = np.where(inside_obstacles(obstacles, belief)[:, :, None], -zb, zb)
-            sqb = np.sum(zb**2, axis=2)
+            sqb = np.einsum("ikc,ikc->ik", zb, zb)
             near = sqb < f.r_obstacle**2
             fb_beta = np.where(
                 near,
@@ -204,7 +193,7 @@ def simulate_baseline(
                 nb = zb / np.maximum(np.sqrt(sqb), 1e-12)[:, :, None]
             else:
                 nb = zb / np.sqrt(1.0 + f.epsilon * sqb)[:, :, None]
-            own = np.sum(fb_beta[:, :, None] * nb, axis=1)
+            own = np.einsum("ik,ikc->ic", fb_beta, nb)
             beta = own
             if g.share_obstacle_terms:
                 adjacency = (sq < f.r**2).astype(float)

@@ -19,6 +19,7 @@ LAYERS = {
     "obstacles": 1,
     "unicycle": 1,
     "reference": 1,
+    "noise": 1,
     "flocking": 2,
     "compiled": 2,
     "scenario": 3,

@@ -108,6 +108,7 @@ RUN_KEYS = (
     "settle_time_s",
     "samples",
     "backend",
+    "neighbours",
 )
 """Metrics keys that describe the run rather than measure it (shown in the summary)."""
 
@@ -380,6 +381,8 @@ def summary_html(result: SimulationResult) -> str:
     ]
     if "backend" in result.metrics:
         rows.append(("engine backend", str(result.metrics["backend"])))
+    if "neighbours" in result.metrics:
+        rows.append(("neighbour search", str(result.metrics["neighbours"])))
     table = table_html(
         [[escape(k), v if k == "reference" else escape(v)] for k, v in rows], table_id="summary"
     )

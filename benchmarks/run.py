@@ -1,0 +1,689 @@
+"""Benchmarks of avtflock.simulate against a dense NumPy baseline: ``python benchmarks/run.py``.
+
+Cases: the ``paper`` scenario (the full 950 s run, recording as in the scenario) and the
+``swarm`` scenario at N = 1 000, 10 000 and 100 000 robots (as many steps as fit in about
+``--seconds`` s, recording only the first and last sample). Each measurement runs in a fresh
+subprocess, so that its peak resident memory (VmHWM) is its own and a runaway allocation is
+stopped by an address-space limit instead of the machine's OOM killer:
+
+1. the engine worker loads the scenario, warms up (numba compilation or cache load, first-call
+   imports) with a short run of the same case, times a 1-step run (the fixed cost of a call:
+   initial placement, GPS events, end-of-run metrics), then times one ``simulate()`` call of
+   n steps. steps/s = (n − 1) / (wall(n) − wall(1)), the stepping loop; the whole call is
+   reported too;
+2. the baseline worker runs :func:`baseline.run_baseline` (dense (N, N) NumPy, see
+   ``benchmarks/baseline.py``) for a few warm-up steps, then for as many steps as fit in the
+   baseline budget. It is skipped ("—") where its (N, N) arrays would not fit in
+   ``--baseline-max-gb``.
+
+The table is printed as Markdown and written to ``benchmarks/results.md`` (raw numbers in
+``benchmarks/results.json``). ``--quick`` runs tiny step counts (used by the smoke test).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import resource
+import subprocess
+import sys
+import time
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+RESULT_PREFIX = "BENCH-RESULT "
+PAPER_STEPS = 47_500  # 950 s at dt = 0.02 s
+SWARM_SIZES = (1_000, 10_000, 100_000)
+TARGETS = {
+    "paper_steps_per_s": 50_000.0,
+    "paper_speedup": 20.0,
+    "swarm_10k_steps_per_s": 100.0,
+    "swarm_100k_steps_per_s": 10.0,
+    "swarm_100k_peak_mb": 2_000.0,
+    "robot_step_growth": 3.0,
+}
+
+
+# ------------------------------------------------------------------------------- worker side
+
+
+def _status_kb(key: str) -> float:
+    """A ``/proc/self/status`` field in kB (VmHWM, VmRSS); NaN where /proc is missing."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith(key + ":"):
+                return float(line.split()[1])
+    except OSError:
+        pass
+    if key == "VmHWM":  # ru_maxrss is in kB on Linux
+        return float(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+    return math.nan
+
+
+def _cpu_s() -> float:
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
+def _load(name: str, overrides: dict[str, Any]):
+    import avtflock
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # e.g. settle_time >= duration for a short run
+        return avtflock.load_scenario(name, overrides)
+
+
+def _with_steps(spec: dict[str, Any], dt: float, n_steps: int) -> dict[str, Any]:
+    over = dict(spec["overrides"])
+    duration = n_steps * dt
+    over["simulation.duration"] = duration
+    if spec.get("record_once"):
+        over["simulation.record_dt"] = duration
+        over["simulation.settle_time"] = 0.0
+    return over
+
+
+def _timed_simulate(scenario, seed: int) -> dict[str, Any]:
+    """One ``simulate()`` call: its wall and CPU time and its ``progress`` callback times."""
+    import avtflock
+
+    marks: list[tuple[float, int]] = []
+
+    def progress(step: int, total: int) -> None:
+        marks.append((time.perf_counter(), step))
+
+    cpu0 = _cpu_s()
+    t0 = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        result = avtflock.simulate(scenario, seed=seed, progress=progress)
+    wall = time.perf_counter() - t0
+    cpu = _cpu_s() - cpu0
+    n_steps = scenario.n_steps
+    out = {
+        "n_steps": n_steps,
+        "wall_s": wall,
+        "whole_call_steps_per_s": n_steps / wall,
+        "cpu_over_wall": cpu / wall if wall > 0 else math.nan,
+        "backend": result.metrics.get("backend"),
+        "neighbours": result.metrics.get("neighbours"),
+        "finite": bool(np.all(np.isfinite(result.q_true[-1]))),
+        "callbacks": len(marks),
+        "callback_steps_per_s": math.nan,
+    }
+    if len(marks) >= 3 and marks[-1][0] > marks[0][0]:  # cross-check when chunks are small
+        out["callback_steps_per_s"] = (marks[-1][1] - marks[0][1]) / (marks[-1][0] - marks[0][0])
+    return out
+
+
+def _engine_job(spec: dict[str, Any]) -> dict[str, Any]:
+    """Warm up, measure the fixed cost (a 1-step run), calibrate, then time the case.
+
+    steps/s = (n − 1) / (wall(n) − wall(1)): the per-step cost of the stepping loop, without
+    the per-run setup (initial placement, GPS events) and end-of-run metrics, which are
+    reported as ``overhead_s`` = wall(1).
+    """
+    import avtflock  # noqa: F401  (import cost outside the measurements)
+
+    try:
+        import avtflock.compiled  # noqa: F401  (numba and LLVM, for rss_after_import_mb)
+    except ImportError:
+        pass
+    rss_import = _status_kb("VmRSS") / 1e3
+    base = _load(spec["scenario"], spec["overrides"])
+    dt = base.dt
+    seed = spec["seed"]
+
+    def run(n_steps: int) -> dict[str, Any]:
+        return _timed_simulate(_load(spec["scenario"], _with_steps(spec, dt, n_steps)), seed)
+
+    warm = run(spec["warm_steps"])  # numba compilation / cache load, first-call imports
+    overhead = run(1)["wall_s"]
+    if spec.get("steps"):
+        n_steps = int(spec["steps"])
+    else:
+        n_cal = spec["warm_steps"]
+        cal = run(n_cal)
+        while cal["wall_s"] - overhead < spec["budget_s"] / 20 and n_cal < spec["max_steps"]:
+            n_cal *= 4
+            cal = run(n_cal)
+        rate = (n_cal - 1) / max(cal["wall_s"] - overhead, 1e-9)
+        n_steps = max(spec["min_steps"], min(spec["max_steps"], int(spec["budget_s"] * rate)))
+    out = run(n_steps)
+    loop = out["wall_s"] - overhead
+    out["steps_per_s"] = (n_steps - 1) / loop if loop > 0 else out["whole_call_steps_per_s"]
+    out["overhead_s"] = overhead
+    out["warmup_wall_s"] = warm["wall_s"]
+    out["rss_after_import_mb"] = rss_import
+    out["peak_rss_mb"] = _status_kb("VmHWM") / 1e3
+    return out
+
+
+def _baseline_job(spec: dict[str, Any]) -> dict[str, Any]:
+    sys.path.insert(0, str(HERE))
+    from baseline import run_baseline
+
+    rss_import = _status_kb("VmRSS") / 1e3
+    scenario = _load(spec["scenario"], spec["overrides"])
+    seed = spec["seed"]
+    warm_wall = run_baseline(scenario, seed, spec["warm_steps"])
+    if spec.get("steps"):
+        n_steps = int(spec["steps"])
+    else:
+        n_steps = int(spec["budget_s"] * spec["warm_steps"] / max(warm_wall, 1e-9))
+        n_steps = max(spec["min_steps"], min(spec["max_steps"], n_steps))
+    cpu0 = _cpu_s()
+    wall = run_baseline(scenario, seed, n_steps)
+    cpu = _cpu_s() - cpu0
+    return {
+        "n_steps": n_steps,
+        "wall_s": wall,
+        "steps_per_s": n_steps / wall,
+        "cpu_over_wall": cpu / wall if wall > 0 else math.nan,
+        "rss_after_import_mb": rss_import,
+        "peak_rss_mb": _status_kb("VmHWM") / 1e3,
+    }
+
+
+def _worker(spec_json: str) -> None:
+    spec = json.loads(spec_json)
+    job = _engine_job if spec["kind"] == "engine" else _baseline_job
+    try:
+        out = {"ok": True, **job(spec)}
+    except MemoryError:
+        out = {"ok": False, "error": "MemoryError (address-space limit)"}
+    except Exception as exc:  # reported in the table's notes, never hidden
+        out = {"ok": False, "error": f"{type(exc).__name__}: {exc}".splitlines()[0][:300]}
+    print(RESULT_PREFIX + json.dumps(out), flush=True)
+
+
+# ------------------------------------------------------------------------------- parent side
+
+
+def _run_worker(spec: dict[str, Any], mem_limit_gb: float, timeout_s: float) -> dict[str, Any]:
+    limit = int(mem_limit_gb * 1e9)
+
+    def limit_memory() -> None:  # runs in the child before exec
+        resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+
+    import avtflock
+
+    # The workers import the same avtflock as this process (e.g. PYTHONPATH=src, any cwd).
+    src = str(Path(avtflock.__file__).resolve().parents[1])
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([src, os.environ.get("PYTHONPATH", "")])}
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", json.dumps(spec)]
+    proc = subprocess.Popen(
+        cmd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        preexec_fn=limit_memory,
+    )
+    try:
+        stdout, stderr = proc.communicate(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()  # our own child, by its handle
+        proc.communicate()
+        return {"ok": False, "error": f"timeout after {timeout_s:.0f} s"}
+    for line in reversed(stdout.splitlines()):
+        if line.startswith(RESULT_PREFIX):
+            return json.loads(line[len(RESULT_PREFIX) :])
+    tail = (stderr.strip().splitlines() or ["no output"])[-1][:300]
+    return {"ok": False, "error": f"worker exited with {proc.returncode}: {tail}"}
+
+
+@dataclass
+class Case:
+    label: str
+    scenario: str
+    overrides: dict[str, Any]
+    engine_spec: dict[str, Any]
+    baseline_spec: dict[str, Any]
+    n: int = 0
+    no_gps: int = 0
+    unavailable: str = ""
+    engine: dict[str, Any] = field(default_factory=dict)
+    baseline: dict[str, Any] = field(default_factory=dict)
+    load: tuple[float, float] = (math.nan, math.nan)
+
+
+def _bytes_gb(n: int) -> float:
+    sys.path.insert(0, str(HERE))
+    from baseline import dense_bytes_per_step
+
+    return dense_bytes_per_step(n) / 1e9
+
+
+def _prepare(case: Case, seed: int) -> None:
+    """Check that the scenario loads (swarm may not exist yet); count robots and GPS-denied."""
+    import avtflock
+    from avtflock import ScenarioError
+
+    try:
+        scenario = _load(case.scenario, case.overrides)
+    except ScenarioError as exc:
+        if case.scenario == "swarm" and "swarm" not in avtflock.builtin_scenarios():
+            case.unavailable = "swarm scenario not available"
+        else:
+            case.unavailable = f"scenario error: {exc}"
+        return
+    case.n = scenario.n_robots
+    schedule = scenario.gps_schedule
+    try:  # the run's random GPS events, drawn from the seed as the engine draws them
+        from avtflock.engine import resolve_gps_schedule
+
+        events = np.random.default_rng(np.random.SeedSequence(seed).spawn(2)[1])
+        schedule = resolve_gps_schedule(scenario, events)
+    except ImportError:
+        pass
+    case.no_gps = int((~schedule.available(0.0)).sum())
+
+
+def _fmt(x: float | None, digits: int = 3) -> str:
+    if x is None or not isinstance(x, int | float) or not math.isfinite(x):
+        return "—"
+    if abs(x) >= 10 ** digits:
+        return f"{x:,.0f}".replace(",", " ")
+    return f"{x:.{digits}g}"
+
+
+def _speedup(case: Case) -> float | None:
+    if case.engine.get("ok") and case.baseline.get("ok"):
+        return case.engine["steps_per_s"] / case.baseline["steps_per_s"]
+    return None
+
+
+def _table(cases: list[Case]) -> tuple[str, list[str]]:
+    head = (
+        "| case | N | no GPS | steps | wall s | steps/s | µs per robot-step | peak RSS MB "
+        "| baseline steps/s | speed-up |"
+    )
+    lines = [head, "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    notes: list[str] = []
+    for c in cases:
+        if c.unavailable:
+            n_text = _fmt(c.engine_spec["overrides"].get("robots.count", math.nan))
+            lines.append(f"| {c.label} | {n_text} | {c.unavailable} | | | | | | | |")
+            continue
+        e, b = c.engine, c.baseline
+        no_gps = f"{c.no_gps} ({100.0 * c.no_gps / c.n:.0f} %)" if c.n else "—"
+        if e.get("ok"):
+            per = 1e6 / (e["steps_per_s"] * c.n)
+            cells = [
+                _fmt(e["n_steps"], 6),
+                _fmt(e["wall_s"]),
+                _fmt(e["steps_per_s"]),
+                _fmt(per),
+                _fmt(e["peak_rss_mb"], 4),
+            ]
+        else:
+            cells = ["—"] * 5
+            notes.append(f"{c.label} N = {c.n}: engine failed — {e.get('error')}")
+        if b.get("ok"):
+            base = _fmt(b["steps_per_s"])
+        else:
+            base = "—"
+            if b.get("error"):
+                notes.append(f"{c.label} N = {c.n}: baseline — {b['error']}")
+        sp = _speedup(c)
+        row = [c.label, _fmt(c.n, 6), no_gps, *cells, base, f"{sp:.1f}×" if sp else "—"]
+        lines.append("| " + " | ".join(row) + " |")
+    return "\n".join(lines), notes
+
+
+def _find(cases: list[Case], label: str, n: int | None = None) -> Case | None:
+    for c in cases:
+        if c.label == label and (n is None or c.n == n) and not c.unavailable:
+            return c
+    return None
+
+
+def _targets(cases: list[Case]) -> list[str]:
+    out = []
+
+    def verdict(ok: bool | None) -> str:
+        return "not measured" if ok is None else ("**met**" if ok else "**not met**")
+
+    p = _find(cases, "paper")
+    if p and p.engine.get("ok"):
+        whole = p.engine["whole_call_steps_per_s"]
+        ok = whole >= TARGETS["paper_steps_per_s"] if p.engine["n_steps"] >= PAPER_STEPS else None
+        out.append(
+            f"- paper, full simulation ≥ 50 000 steps/s: {verdict(ok)} — "
+            f"{_fmt(whole)} steps/s for the whole `simulate()` call "
+            f"({p.engine['n_steps']} steps in {_fmt(p.engine['wall_s'])} s; "
+            f"stepping loop alone {_fmt(p.engine['steps_per_s'])} steps/s)"
+        )
+        if p.baseline.get("ok"):
+            sp_whole = whole / p.baseline["steps_per_s"]
+            out.append(
+                f"- paper, ≥ 20× the dense NumPy baseline: "
+                f"{verdict(sp_whole >= TARGETS['paper_speedup'])} — {sp_whole:.1f}× on the "
+                f"whole call, {_speedup(p):.1f}× on the stepping loop "
+                f"(baseline {_fmt(p.baseline['steps_per_s'])} steps/s)"
+            )
+        else:
+            out.append("- paper, ≥ 20× the dense NumPy baseline: not measured")
+    else:
+        out.append("- paper targets: not measured")
+    s10 = _find(cases, "swarm", 10_000)
+    if s10 and s10.engine.get("ok"):
+        r = s10.engine["steps_per_s"]
+        out.append(
+            f"- swarm N = 10 000 ≥ 100 steps/s: {verdict(r >= TARGETS['swarm_10k_steps_per_s'])}"
+            f" — {_fmt(r)} steps/s ({_fmt(s10.engine['whole_call_steps_per_s'])} on the whole "
+            "call)"
+        )
+    else:
+        out.append("- swarm N = 10 000 ≥ 100 steps/s: not measured")
+    s100 = _find(cases, "swarm", 100_000)
+    if s100 and s100.engine.get("ok"):
+        r = s100.engine["steps_per_s"]
+        m = s100.engine["peak_rss_mb"]
+        ok = r >= TARGETS["swarm_100k_steps_per_s"] and m < TARGETS["swarm_100k_peak_mb"]
+        out.append(
+            f"- swarm N = 100 000 ≥ 10 steps/s with peak memory < 2 GB: {verdict(ok)} — "
+            f"{_fmt(r)} steps/s, peak RSS {_fmt(m, 4)} MB"
+        )
+    else:
+        out.append("- swarm N = 100 000 ≥ 10 steps/s, < 2 GB: not measured")
+    s1 = _find(cases, "swarm", 1_000)
+    if s1 and s100 and s1.engine.get("ok") and s100.engine.get("ok"):
+        per1 = 1e6 / (s1.engine["steps_per_s"] * s1.n)
+        per100 = 1e6 / (s100.engine["steps_per_s"] * s100.n)
+        g = per100 / per1
+        out.append(
+            f"- time per robot-step from N = 1 000 to 100 000 grows ≤ 3×: "
+            f"{verdict(g <= TARGETS['robot_step_growth'])} — {_fmt(per1)} → {_fmt(per100)} µs "
+            f"({g:.2f}×)"
+        )
+    else:
+        out.append("- time per robot-step growth N = 1 000 → 100 000 ≤ 3×: not measured")
+    fractions = {c.no_gps / c.n for c in cases if c.label == "swarm" and c.n}
+    if fractions and any(abs(f - 0.1) > 0.005 for f in fractions):
+        out.append(
+            "- note: the swarm targets are for 10 % robots without GPS; this run had "
+            + ", ".join(f"{100 * f:.1f} %" for f in sorted(fractions))
+        )
+    return out
+
+
+def _machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    try:
+        mem = int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**30)
+    except (ValueError, OSError):
+        mem = 0
+    import numpy
+
+    try:
+        import numba
+
+        nb = numba.__version__
+    except ImportError:
+        nb = "not installed"
+    commit = "unknown"
+    try:  # read-only queries
+        commit = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], cwd=HERE, capture_output=True, text=True
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=HERE,
+            capture_output=True,
+            text=True,
+        ).stdout.strip()
+        if dirty:
+            commit += " + uncommitted changes"
+    except OSError:
+        pass
+    return (
+        f"{cpu}, {os.cpu_count()} cores, {mem} GiB; Python {platform.python_version()}, "
+        f"NumPy {numpy.__version__}, numba {nb}; commit {commit}"
+    )
+
+
+def _markdown(cases: list[Case], args: argparse.Namespace, started: str) -> str:
+    table, notes = _table(cases)
+    loads = [c.load for c in cases if not c.unavailable]
+    load_text = ", ".join(f"{a:.2f}→{b:.2f}" for a, b in loads) if loads else "—"
+    cpu = [
+        f"{c.label} {c.n}: {c.engine['cpu_over_wall']:.2f}"
+        for c in cases
+        if c.engine.get("ok") and math.isfinite(c.engine.get("cpu_over_wall", math.nan))
+    ]
+    parts = [
+        table,
+        "",
+        f"Measured {started} with `python benchmarks/run.py{' --quick' if args.quick else ''}` "
+        f"on {_machine()}. 1-minute load average before→after each case: {load_text}; engine "
+        f"CPU time / wall time: {', '.join(cpu) or '—'} (≈ 1 for a single-threaded run that "
+        "had a core to itself).",
+        "",
+        "*steps/s*: (n − 1) / (wall(n) − wall(1)) for `simulate()` calls of n steps and of 1 "
+        "step of the same case, after a warm-up call (numba compilation excluded): the "
+        "stepping loop without the fixed cost of a call (initial placement, GPS events, "
+        "end-of-run metrics); *wall s*: the whole n-step `simulate()` call, fixed cost "
+        "included. *µs per robot-step*: "
+        "1e6 / (steps/s × N). *peak RSS*: VmHWM of the fresh worker process that ran the "
+        "warm-up and the timed run (includes ≈ "
+        f"{_fmt(_median([c.engine.get('rss_after_import_mb') for c in cases]))} MB of "
+        "interpreter and imports, numba included), in MB = 10⁶ bytes. *baseline*: "
+        "`benchmarks/baseline.py`, the same step written densely in NumPy ((N, N) pair "
+        "matrices, (N, N) AVT channels, a Python loop of `np.linalg.lstsq` over GPS-denied "
+        f"robots), run in its own worker; “—” where its (N, N) arrays (≈ 320·N² bytes) would "
+        f"exceed {args.baseline_max_gb:g} GB. *speed-up*: steps/s over baseline steps/s. "
+        "Paper: the full run (`simulation.record_dt` as in the scenario); swarm: "
+        "`simulation.record_dt` = duration (two samples), so that recording does not dominate.",
+        "",
+        "Targets (issue 3):",
+        "",
+        *_targets(cases),
+    ]
+    if notes:
+        parts += ["", "Notes:", "", *[f"- {n}" for n in notes]]
+    return "\n".join(parts) + "\n"
+
+
+def _median(values: list[Any]) -> float:
+    xs = sorted(v for v in values if isinstance(v, int | float) and math.isfinite(v))
+    return xs[len(xs) // 2] if xs else math.nan
+
+
+def _cases(args: argparse.Namespace) -> list[Case]:
+    cases = []
+    quick = args.quick
+    seed = args.seed
+    if "paper" in args.cases:
+        steps = args.paper_steps or (500 if quick else PAPER_STEPS)
+        cases.append(
+            Case(
+                label="paper",
+                scenario="paper",
+                overrides={},
+                engine_spec={
+                    "kind": "engine",
+                    "scenario": "paper",
+                    "overrides": {},
+                    "seed": seed,
+                    "warm_steps": 100 if quick else 1000,
+                    "steps": steps,
+                },
+                baseline_spec={
+                    "kind": "baseline",
+                    "scenario": "paper",
+                    "overrides": {},
+                    "seed": seed,
+                    "warm_steps": 10 if quick else 200,
+                    "budget_s": args.baseline_seconds,
+                    "min_steps": 20,
+                    "max_steps": 100 if quick else PAPER_STEPS,
+                },
+            )
+        )
+    if "swarm" in args.cases:
+        sizes = args.sizes or ((1_000,) if quick else SWARM_SIZES)
+        extra = dict(args.set)
+        for n in sizes:
+            over = {"robots.count": n, **extra}
+            cases.append(
+                Case(
+                    label="swarm",
+                    scenario=args.swarm_scenario,
+                    overrides=over,
+                    engine_spec={
+                        "kind": "engine",
+                        "scenario": args.swarm_scenario,
+                        "overrides": over,
+                        "seed": seed,
+                        "record_once": True,
+                        "warm_steps": 8 if quick else 16,
+                        "budget_s": 1.0 if quick else args.seconds,
+                        "min_steps": 5,
+                        "max_steps": 200_000,
+                    },
+                    baseline_spec={
+                        "kind": "baseline",
+                        "scenario": args.swarm_scenario,
+                        "overrides": over,
+                        "seed": seed,
+                        "warm_steps": 2 if quick else 3,
+                        "budget_s": 1.0 if quick else args.baseline_seconds,
+                        "min_steps": 3,
+                        "max_steps": 100_000,
+                    },
+                )
+            )
+    return cases
+
+
+def _parse_set(text: str) -> tuple[str, Any]:
+    key, sep, value = text.partition("=")
+    if not sep:
+        raise argparse.ArgumentTypeError(f"--set needs KEY=VALUE (got {text!r})")
+    return key.strip(), value.strip()
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--worker", help=argparse.SUPPRESS)
+    ap.add_argument("--quick", action="store_true", help="tiny step counts (smoke test)")
+    ap.add_argument(
+        "--cases",
+        default="paper,swarm",
+        type=lambda s: [x.strip() for x in s.split(",") if x.strip()],
+        help="comma-separated subset of paper,swarm (default both)",
+    )
+    ap.add_argument(
+        "--sizes",
+        type=lambda s: tuple(int(x) for x in s.split(",")),
+        help="swarm sizes (default 1000,10000,100000; --quick: 1000)",
+    )
+    ap.add_argument("--swarm-scenario", default="swarm", help="scenario of the swarm cases")
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        type=_parse_set,
+        metavar="KEY=VALUE",
+        help="extra override for the swarm cases (repeatable)",
+    )
+    ap.add_argument("--seconds", type=float, default=20.0, help="engine budget per swarm size")
+    ap.add_argument("--baseline-seconds", type=float, default=10.0, help="baseline budget")
+    ap.add_argument("--paper-steps", type=int, help=f"paper steps (default {PAPER_STEPS})")
+    ap.add_argument("--baseline-max-gb", type=float, default=4.0)
+    ap.add_argument("--mem-limit-gb", type=float, help="address-space limit per worker")
+    ap.add_argument("--timeout", type=float, help="seconds per worker (default 1800, quick 120)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", type=Path, help="Markdown file (default benchmarks/results.md)")
+    ap.add_argument("--no-write", action="store_true", help="print only")
+    args = ap.parse_args(argv)
+    if args.worker:
+        _worker(args.worker)
+        return 0
+    unknown = set(args.cases) - {"paper", "swarm"}
+    if unknown:
+        ap.error(f"--cases: unknown {sorted(unknown)} (use paper, swarm)")
+    if args.mem_limit_gb is None:
+        avail = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_AVPHYS_PAGES") / 1e9
+        args.mem_limit_gb = max(2.0, min(12.0, 0.6 * avail))
+    timeout = args.timeout or (120.0 if args.quick else 1800.0)
+    started = time.strftime("%Y-%m-%d %H:%M")
+
+    cases = _cases(args)
+    for case in cases:
+        _prepare(case, args.seed)
+        if case.unavailable:
+            print(f"[bench] {case.label}: {case.unavailable}", file=sys.stderr)
+            continue
+        load0 = os.getloadavg()[0]
+        print(f"[bench] {case.label} N={case.n}: engine …", file=sys.stderr, flush=True)
+        case.engine = _run_worker(case.engine_spec, args.mem_limit_gb, timeout)
+        print(f"[bench]   {_brief(case.engine)}", file=sys.stderr, flush=True)
+        need = _bytes_gb(case.n)
+        if need > args.baseline_max_gb:
+            case.baseline = {
+                "ok": False,
+                "skipped": True,
+                "error": f"skipped: its (N, N) arrays need ≈ {need:.0f} GB "
+                f"(> --baseline-max-gb {args.baseline_max_gb:g})",
+            }
+        else:
+            print(f"[bench] {case.label} N={case.n}: baseline …", file=sys.stderr, flush=True)
+            case.baseline = _run_worker(case.baseline_spec, args.mem_limit_gb, timeout)
+            print(f"[bench]   {_brief(case.baseline)}", file=sys.stderr, flush=True)
+        case.load = (load0, os.getloadavg()[0])
+
+    text = _markdown(cases, args, started)
+    print(text)
+    if not args.no_write:
+        out = args.out or (HERE / ("results-quick.md" if args.quick else "results.md"))
+        out.write_text(text)
+        raw = {
+            "started": started,
+            "machine": _machine(),
+            "args": {k: str(v) for k, v in vars(args).items() if k != "worker"},
+            "cases": [
+                {
+                    "label": c.label,
+                    "n": c.n,
+                    "no_gps": c.no_gps,
+                    "unavailable": c.unavailable,
+                    "engine": c.engine,
+                    "baseline": c.baseline,
+                    "load": c.load,
+                }
+                for c in cases
+            ],
+        }
+        out.with_suffix(".json").write_text(json.dumps(raw, indent=1, default=str) + "\n")
+    return 0
+
+
+def _brief(r: dict[str, Any]) -> str:
+    if not r.get("ok"):
+        return f"failed: {r.get('error')}"
+    return (
+        f"{r['n_steps']} steps, {_fmt(r['steps_per_s'])} steps/s, "
+        f"wall {_fmt(r['wall_s'])} s, peak {_fmt(r['peak_rss_mb'], 4)} MB"
+    )
+
+
+if __name__ == "__main__":
+    sys.exit(main())

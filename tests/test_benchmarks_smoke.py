@@ -1,0 +1,106 @@
+"""Smoke tests of the benchmarks (benchmarks/): the dense baseline and `run.py --quick`.
+
+Nothing here is timed; the benchmarks themselves run with `make bench`.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import re
+import subprocess
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import avtflock
+
+ROOT = Path(__file__).resolve().parents[1]
+BENCH = ROOT / "benchmarks"
+
+
+@pytest.fixture(scope="module")
+def baseline():
+    spec = importlib.util.spec_from_file_location("bench_baseline", BENCH / "baseline.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _load(name, overrides):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", avtflock.ScenarioWarning)
+        return avtflock.load_scenario(name, overrides)
+
+
+def _offset_points(pose, l_off):
+    return pose[:, :2] + l_off * np.column_stack([np.cos(pose[:, 2]), np.sin(pose[:, 2])])
+
+
+def test_baseline_is_finite_and_flock_moves_to_the_reference(baseline):
+    # The paper's flock with its goal far away from t = 0: 10 s of the baseline.
+    sc = _load(
+        "paper",
+        {
+            "simulation.duration": 10.0,
+            "reference.segments": [{"kind": "point", "start": 0.0, "position": [-4.0, 4.0]}],
+        },
+    )
+    res = baseline.simulate_baseline(sc, seed=1, n_steps=500)
+    assert res.n_steps == 500 and res.wall_time_s > 0
+    assert np.all(np.isfinite(res.pose)) and np.all(np.isfinite(res.belief))
+    goal = np.array([-4.0, 4.0])
+    start = np.linalg.norm(_offset_points(res.initial_pose, 0.01).mean(axis=0) - goal)
+    end = np.linalg.norm(_offset_points(res.pose, 0.01).mean(axis=0) - goal)
+    assert end < start - 1.0  # ≤ 0.3 m/s for 10 s: about 3 m closer at most
+    assert baseline.run_baseline(sc, 1, 5) > 0
+
+
+@pytest.mark.parametrize(
+    "name, overrides, n_steps",
+    [
+        ("paper", {"simulation.duration": 14.0}, 700),
+        # cell-list engine path, 10 % GPS-denied robots ranging their 8 nearest anchors
+        ("swarm", {"robots.count": 100, "simulation.duration": 2.0}, 100),
+    ],
+)
+def test_baseline_does_the_engines_physics(baseline, name, overrides, n_steps):
+    # Without noise both follow the same trajectory (each has its own noise generator).
+    sc = _load(
+        name,
+        {**overrides, "sensors.range.noise_std": 0.0, "simulation.record_dt": 0.02},
+    )
+    ref = avtflock.simulate(sc, seed=2)
+    res = baseline.simulate_baseline(sc, seed=2, n_steps=n_steps)
+    l_off = sc.unicycle.offset
+    np.testing.assert_allclose(_offset_points(res.initial_pose, l_off), ref.q_true[0])
+    assert (~ref.gps[n_steps]).any()
+    np.testing.assert_allclose(_offset_points(res.pose, l_off), ref.q_true[n_steps], atol=1e-8)
+
+
+def test_run_quick_prints_a_numeric_table(tmp_path):
+    out = tmp_path / "results.md"
+    src = str(Path(avtflock.__file__).resolve().parents[1])
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([src, os.environ.get("PYTHONPATH", "")])}
+    proc = subprocess.run(
+        [sys.executable, str(BENCH / "run.py"), "--quick", "--cases", "paper", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=ROOT,
+        env=env,
+    )
+    assert proc.returncode == 0, proc.stderr
+    rows = [ln for ln in proc.stdout.splitlines() if ln.startswith("| paper |")]
+    assert len(rows) == 1, proc.stdout
+    cells = [c.strip() for c in rows[0].strip("|").split("|")]
+    # case | N | no GPS | steps | wall s | steps/s | µs per robot-step | peak RSS | baseline | ×
+    assert cells[1] == "6"
+    number = re.compile(r"^[0-9][0-9 ]*(\.[0-9]+)?(e[+-]?[0-9]+)?×?$")
+    for cell in cells[3:]:
+        assert number.match(cell), (cell, rows[0])
+    assert out.read_text().startswith("| case | N |")
+    assert out.with_suffix(".json").exists()
