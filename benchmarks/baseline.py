@@ -75,7 +75,8 @@ def simulate_baseline(
     v_min, v_max = 0.0, rs.max_range + 6.0 * rs.noise_std
     nav_lim = np.asarray(g.nav_limit, dtype=float)
 
-    _, range_ss, drop_ss, gps_ss = np.random.SeedSequence(seed).spawn(4)
+    # Own noise streams (children 2-4; 0 and 1 are the engine's placement and GPS events).
+    _, _, range_ss, drop_ss, gps_ss = np.random.SeedSequence(seed).spawn(5)
     rng_range = np.random.default_rng(range_ss)
     rng_drop = np.random.default_rng(drop_ss)
     rng_gps = np.random.default_rng(gps_ss)
@@ -154,7 +155,7 @@ def simulate_baseline(
             ref = anchors[0]
             shifted = anchors[1:] - ref
             x = -2.0 * shifted
-            y = -d[0] ** 2 - np.sum(shifted**2, axis=1) + d[1:] ** 2
+            y = -(d[0] ** 2) - np.sum(shifted**2, axis=1) + d[1:] ** 2
             b, _, _, sv = np.linalg.lstsq(x, y, rcond=None)
             if sv[-1] > 0.0 and sv[0] / sv[-1] <= est.max_condition:
                 belief[i] = b + ref
@@ -174,9 +175,9 @@ def simulate_baseline(
         integral = integral + grad * dt
         if np.isfinite(g.integral_limit):
             norm = np.sqrt(np.sum(integral**2, axis=1))
-            integral = integral * np.minimum(1.0, g.integral_limit / np.maximum(norm, 1e-300))[
-                :, None
-            ]
+            integral = (
+                integral * np.minimum(1.0, g.integral_limit / np.maximum(norm, 1e-300))[:, None]
+            )
         command = g.kp_alpha * grad + g.ki_alpha * integral
         if obstacles.count:
             qb = project_on_obstacles(obstacles, belief)

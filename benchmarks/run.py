@@ -17,7 +17,8 @@ stopped by an address-space limit instead of the machine's OOM killer:
    ``--baseline-max-gb``.
 
 The table is printed as Markdown and written to ``benchmarks/results.md`` (raw numbers in
-``benchmarks/results.json``). ``--quick`` runs tiny step counts (used by the smoke test).
+``benchmarks/results.json``). ``--quick`` runs tiny step counts and writes nothing unless
+``--out`` is given (used by the smoke test).
 """
 
 from __future__ import annotations
@@ -157,7 +158,11 @@ def _engine_job(spec: dict[str, Any]) -> dict[str, Any]:
             cal = run(n_cal)
         rate = (n_cal - 1) / max(cal["wall_s"] - overhead, 1e-9)
         n_steps = max(spec["min_steps"], min(spec["max_steps"], int(spec["budget_s"] * rate)))
-    out = run(n_steps)
+    runs = sorted(
+        (run(n_steps) for _ in range(max(1, spec.get("repeat", 1)))), key=lambda r: r["wall_s"]
+    )
+    out = runs[len(runs) // 2]  # the median call
+    out["repeat_walls_s"] = [r["wall_s"] for r in runs]
     loop = out["wall_s"] - overhead
     out["steps_per_s"] = (n_steps - 1) / loop if loop > 0 else out["whole_call_steps_per_s"]
     out["overhead_s"] = overhead
@@ -167,8 +172,13 @@ def _engine_job(spec: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+def _import_path() -> None:
+    if str(HERE) not in sys.path:  # baseline.py sits next to this file
+        sys.path.insert(0, str(HERE))
+
+
 def _baseline_job(spec: dict[str, Any]) -> dict[str, Any]:
-    sys.path.insert(0, str(HERE))
+    _import_path()
     from baseline import run_baseline
 
     rss_import = _status_kb("VmRSS") / 1e3
@@ -257,7 +267,7 @@ class Case:
 
 
 def _bytes_gb(n: int) -> float:
-    sys.path.insert(0, str(HERE))
+    _import_path()
     from baseline import dense_bytes_per_step
 
     return dense_bytes_per_step(n) / 1e9
@@ -291,7 +301,7 @@ def _prepare(case: Case, seed: int) -> None:
 def _fmt(x: float | None, digits: int = 3) -> str:
     if x is None or not isinstance(x, int | float) or not math.isfinite(x):
         return "—"
-    if abs(x) >= 10 ** digits:
+    if abs(x) >= 10**digits:
         return f"{x:,.0f}".replace(",", " ")
     return f"{x:.{digits}g}"
 
@@ -340,6 +350,13 @@ def _table(cases: list[Case]) -> tuple[str, list[str]]:
     return "\n".join(lines), notes
 
 
+def _walls(e: dict[str, Any]) -> str:
+    walls = e.get("repeat_walls_s") or [e["wall_s"]]
+    if len(walls) == 1:
+        return "1 run"
+    return f"{len(walls)} runs, {_fmt(min(walls))}–{_fmt(max(walls))} s"
+
+
 def _find(cases: list[Case], label: str, n: int | None = None) -> Case | None:
     for c in cases:
         if c.label == label and (n is None or c.n == n) and not c.unavailable:
@@ -360,7 +377,8 @@ def _targets(cases: list[Case]) -> list[str]:
         out.append(
             f"- paper, full simulation ≥ 50 000 steps/s: {verdict(ok)} — "
             f"{_fmt(whole)} steps/s for the whole `simulate()` call "
-            f"({p.engine['n_steps']} steps in {_fmt(p.engine['wall_s'])} s; "
+            f"({p.engine['n_steps']} steps in {_fmt(p.engine['wall_s'])} s, the median of "
+            f"{_walls(p.engine)}; "
             f"stepping loop alone {_fmt(p.engine['steps_per_s'])} steps/s)"
         )
         if p.baseline.get("ok"):
@@ -489,7 +507,8 @@ def _markdown(cases: list[Case], args: argparse.Namespace, started: str) -> str:
         "matrices, (N, N) AVT channels, a Python loop of `np.linalg.lstsq` over GPS-denied "
         f"robots), run in its own worker; “—” where its (N, N) arrays (≈ 320·N² bytes) would "
         f"exceed {args.baseline_max_gb:g} GB. *speed-up*: steps/s over baseline steps/s. "
-        "Paper: the full run (`simulation.record_dt` as in the scenario); swarm: "
+        "Paper: the full run (`simulation.record_dt` as in the scenario), "
+        f"{_calls(1 if args.quick else args.repeat)}; swarm: "
         "`simulation.record_dt` = duration (two samples), so that recording does not dominate.",
         "",
         "Targets (issue 3):",
@@ -499,6 +518,10 @@ def _markdown(cases: list[Case], args: argparse.Namespace, started: str) -> str:
     if notes:
         parts += ["", "Notes:", "", *[f"- {n}" for n in notes]]
     return "\n".join(parts) + "\n"
+
+
+def _calls(k: int) -> str:
+    return f"median of {k} calls" if k > 1 else "one call"
 
 
 def _median(values: list[Any]) -> float:
@@ -524,6 +547,7 @@ def _cases(args: argparse.Namespace) -> list[Case]:
                     "seed": seed,
                     "warm_steps": 100 if quick else 1000,
                     "steps": steps,
+                    "repeat": 1 if quick else args.repeat,
                 },
                 baseline_spec={
                     "kind": "baseline",
@@ -608,10 +632,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--baseline-seconds", type=float, default=10.0, help="baseline budget")
     ap.add_argument("--paper-steps", type=int, help=f"paper steps (default {PAPER_STEPS})")
     ap.add_argument("--baseline-max-gb", type=float, default=4.0)
-    ap.add_argument("--mem-limit-gb", type=float, help="address-space limit per worker")
+    ap.add_argument(
+        "--mem-limit-gb",
+        type=float,
+        help="address-space limit per worker (default min(12, 0.6 × available) GB, ≥ 2)",
+    )
     ap.add_argument("--timeout", type=float, help="seconds per worker (default 1800, quick 120)")
+    ap.add_argument("--repeat", type=int, default=3, help="paper: median of this many runs")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--out", type=Path, help="Markdown file (default benchmarks/results.md)")
+    ap.add_argument(
+        "--out", type=Path, help="Markdown file (default benchmarks/results.md; --quick: none)"
+    )
     ap.add_argument("--no-write", action="store_true", help="print only")
     args = ap.parse_args(argv)
     if args.worker:
@@ -652,8 +683,8 @@ def main(argv: list[str] | None = None) -> int:
 
     text = _markdown(cases, args, started)
     print(text)
-    if not args.no_write:
-        out = args.out or (HERE / ("results-quick.md" if args.quick else "results.md"))
+    if args.out or not (args.no_write or args.quick):
+        out = args.out or HERE / "results.md"
         out.write_text(text)
         raw = {
             "started": started,

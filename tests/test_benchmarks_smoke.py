@@ -26,8 +26,12 @@ BENCH = ROOT / "benchmarks"
 def baseline():
     spec = importlib.util.spec_from_file_location("bench_baseline", BENCH / "baseline.py")
     module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    sys.modules[spec.name] = module  # dataclasses look their module up while executing it
+    try:
+        spec.loader.exec_module(module)
+        yield module
+    finally:
+        sys.modules.pop(spec.name, None)
 
 
 def _load(name, overrides):
@@ -63,6 +67,8 @@ def test_baseline_is_finite_and_flock_moves_to_the_reference(baseline):
     "name, overrides, n_steps",
     [
         ("paper", {"simulation.duration": 14.0}, 700),
+        # the obstacle moved into the starting area: β terms, shared with neighbours
+        ("paper", {"simulation.duration": 6.0, "obstacles.circles.0.center": [4.0, 0.5]}, 300),
         # cell-list engine path, 10 % GPS-denied robots ranging their 8 nearest anchors
         ("swarm", {"robots.count": 100, "simulation.duration": 2.0}, 100),
     ],
@@ -77,7 +83,7 @@ def test_baseline_does_the_engines_physics(baseline, name, overrides, n_steps):
     res = baseline.simulate_baseline(sc, seed=2, n_steps=n_steps)
     l_off = sc.unicycle.offset
     np.testing.assert_allclose(_offset_points(res.initial_pose, l_off), ref.q_true[0])
-    assert (~ref.gps[n_steps]).any()
+    assert (ref.mode[1:] == 1).any()  # multilateration of GPS-denied robots was exercised
     np.testing.assert_allclose(_offset_points(res.pose, l_off), ref.q_true[n_steps], atol=1e-8)
 
 

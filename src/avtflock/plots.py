@@ -444,6 +444,23 @@ def plot_ranges(
 # --- Fig. 7 / Fig. 9 -------------------------------------------------------------------------
 
 
+MAX_PAIR_ROBOTS = 30
+"""Above this many robots the distance figure shows nearest-neighbour statistics, not pairs."""
+
+
+def _plot_nearest_neighbour_band(ax: Axes, t: NDArray[np.float64], q: NDArray[np.float64]) -> None:
+    """Min, median and max over robots of each robot's nearest-neighbour distance (k-d tree)."""
+    from scipy.spatial import cKDTree
+
+    nn = np.array([cKDTree(qk).query(qk, k=2)[0][:, 1] for qk in q])  # (T', N)
+    lo, mid, hi = nn.min(axis=1), np.median(nn, axis=1), nn.max(axis=1)
+    ax.fill_between(t, lo, hi, color="tab:blue", alpha=0.2, label="min–max over robots")
+    (ln,) = ax.plot(t, mid, color="tab:blue", linewidth=1.5, label="median")
+    ln.set_gid("nearest")
+    (ln,) = ax.plot(t, lo, color="tab:blue", linewidth=0.8)
+    ln.set_gid("nearest")
+
+
 def plot_interrobot_distances(result: SimulationResult, ax: Axes | None = None) -> Axes:
     """‖q_i − q_j‖ over time for every pair i < j (paper Fig. 7; Fig. 9 for a ``raw`` run).
 
@@ -469,17 +486,21 @@ def plot_interrobot_distances(result: SimulationResult, ax: Axes | None = None) 
     t = result.t[idx]
     q = result.q_true[idx]
     n = result.n_robots
-    iu, ju = np.triu_indices(n, 1)
-    dist = np.linalg.norm(q[:, iu] - q[:, ju], axis=-1)  # (T', P)
-    from matplotlib import colormaps
+    if n > MAX_PAIR_ROBOTS:
+        _plot_nearest_neighbour_band(ax, t, q)
+        title = f"Nearest-neighbour distances of {n} robots"
+    else:
+        iu, ju = np.triu_indices(n, 1)
+        dist = np.linalg.norm(q[:, iu] - q[:, ju], axis=-1)  # (T', P)
+        from matplotlib import colormaps
 
-    cmap = colormaps["viridis"]
-    n_pairs = iu.size
-    for p in range(n_pairs):
-        (ln,) = ax.plot(
-            t, dist[:, p], linewidth=0.8, alpha=0.85, color=cmap(0.85 * p / max(1, n_pairs - 1))
-        )
-        ln.set_gid("pair")
+        cmap = colormaps["viridis"]
+        n_pairs = iu.size
+        for p in range(n_pairs):
+            colour = cmap(0.85 * p / max(1, n_pairs - 1))
+            (ln,) = ax.plot(t, dist[:, p], linewidth=0.8, alpha=0.85, color=colour)
+            ln.set_gid("pair")
+        title = f"Inter-robot distances, {n_pairs} pairs (cf. paper Fig. 7)"
     fl = result.scenario.flocking
     for y, gid, style, lab in (
         (fl.r, "r", {"color": "0.5", "linestyle": "--"}, f"r = {fl.r:g} m"),
@@ -502,7 +523,7 @@ def plot_interrobot_distances(result: SimulationResult, ax: Axes | None = None) 
     ax.set_ylim(bottom=0.0)
     ax.set_xlabel("t [s]")
     ax.set_ylabel(r"$\|q_i - q_j\|$ [m]")
-    ax.set_title(f"Inter-robot distances, {n_pairs} pairs (cf. paper Fig. 7)")
+    ax.set_title(title)
     ax.grid(True, linewidth=0.4, alpha=0.5)
     ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8, frameon=False)
     return ax
