@@ -204,3 +204,27 @@ def test_first_segment_starting_after_zero_raises() -> None:
 def test_empty_reference_raises() -> None:
     with pytest.raises(ValueError):
         Reference(segments=())
+
+
+@pytest.mark.parametrize(
+    "segments",
+    [
+        (
+            CircleSegment(start=0.0, center=(1.0, -1.0), radius=4.0, period=400.0, phase=0.3),
+            PointSegment(start=850.0, position=(-4.0, 4.0)),
+        ),
+        (
+            WaypointSegment(start=0.0, points=((0.0, 0.0), (3.0, 0.0), (3.0, 4.0)), speed=0.5),
+            CircleSegment(start=20.0, center=(0.0, 0.0), radius=2.0, period=-50.0),
+            WaypointSegment(start=40.0, points=((5.0, 5.0),), speed=1.0),
+        ),
+    ],
+)
+def test_evaluate_many_equals_loop(segments) -> None:
+    ref = Reference(segments=segments)
+    t = np.concatenate([np.linspace(-5.0, 1000.0, 2001), [0.0, 20.0, 40.0, 850.0, 14.0]])
+    q, v = ref.evaluate_many(t)
+    for k, tk in enumerate(t):
+        qk, vk = ref.evaluate(float(tk))
+        np.testing.assert_allclose(q[k], qk, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(v[k], vk, rtol=0, atol=1e-12)

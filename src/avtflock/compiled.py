@@ -205,14 +205,27 @@ def _obstacle_own_term(
         out_grad[i, 1] = gy
 
 
+@njit(cache=True, inline="always")
+def _ml_row(
+    anchors: np.ndarray, ranges: np.ndarray, ref: int, j: int
+) -> tuple[float, float, float]:
+    """Row j of eq. (19)-(20) in coordinates shifted to anchor ``ref`` (NOTES.md sign fix)."""
+    sx = anchors[j, 0] - anchors[ref, 0]
+    sy = anchors[j, 1] - anchors[ref, 1]
+    y = -ranges[ref] * ranges[ref] - (sx * sx + sy * sy) + ranges[j] * ranges[j]
+    return -2.0 * sx, -2.0 * sy, y
+
+
 @njit(cache=True)
 def _multilaterate_row(
     anchors: np.ndarray, ranges: np.ndarray, usable: np.ndarray, max_cond: float
 ) -> tuple[bool, float, float]:
     """Least-squares multilateration of one robot, eq. (18)-(20) with NOTES.md's sign fix.
 
-    Coordinates are shifted to the first usable anchor; solved through the SVD of X, with the
-    condition-number check of multilateration.multilaterate.
+    Coordinates are shifted to the first usable anchor. X (M−1 × 2) is factored X = QR by
+    Gram–Schmidt with one re-orthogonalisation ("twice is enough"), streaming over the rows
+    without allocating; cond(X) = cond(R) from R's singular values in closed form, with the
+    check of multilateration.multilaterate; then R b = Qᵀy. No normal equations, no inverse.
     """
     m = anchors.shape[0]
     count = 0
@@ -224,30 +237,49 @@ def _multilaterate_row(
             count += 1
     if count < 3:
         return False, np.nan, np.nan
-    x = np.empty((count - 1, 2))
-    y = np.empty(count - 1)
-    d_ref2 = ranges[ref] * ranges[ref]
-    row = 0
+    # column 1: r11 = ‖x1‖, q1 = x1 / r11
+    r11 = 0.0
     for j in range(m):
         if usable[j] and j != ref:
-            sx = anchors[j, 0] - anchors[ref, 0]
-            sy = anchors[j, 1] - anchors[ref, 1]
-            x[row, 0] = -2.0 * sx
-            x[row, 1] = -2.0 * sy
-            y[row] = -d_ref2 - (sx * sx + sy * sy) + ranges[j] * ranges[j]
-            row += 1
-    u, s, vt = np.linalg.svd(x, full_matrices=False)
-    if not s[1] > 0.0 or s[0] / s[1] > max_cond:
+            x1, _, _ = _ml_row(anchors, ranges, ref, j)
+            r11 += x1 * x1
+    r11 = math.sqrt(r11)
+    if not r11 > 0.0:
         return False, np.nan, np.nan
-    c0 = 0.0
-    c1 = 0.0
-    for r in range(count - 1):
-        c0 += u[r, 0] * y[r]
-        c1 += u[r, 1] * y[r]
-    c0 /= s[0]
-    c1 /= s[1]
-    bx = vt[0, 0] * c0 + vt[1, 0] * c1
-    by = vt[0, 1] * c0 + vt[1, 1] * c1
+    # column 2 against q1, twice: v = x2 − (r12 + c) q1
+    r12 = 0.0
+    qy1 = 0.0
+    for j in range(m):
+        if usable[j] and j != ref:
+            x1, x2, y = _ml_row(anchors, ranges, ref, j)
+            r12 += x1 * x2
+            qy1 += x1 * y
+    r12 /= r11
+    qy1 /= r11
+    corr = 0.0
+    for j in range(m):
+        if usable[j] and j != ref:
+            x1, x2, _ = _ml_row(anchors, ranges, ref, j)
+            corr += (x1 / r11) * (x2 - r12 * x1 / r11)
+    r12 += corr
+    r22 = 0.0
+    qy2 = 0.0
+    for j in range(m):
+        if usable[j] and j != ref:
+            x1, x2, y = _ml_row(anchors, ranges, ref, j)
+            v = x2 - r12 * x1 / r11
+            r22 += v * v
+            qy2 += v * y
+    r22 = math.sqrt(r22)
+    total = r11 * r11 + r12 * r12 + r22 * r22
+    det = abs(r11 * r22)
+    s1 = math.sqrt(0.5 * (total + math.sqrt(max(total * total - 4.0 * det * det, 0.0))))
+    s2 = det / s1
+    if not s2 > 0.0 or s1 / s2 > max_cond:
+        return False, np.nan, np.nan
+    qy2 /= r22
+    by = qy2 / r22
+    bx = (qy1 - r12 * by) / r11
     return True, bx + anchors[ref, 0], by + anchors[ref, 1]
 
 

@@ -203,9 +203,7 @@ def simulate(
     row = 0
     for k0 in range(0, n_steps + 1, chunk):
         k1 = min(k0 + chunk, n_steps + 1)
-        refs = [scenario.reference.evaluate(k * dt) for k in range(k0, k1)]
-        q_ref = np.array([r[0] for r in refs])
-        v_ref = np.array([r[1] for r in refs])
+        q_ref, v_ref = scenario.reference.evaluate_many(np.arange(k0, k1) * dt)
         if backend == "numba":
             row = _run_chunk_numba(
                 scenario, state, k0, k1, key, q_ref, v_ref, k_rec, row, rec, use_cells

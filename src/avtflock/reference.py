@@ -14,7 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 FloatArray = NDArray[np.float64]
 
@@ -37,6 +37,15 @@ class CircleSegment:
         v = self.radius * w * np.array([-s, c])
         return q, v
 
+    def evaluate_many(self, t: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """``evaluate`` at every time of ``t`` (K,): positions and velocities (K, 2)."""
+        w = 2.0 * np.pi / self.period
+        ang = self.phase + w * (t - self.start)
+        c, s = np.cos(ang), np.sin(ang)
+        q = np.asarray(self.center) + self.radius * np.column_stack([c, s])
+        v = self.radius * w * np.column_stack([-s, c])
+        return q, v
+
 
 @dataclass(frozen=True)
 class PointSegment:
@@ -47,6 +56,11 @@ class PointSegment:
 
     def evaluate(self, t: float) -> tuple[FloatArray, FloatArray]:
         return np.array(self.position, dtype=float), np.zeros(2)
+
+    def evaluate_many(self, t: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """``evaluate`` at every time of ``t`` (K,)."""
+        q = np.broadcast_to(np.asarray(self.position, dtype=float), (t.size, 2)).copy()
+        return q, np.zeros((t.size, 2))
 
 
 @dataclass(frozen=True)
@@ -70,6 +84,25 @@ class WaypointSegment:
         k = int(np.searchsorted(cum, s, side="right") - 1)
         direction = legs[k] / lengths[k]
         return pts[k] + (s - cum[k]) * direction, self.speed * direction
+
+    def evaluate_many(self, t: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """``evaluate`` at every time of ``t`` (K,)."""
+        pts = np.asarray(self.points, dtype=float)
+        q = np.broadcast_to(pts[-1], (t.size, 2)).copy()
+        v = np.zeros((t.size, 2))
+        legs = np.diff(pts, axis=0)
+        if len(legs) == 0:
+            return q, v
+        lengths = np.linalg.norm(legs, axis=1)
+        cum = np.concatenate([[0.0], np.cumsum(lengths)])
+        s = self.speed * (t - self.start)
+        moving = (s >= 0.0) & (s < cum[-1])
+        k = np.searchsorted(cum, s[moving], side="right") - 1
+        direction = legs[k] / lengths[k][:, None]
+        q[moving] = pts[k] + (s[moving] - cum[k])[:, None] * direction
+        v[moving] = self.speed * direction
+        q[s < 0.0] = pts[0]
+        return q, v
 
 
 Segment = CircleSegment | PointSegment | WaypointSegment
@@ -99,6 +132,23 @@ class Reference:
             else:
                 break
         return active.evaluate(t)
+
+    def evaluate_many(self, t: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """``evaluate`` at every time of ``t`` (K,): q_d (K, 2) m and v_d (K, 2) m/s.
+
+        Same numbers as a loop of :meth:`evaluate`, one segment at a time (tested).
+        """
+        t = np.asarray(t, dtype=float).reshape(-1)
+        starts = np.array([s.start for s in self.segments])
+        # the active segment is the last one with start <= t (the first one before it starts)
+        active = np.clip(np.searchsorted(starts, t, side="right") - 1, 0, None)
+        q = np.empty((t.size, 2))
+        v = np.empty((t.size, 2))
+        for k, seg in enumerate(self.segments):
+            sel = active == k
+            if sel.any():
+                q[sel], v[sel] = seg.evaluate_many(t[sel])
+        return q, v
 
     def final_position(self, duration: float) -> FloatArray:
         """q_d at the end of a run of the given duration (the goal of `final_goal_error_m`)."""
