@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 # Flocking parameters (FlockingParams, PIGains, OlfatiSaberGains).
 (
@@ -150,23 +150,22 @@ def _phi_beta(z: float, fp: np.ndarray) -> float:
 
 
 @njit(cache=True)
-def _obstacle_own_term(
+def _obstacle_own_row(
     q: np.ndarray,
+    i: int,
     fp: np.ndarray,
     circle_c: np.ndarray,
     circle_r: np.ndarray,
     wall_s: np.ndarray,
     wall_e: np.ndarray,
-    out_grad: np.ndarray,
-) -> None:
-    """Σ_k φ_β(‖q̂_ik − q_i‖_σ) n̂_ik per robot into out_grad (N, 2) (eq. (6)-(8), (21))."""
-    n = q.shape[0]
+) -> tuple[float, float]:
+    """Σ_k φ_β(‖q̂_ik − q_i‖_σ) n̂_ik of robot i (eq. (6)-(8), (21))."""
     eps = fp[F_EPS]
     unit = fp[F_UNIT] > 0.5
     r_obs2 = fp[F_R_OBS] * fp[F_R_OBS]
     n_circ = circle_r.shape[0]
     n_wall = wall_s.shape[0]
-    for i in range(n):
+    if True:
         gx = 0.0
         gy = 0.0
         for k in range(n_circ + n_wall):
@@ -201,8 +200,7 @@ def _obstacle_own_term(
                 norm = math.sqrt(1.0 + eps * sq)
             gx += f * zx / norm
             gy += f * zy / norm
-        out_grad[i, 0] = gx
-        out_grad[i, 1] = gy
+    return gx, gy
 
 
 @njit(cache=True, inline="always")
@@ -290,9 +288,9 @@ def _rhs(x: float, y: float, th: float, v: float, w: float) -> tuple[float, floa
 
 
 @njit(cache=True)
-def _integrate(pose: np.ndarray, inputs: np.ndarray, dt: float, rk4: bool) -> None:
-    """One fixed step of eq. (13) with inputs held (Euler or RK4), in place on pose (N, 3)."""
-    for i in range(pose.shape[0]):
+def _integrate_row(pose: np.ndarray, inputs: np.ndarray, i: int, dt: float, rk4: bool) -> None:
+    """One fixed step of eq. (13) for robot i with inputs held (Euler or RK4), in place."""
+    if True:
         x, y, th = pose[i, 0], pose[i, 1], pose[i, 2]
         v, w = inputs[i, 0], inputs[i, 1]
         if not rk4:
@@ -300,7 +298,7 @@ def _integrate(pose: np.ndarray, inputs: np.ndarray, dt: float, rk4: bool) -> No
             pose[i, 0] = x + dt * dx
             pose[i, 1] = y + dt * dy
             pose[i, 2] = th + dt * dth
-            continue
+            return
         k1x, k1y, k1t = _rhs(x, y, th, v, w)
         k2x, k2y, k2t = _rhs(x + 0.5 * dt * k1x, y + 0.5 * dt * k1y, th + 0.5 * dt * k1t, v, w)
         k3x, k3y, k3t = _rhs(x + 0.5 * dt * k2x, y + 0.5 * dt * k2y, th + 0.5 * dt * k2t, v, w)
@@ -376,6 +374,53 @@ def _avt_channel_step(
 
 
 @njit(cache=True)
+def _within(
+    pos: np.ndarray,
+    i: int,
+    radius: float,
+    starts: np.ndarray,
+    order: np.ndarray,
+    x0: float,
+    y0: float,
+    cell: float,
+    nx: int,
+    ny: int,
+    out: np.ndarray,
+    start: int,
+) -> int:
+    """Robots j != i with ‖pos_j − pos_i‖ < radius (cell list): their count, and, when
+    ``start >= 0``, their indices written to out[start:start + count] in increasing order."""
+    px = pos[i, 0]
+    py = pos[i, 1]
+    cx = int(math.floor((px - x0) / cell))
+    cy = int(math.floor((py - y0) / cell))
+    r2 = radius * radius
+    count = 0
+    for gy in range(max(cy - 1, 0), min(cy + 2, ny)):
+        for gx in range(max(cx - 1, 0), min(cx + 2, nx)):
+            c = gx + gy * nx
+            for s_ in range(starts[c], starts[c + 1]):
+                j = order[s_]
+                if j == i:
+                    continue
+                dx = pos[j, 0] - px
+                dy = pos[j, 1] - py
+                if dx * dx + dy * dy < r2:
+                    if start >= 0:
+                        out[start + count] = j
+                    count += 1
+    if start >= 0:  # insertion sort: sums then run in the same order as the dense path
+        for a in range(start + 1, start + count):
+            v = out[a]
+            b = a - 1
+            while b >= start and out[b] > v:
+                out[b + 1] = out[b]
+                b -= 1
+            out[b + 1] = v
+    return count
+
+
+@njit(cache=True)
 def _channel(
     slot_anchor: np.ndarray, last_seen: np.ndarray, i: int, j: int, t: float, reset_after: float
 ) -> int:
@@ -402,8 +447,7 @@ def _channel(
     return best
 
 
-@njit(cache=True)
-def run_chunk(
+def _run_chunk_impl(
     k0: int,
     k1: int,
     n_steps: int,
@@ -478,21 +522,20 @@ def run_chunk(
     inputs = np.empty((n, 2))
     believed_pose = np.empty((n, 3))
     cap = n if not use_cells else min(n, 4096)
-    cand_j = np.empty(cap, dtype=np.int64)
-    cand_d = np.empty(cap)
-    selected = np.empty(cap, dtype=np.bool_)
     # per-robot readings of this step (for the record) and usable anchors (for eq. (18)-(20))
     n_chan = avt_value.shape[1]
     read_j = np.empty((n, max_anchors), dtype=np.int64)
     read_v = np.empty((n, max_anchors))
     n_read = np.zeros(n, dtype=np.int64)
+    cand_j = np.empty(cap, dtype=np.int64)
+    cand_d = np.empty(cap)
+    selected = np.empty(cap, dtype=np.bool_)
     use_j = np.empty(n_chan, dtype=np.int64)
     use_v = np.empty(n_chan)
     anchors = np.empty((n_chan, 2))
     ones = np.ones(n_chan, dtype=np.bool_)
-    nbr_j = np.empty(cap, dtype=np.int64)
-    nbr_d2 = np.empty(cap)
     nbr_start = np.zeros(n + 1, dtype=np.int64)
+    nbr_count = np.zeros(n, dtype=np.int64)
     everyone = np.ones(n, dtype=np.bool_)
     nbr_idx = np.empty(n * (n - 1) if not use_cells else 64 * n, dtype=np.int64)
     for k in range(k0, k1):
@@ -615,17 +658,26 @@ def run_chunk(
                 belief[i, 0] = predicted[i, 0]
                 belief[i, 1] = predicted[i, 1]
                 mode[i] = MODE_DEAD_RECKONING
-        # Neighbour lists on the beliefs (what robots broadcast): all others, or within r.
-        nnz = 0
+        # Neighbour lists on the beliefs (what robots broadcast): all others, or within r;
+        # counted, then filled (both per robot, in parallel), each list sorted by index.
         _, b_starts, b_order, bx0, by0, bcell, bnx, bny = build_cells(belief, everyone, fp[F_R])
-        for i in range(n):
-            nbr_start[i] = nnz
+        for i in prange(n):
             if use_cells:
-                cnt = _neighbours(
-                    belief[i, 0],
-                    belief[i, 1],
-                    fp[F_R],
+                nbr_count[i] = _within(
+                    belief, i, fp[F_R], b_starts, b_order, bx0, by0, bcell, bnx, bny, nbr_idx, -1
+                )
+            else:
+                nbr_count[i] = n - 1
+        for i in range(n):
+            nbr_start[i + 1] = nbr_start[i] + nbr_count[i]
+        if nbr_start[n] > nbr_idx.shape[0]:
+            nbr_idx = np.empty(2 * nbr_start[n], dtype=np.int64)
+        for i in prange(n):
+            if use_cells:
+                _within(
                     belief,
+                    i,
+                    fp[F_R],
                     b_starts,
                     b_order,
                     bx0,
@@ -633,27 +685,18 @@ def run_chunk(
                     bcell,
                     bnx,
                     bny,
-                    nbr_j,
-                    nbr_d2,
-                    True,
+                    nbr_idx,
+                    nbr_start[i],
                 )
-                if nnz + cnt > nbr_idx.shape[0]:
-                    grown = np.empty(2 * (nnz + cnt), dtype=np.int64)
-                    grown[:nnz] = nbr_idx[:nnz]
-                    nbr_idx = grown
-                for a in range(cnt):
-                    if nbr_j[a] != i:
-                        nbr_idx[nnz] = nbr_j[a]
-                        nnz += 1
             else:
+                e_ = nbr_start[i]
                 for j in range(n):
                     if j != i:
-                        nbr_idx[nnz] = j
-                        nnz += 1
-        nbr_start[n] = nnz
+                        nbr_idx[e_] = j
+                        e_ += 1
         # α term: g_i = Σ_j φ_α(‖b_j − b_i‖_σ) n_ij (eq. (10), (21)), consensus for O-S (eq. (10)).
         qrx, qry = q_ref[c, 0], q_ref[c, 1]
-        for i in range(n):
+        for i in prange(n):
             gx = 0.0
             gy = 0.0
             cx = 0.0
@@ -684,7 +727,7 @@ def run_chunk(
                 command[i, 1] = fp[F_C1A] * gy + fp[F_C2A] * cy
         if pi_law:
             # PI law, eq. (21)-(22).
-            for i in range(n):
+            for i in prange(n):
                 ix = integral[i, 0] + grad[i, 0] * dt
                 iy = integral[i, 1] + grad[i, 1] * dt
                 lim = fp[F_INT_LIM]
@@ -698,10 +741,13 @@ def run_chunk(
                 command[i, 0] = fp[F_KP_A] * grad[i, 0] + fp[F_KI_A] * ix
                 command[i, 1] = fp[F_KP_A] * grad[i, 1] + fp[F_KI_A] * iy
             if n_obs > 0:
-                _obstacle_own_term(belief, fp, circle_c, circle_r, wall_s, wall_e, own)
+                for i in prange(n):
+                    own[i, 0], own[i, 1] = _obstacle_own_row(
+                        belief, i, fp, circle_c, circle_r, wall_s, wall_e
+                    )
                 share = fp[F_SHARE] > 0.5
                 r2 = fp[F_R] * fp[F_R]
-                for i in range(n):
+                for i in prange(n):
                     bx = own[i, 0]
                     by = own[i, 1]
                     if share:
@@ -714,7 +760,7 @@ def run_chunk(
                                 by += own[j, 1]
                     command[i, 0] += fp[F_KP_B] * bx
                     command[i, 1] += fp[F_KP_B] * by
-            for i in range(n):
+            for i in prange(n):
                 gx = fp[F_KP_G] * (belief[i, 0] - qrx)
                 gy = fp[F_KP_G] * (belief[i, 1] - qry)
                 command[i, 0] -= min(max(gx, -fp[F_NAV_X]), fp[F_NAV_X])
@@ -736,7 +782,7 @@ def run_chunk(
                 command,
             )
         # Unicycle inputs [v, ω] = Λ⁻¹(θ) u (eq. (16)), saturated.
-        for i in range(n):
+        for i in prange(n):
             th = pose[i, 2]
             co = math.cos(th)
             si = math.sin(th)
@@ -786,16 +832,25 @@ def run_chunk(
             believed_pose[i, 0] = pose[i, 0] + belief[i, 0] - q[i, 0]
             believed_pose[i, 1] = pose[i, 1] + belief[i, 1] - q[i, 1]
             believed_pose[i, 2] = pose[i, 2]
-        _integrate(believed_pose, inputs, dt, rk4)
+        for i in prange(n):
+            _integrate_row(believed_pose, inputs, i, dt, rk4)
         for i in range(n):
             predicted[i, 0] = believed_pose[i, 0] + l_off * math.cos(believed_pose[i, 2])
             predicted[i, 1] = believed_pose[i, 1] + l_off * math.sin(believed_pose[i, 2])
-        _integrate(pose, inputs, dt, rk4)
+        for i in prange(n):
+            _integrate_row(pose, inputs, i, dt, rk4)
         if not pi_law:
             for i in range(n):
                 velocity[i, 0] = command[i, 0]
                 velocity[i, 1] = command[i, 1]
     return row
+
+
+run_chunk = njit(cache=True)(_run_chunk_impl)
+"""Serial build of the step loop (``prange`` runs as ``range``): small swarms."""
+run_chunk_parallel = njit(cache=True, parallel=True)(_run_chunk_impl)
+"""Multi-threaded build: the per-robot loops run on all cores (same numbers: no robot writes
+another's state, and each robot's sums keep their order)."""
 
 
 @njit(cache=True)

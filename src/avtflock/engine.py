@@ -440,12 +440,13 @@ def _packed_params(scenario: Scenario) -> tuple[np.ndarray, ...]:
 
 def _run_chunk_numba(scenario, state, k0, k1, key, q_ref, v_ref, k_rec, row, rec, cells) -> int:
     """Fast path: the same steps through :func:`avtflock.compiled.run_chunk`."""
-    from avtflock.compiled import run_chunk
+    from avtflock.compiled import run_chunk, run_chunk_parallel
 
     fp, up, sp, ep = _packed_params(scenario)
     obs = scenario.obstacles
     sched = state.schedule
-    return run_chunk(
+    kernel = run_chunk_parallel if cells else run_chunk
+    return kernel(
         k0, k1, scenario.n_steps, scenario.dt,
         state.pose, state.predicted, state.integral, state.velocity,
         state.avt_value, state.avt_delta, state.avt_last, state.last_seen,
