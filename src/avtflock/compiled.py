@@ -18,6 +18,7 @@ Seed paper eq. (1)-(22) and Algorithm 1; Olfati-Saber (2006); NOTES.md.
 from __future__ import annotations
 
 import math
+import types
 
 import numpy as np
 from numba import njit, prange
@@ -846,9 +847,21 @@ def _run_chunk_impl(
     return row
 
 
-run_chunk = njit(cache=True)(_run_chunk_impl)
+def _renamed(func, name: str):
+    """A copy of ``func`` under another name: numba's on-disk cache is keyed by the function's
+    qualified name, so the serial and parallel builds of one function need different names or
+    each would load the other's cached machine code."""
+    copy = types.FunctionType(func.__code__, func.__globals__, name, func.__defaults__)
+    copy.__qualname__ = name
+    copy.__doc__ = func.__doc__
+    return copy
+
+
+run_chunk = njit(cache=True)(_renamed(_run_chunk_impl, "run_chunk_serial"))
 """Serial build of the step loop (``prange`` runs as ``range``): small swarms."""
-run_chunk_parallel = njit(cache=True, parallel=True)(_run_chunk_impl)
+run_chunk_parallel = njit(cache=True, parallel=True)(
+    _renamed(_run_chunk_impl, "run_chunk_parallel")
+)
 """Multi-threaded build: the per-robot loops run on all cores (same numbers: no robot writes
 another's state, and each robot's sums keep their order)."""
 
