@@ -463,6 +463,7 @@ def _run_chunk_impl(
     last_seen: np.ndarray,
     slot_anchor: np.ndarray,
     use_cells: bool,
+    n_blocks: int,
     gps_from: np.ndarray,
     gps_until: np.ndarray,
     key: np.uint64,
@@ -528,12 +529,14 @@ def _run_chunk_impl(
     read_j = np.empty((n, max_anchors), dtype=np.int64)
     read_v = np.empty((n, max_anchors))
     n_read = np.zeros(n, dtype=np.int64)
-    cand_j = np.empty(cap, dtype=np.int64)
-    cand_d = np.empty(cap)
-    selected = np.empty(cap, dtype=np.bool_)
-    use_j = np.empty(n_chan, dtype=np.int64)
-    use_v = np.empty(n_chan)
-    anchors = np.empty((n_chan, 2))
+    # scratch rows, one per block of robots handled by one thread (n_blocks: the caller's
+    # thread count; 1 for the serial build)
+    cand_j_t = np.empty((n_blocks, cap), dtype=np.int64)
+    cand_d_t = np.empty((n_blocks, cap))
+    selected_t = np.empty((n_blocks, cap), dtype=np.bool_)
+    use_j_t = np.empty((n_blocks, n_chan), dtype=np.int64)
+    use_v_t = np.empty((n_blocks, n_chan))
+    anchors_t = np.empty((n_blocks, n_chan, 2))
     ones = np.ones(n_chan, dtype=np.bool_)
     nbr_start = np.zeros(n + 1, dtype=np.int64)
     nbr_count = np.zeros(n, dtype=np.int64)
@@ -560,105 +563,113 @@ def _run_chunk_impl(
         # Ranging of GPS-denied robots to their nearest GPS robots (sensor model of
         # sensing.range_readings), each reading into its AVT channel (§4.2, Algorithm 1).
         _, g_starts, g_order, gx0, gy0, gcell, gnx, gny = build_cells(q, avail, sp[S_MAX_RANGE])
-        for i in range(n):
-            n_read[i] = 0
-            if avail[i]:
-                continue
-            ncand = 0
-            if use_cells:
-                ncand = _neighbours(
-                    q[i, 0],
-                    q[i, 1],
-                    sp[S_MAX_RANGE],
-                    q,
-                    g_starts,
-                    g_order,
-                    gx0,
-                    gy0,
-                    gcell,
-                    gnx,
-                    gny,
-                    cand_j,
-                    cand_d,
-                    False,
-                )
-                for a in range(ncand):
-                    cand_d[a] = math.sqrt(cand_d[a])
-            else:
-                for j in range(n):
-                    if avail[j] and j != i:
-                        dx = q[j, 0] - q[i, 0]
-                        dy = q[j, 1] - q[i, 1]
-                        true = math.sqrt(dx * dx + dy * dy)
-                        if true <= sp[S_MAX_RANGE]:
-                            cand_j[ncand] = j
-                            cand_d[ncand] = true
-                            ncand += 1
-            _select_nearest(cand_j, cand_d, ncand, max_anchors, selected)
-            for a in range(ncand):
-                if not selected[a]:
+        for block in prange(n_blocks):  # a contiguous block of robots per thread, one scratch row
+            cand_j = cand_j_t[block]
+            cand_d = cand_d_t[block]
+            selected = selected_t[block]
+            for i in range(block * n // n_blocks, (block + 1) * n // n_blocks):
+                n_read[i] = 0
+                if avail[i]:
                     continue
-                j = cand_j[a]
-                if sp[S_DROPOUT] > 0.0 and (
-                    counter_uniform(key, STREAM_DROPOUT, k, i, j) < sp[S_DROPOUT]
-                ):
-                    continue
-                z = counter_normal(key, STREAM_RANGE_NOISE, k, i, j)
-                reading = max(0.0, cand_d[a] + sp[S_RANGE_NOISE] * z)
-                read_j[i, n_read[i]] = j
-                read_v[i, n_read[i]] = reading
-                n_read[i] += 1
-                if use_avt:
-                    ch = _channel(slot_anchor, last_seen, i, j, t, reset_after)
-                    _avt_channel_step(
-                        avt_value, avt_delta, avt_last, last_seen, i, ch, reading, t, ep
+                ncand = 0
+                if use_cells:
+                    ncand = _neighbours(
+                        q[i, 0],
+                        q[i, 1],
+                        sp[S_MAX_RANGE],
+                        q,
+                        g_starts,
+                        g_order,
+                        gx0,
+                        gy0,
+                        gcell,
+                        gnx,
+                        gny,
+                        cand_j,
+                        cand_d,
+                        False,
                     )
-        # Beliefs: GPS fix, multilateration (eq. (18)-(20)) or dead reckoning.
-        for i in range(n):
-            if avail[i]:
-                belief[i, 0] = fix[i, 0]
-                belief[i, 1] = fix[i, 1]
-                mode[i] = MODE_GPS
-                continue
-            m = 0
-            if not use_avt:
-                for a in range(n_read[i]):  # raw: this step's readings
-                    use_j[m] = read_j[i, a]
-                    use_v[m] = read_v[i, a]
-                    m += 1
-            else:  # AVT: every channel read within reset_after whose anchor still has GPS
-                for ch in range(n_chan):
-                    j = ch if slot_anchor.shape[1] == 0 else slot_anchor[i, ch]
-                    if j < 0 or j == i or not avail[j]:
+                    for a in range(ncand):
+                        cand_d[a] = math.sqrt(cand_d[a])
+                else:
+                    for j in range(n):
+                        if avail[j] and j != i:
+                            dx = q[j, 0] - q[i, 0]
+                            dy = q[j, 1] - q[i, 1]
+                            true = math.sqrt(dx * dx + dy * dy)
+                            if true <= sp[S_MAX_RANGE]:
+                                cand_j[ncand] = j
+                                cand_d[ncand] = true
+                                ncand += 1
+                _select_nearest(cand_j, cand_d, ncand, max_anchors, selected)
+                for a in range(ncand):
+                    if not selected[a]:
                         continue
-                    seen = last_seen[i, ch]
-                    if seen > -np.inf and t - seen <= reset_after:
-                        use_j[m] = j
-                        use_v[m] = avt_value[i, ch]
+                    j = cand_j[a]
+                    if sp[S_DROPOUT] > 0.0 and (
+                        counter_uniform(key, STREAM_DROPOUT, k, i, j) < sp[S_DROPOUT]
+                    ):
+                        continue
+                    z = counter_normal(key, STREAM_RANGE_NOISE, k, i, j)
+                    reading = max(0.0, cand_d[a] + sp[S_RANGE_NOISE] * z)
+                    read_j[i, n_read[i]] = j
+                    read_v[i, n_read[i]] = reading
+                    n_read[i] += 1
+                    if use_avt:
+                        ch = _channel(slot_anchor, last_seen, i, j, t, reset_after)
+                        _avt_channel_step(
+                            avt_value, avt_delta, avt_last, last_seen, i, ch, reading, t, ep
+                        )
+        # Beliefs: GPS fix, multilateration (eq. (18)-(20)) or dead reckoning.
+        for block in prange(n_blocks):
+            use_j = use_j_t[block]
+            use_v = use_v_t[block]
+            anchors = anchors_t[block]
+            for i in range(block * n // n_blocks, (block + 1) * n // n_blocks):
+                if avail[i]:
+                    belief[i, 0] = fix[i, 0]
+                    belief[i, 1] = fix[i, 1]
+                    mode[i] = MODE_GPS
+                    continue
+                m = 0
+                if not use_avt:
+                    for a in range(n_read[i]):  # raw: this step's readings
+                        use_j[m] = read_j[i, a]
+                        use_v[m] = read_v[i, a]
                         m += 1
-            # increasing anchor index, as the dense reference (first usable = reference)
-            for a in range(1, m):
-                vj = use_j[a]
-                vv = use_v[a]
-                b = a - 1
-                while b >= 0 and use_j[b] > vj:
-                    use_j[b + 1] = use_j[b]
-                    use_v[b + 1] = use_v[b]
-                    b -= 1
-                use_j[b + 1] = vj
-                use_v[b + 1] = vv
-            for a in range(m):
-                anchors[a, 0] = fix[use_j[a], 0]
-                anchors[a, 1] = fix[use_j[a], 1]
-            ok, bx, by = _multilaterate_row(anchors[:m], use_v[:m], ones[:m], ep[E_MAX_COND])
-            if ok:
-                belief[i, 0] = bx
-                belief[i, 1] = by
-                mode[i] = MODE_MULTILATERATION
-            else:
-                belief[i, 0] = predicted[i, 0]
-                belief[i, 1] = predicted[i, 1]
-                mode[i] = MODE_DEAD_RECKONING
+                else:  # AVT: every channel read within reset_after whose anchor still has GPS
+                    for ch in range(n_chan):
+                        j = ch if slot_anchor.shape[1] == 0 else slot_anchor[i, ch]
+                        if j < 0 or j == i or not avail[j]:
+                            continue
+                        seen = last_seen[i, ch]
+                        if seen > -np.inf and t - seen <= reset_after:
+                            use_j[m] = j
+                            use_v[m] = avt_value[i, ch]
+                            m += 1
+                # increasing anchor index, as the dense reference (first usable = reference)
+                for a in range(1, m):
+                    vj = use_j[a]
+                    vv = use_v[a]
+                    b = a - 1
+                    while b >= 0 and use_j[b] > vj:
+                        use_j[b + 1] = use_j[b]
+                        use_v[b + 1] = use_v[b]
+                        b -= 1
+                    use_j[b + 1] = vj
+                    use_v[b + 1] = vv
+                for a in range(m):
+                    anchors[a, 0] = fix[use_j[a], 0]
+                    anchors[a, 1] = fix[use_j[a], 1]
+                ok, bx, by = _multilaterate_row(anchors[:m], use_v[:m], ones[:m], ep[E_MAX_COND])
+                if ok:
+                    belief[i, 0] = bx
+                    belief[i, 1] = by
+                    mode[i] = MODE_MULTILATERATION
+                else:
+                    belief[i, 0] = predicted[i, 0]
+                    belief[i, 1] = predicted[i, 1]
+                    mode[i] = MODE_DEAD_RECKONING
         # Neighbour lists on the beliefs (what robots broadcast): all others, or within r;
         # counted, then filled (both per robot, in parallel), each list sorted by index.
         _, b_starts, b_order, bx0, by0, bcell, bnx, bny = build_cells(belief, everyone, fp[F_R])

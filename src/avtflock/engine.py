@@ -440,6 +440,8 @@ def _packed_params(scenario: Scenario) -> tuple[np.ndarray, ...]:
 
 def _run_chunk_numba(scenario, state, k0, k1, key, q_ref, v_ref, k_rec, row, rec, cells) -> int:
     """Fast path: the same steps through :func:`avtflock.compiled.run_chunk`."""
+    import numba
+
     from avtflock.compiled import run_chunk, run_chunk_parallel
 
     fp, up, sp, ep = _packed_params(scenario)
@@ -450,7 +452,7 @@ def _run_chunk_numba(scenario, state, k0, k1, key, q_ref, v_ref, k_rec, row, rec
         k0, k1, scenario.n_steps, scenario.dt,
         state.pose, state.predicted, state.integral, state.velocity,
         state.avt_value, state.avt_delta, state.avt_last, state.last_seen,
-        state.slot_anchor, cells,
+        state.slot_anchor, cells, numba.get_num_threads() if cells else 1,
         np.ascontiguousarray(sched.available_from, dtype=float),
         np.ascontiguousarray(sched.available_until, dtype=float),
         np.uint64(key), q_ref, v_ref, fp, up, sp, ep,
