@@ -120,3 +120,19 @@ def test_cell_lists_equal_dense(name, overrides):
     np.testing.assert_array_equal(cells.mode, dense.mode)
     for key in ("min_interrobot_distance_m", "lattice_deviation", "connected_fraction"):
         assert cells.metrics[key] == pytest.approx(dense.metrics[key], abs=1e-9)
+
+
+def test_cell_mode_bit_identical_whatever_the_thread_count():
+    import numba
+
+    sc = avtflock.load_scenario("swarm", {"robots.count": 300, "simulation.duration": 4.0})
+    before = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        one = avtflock.simulate(sc, seed=7)
+        numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+        many = avtflock.simulate(sc, seed=7)
+    finally:
+        numba.set_num_threads(before)
+    for key, arr in one.series().items():
+        np.testing.assert_array_equal(arr, many.series()[key], err_msg=key)
