@@ -374,6 +374,22 @@ def _avt_channel_step(
     last_seen[i, j] = t
 
 
+@njit(cache=True, inline="always")
+def _sort_by_key(keys: np.ndarray, values: np.ndarray, start: int, count: int) -> None:
+    """Insertion sort of keys[start:start+count] (with their values) by increasing key: small
+    lists, and the order in which neighbours are summed must match the dense path."""
+    for a in range(start + 1, start + count):
+        k = keys[a]
+        v = values[a]
+        b = a - 1
+        while b >= start and keys[b] > k:
+            keys[b + 1] = keys[b]
+            values[b + 1] = values[b]
+            b -= 1
+        keys[b + 1] = k
+        values[b + 1] = v
+
+
 @njit(cache=True)
 def _within(
     pos: np.ndarray,
@@ -523,7 +539,7 @@ def _run_chunk_impl(
     command = np.empty((n, 2))
     inputs = np.empty((n, 2))
     believed_pose = np.empty((n, 3))
-    cap = n if not use_cells else min(n, 4096)
+    cap = n  # candidate buffers hold every robot: no silent truncation
     # per-robot readings of this step (for the record) and usable anchors (for eq. (18)-(20))
     n_chan = avt_value.shape[1]
     read_j = np.empty((n, max_anchors), dtype=np.int64)
@@ -648,16 +664,7 @@ def _run_chunk_impl(
                             use_v[m] = avt_value[i, ch]
                             m += 1
                 # increasing anchor index, as the dense reference (first usable = reference)
-                for a in range(1, m):
-                    vj = use_j[a]
-                    vv = use_v[a]
-                    b = a - 1
-                    while b >= 0 and use_j[b] > vj:
-                        use_j[b + 1] = use_j[b]
-                        use_v[b + 1] = use_v[b]
-                        b -= 1
-                    use_j[b + 1] = vj
-                    use_v[b + 1] = vv
+                _sort_by_key(use_j, use_v, 0, m)
                 for a in range(m):
                     anchors[a, 0] = fix[use_j[a], 0]
                     anchors[a, 1] = fix[use_j[a], 1]
@@ -1041,19 +1048,8 @@ def _neighbours(
                 dy = pos[j, 1] - py
                 d2 = dx * dx + dy * dy
                 if (d2 < r2) if strict else (d2 <= r2):
-                    if count < out_j.shape[0]:
-                        out_j[count] = j
-                        out_d2[count] = d2
-                        count += 1
-    # insertion sort by index: sums then run in the same order as the dense path
-    for a in range(1, count):
-        vj = out_j[a]
-        vd = out_d2[a]
-        b = a - 1
-        while b >= 0 and out_j[b] > vj:
-            out_j[b + 1] = out_j[b]
-            out_d2[b + 1] = out_d2[b]
-            b -= 1
-        out_j[b + 1] = vj
-        out_d2[b + 1] = vd
+                    out_j[count] = j  # out has room for every robot (N)
+                    out_d2[count] = d2
+                    count += 1
+    _sort_by_key(out_j, out_d2, 0, count)
     return count
