@@ -20,6 +20,7 @@ LAYERS = {
     "unicycle": 1,
     "reference": 1,
     "noise": 1,
+    "bounds": 1,
     "flocking": 2,
     "compiled": 2,
     "scenario": 3,

@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from avtflock.bounds import range_crlb_rmse
 from avtflock.obstacles import obstacle_clearance
 from avtflock.results import MODE_DEAD_RECKONING, SimulationResult
 
@@ -78,6 +79,28 @@ def _pair_statistics(
     return min_dist, lattice, n_connected / t
 
 
+def _crlb_per_robot(result: SimulationResult, ids: NDArray[np.intp]) -> dict[str, float] | None:
+    """Per GPS-denied robot: RMS over its GPS-less samples of the snapshot CRLB for the anchors
+    it used (those with a filtered range) at their true positions (bounds.range_crlb_rmse).
+    Samples without a determined geometry (dead reckoning) are left out."""
+    sigma = result.scenario.range_sensor.noise_std
+    if sigma <= 0:
+        return None
+    out = {}
+    for i in ids:
+        rows = ~result.gps[:, i]
+        bound = range_crlb_rmse(
+            result.q_true[rows],
+            result.q_true[rows, i],
+            np.isfinite(result.range_filtered[rows, i]),
+            sigma,
+        )
+        bound = bound[np.isfinite(bound)]
+        if bound.size:
+            out[str(i + 1)] = float(np.sqrt(np.mean(bound**2)))
+    return out
+
+
 def _rmse(x: NDArray[np.float64]) -> float | None:
     x = x[np.isfinite(x)]
     return float(np.sqrt(np.mean(x * x))) if x.size else None
@@ -105,10 +128,12 @@ def compute_metrics(result: SimulationResult) -> dict[str, Any]:
     min_dist, lattice, connected_frac = _pair_statistics(q[settled], fp.r, fp.d)
 
     range_measured_rmse = range_filtered_rmse = None
+    crlb: dict[str, float] | None = None
     if result.range_measured.shape[-1] == n:  # cell-list runs record no (N, N) ranges
         true_ranges = pair_distances(q)
         range_measured_rmse = _rmse(result.range_measured - true_ranges)
         range_filtered_rmse = _rmse(result.range_filtered - true_ranges)
+        crlb = _crlb_per_robot(result, ids)
 
     clearance = None
     if sc.obstacles.count:
@@ -128,6 +153,7 @@ def compute_metrics(result: SimulationResult) -> dict[str, Any]:
         "position_rmse_m": rmse,
         "position_rmse_all_m": float(np.sqrt(np.mean(pooled**2))) if pooled.size else None,
         "max_position_error_m": max_err,
+        "crlb_rmse_m": crlb,
         "range_rmse_measured_m": range_measured_rmse,
         "range_rmse_filtered_m": range_filtered_rmse,
         "min_interrobot_distance_m": min_dist,

@@ -56,6 +56,12 @@ METRIC_MEANINGS: dict[str, tuple[str, str]] = {
         "largest position error [m]",
         "Per robot, the worst ‖q̂ − q‖ while it has no GPS.",
     ),
+    "crlb_rmse_m": (
+        "Cramér–Rao bound [m]",
+        "Per robot, the RMS over its GPS-less samples of the snapshot Cramér–Rao lower bound on "
+        "position RMSE for the anchors it used and the range noise: the limit of an estimator "
+        "that uses one snapshot of ranges (filters that use history, like AVT, can go below).",
+    ),
     "range_rmse_measured_m": (
         "range RMSE, measured [m]",
         "Root mean square error of the raw range readings against the true distances.",
