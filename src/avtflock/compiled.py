@@ -391,10 +391,13 @@ def _sort_by_key(keys: np.ndarray, values: np.ndarray, start: int, count: int) -
 
 
 @njit(cache=True)
-def _within(
+def _cell_walk(
     pos: np.ndarray,
-    i: int,
+    px: float,
+    py: float,
+    skip: int,
     radius: float,
+    strict: bool,
     starts: np.ndarray,
     order: np.ndarray,
     x0: float,
@@ -402,13 +405,16 @@ def _within(
     cell: float,
     nx: int,
     ny: int,
-    out: np.ndarray,
+    out_j: np.ndarray,
+    out_d2: np.ndarray,
     start: int,
 ) -> int:
-    """Robots j != i with ‖pos_j − pos_i‖ < radius (cell list): their count, and, when
-    ``start >= 0``, their indices written to out[start:start + count] in increasing order."""
-    px = pos[i, 0]
-    py = pos[i, 1]
+    """Cell-list members j != skip within ``radius`` of (px, py) (``<`` if strict, else ``<=``).
+
+    Returns their count; when ``start >= 0`` also writes their indices and squared distances
+    to out_j / out_d2[start:start + count], sorted by index (so that sums over neighbours run
+    in the same order as the dense path).
+    """
     cx = int(math.floor((px - x0) / cell))
     cy = int(math.floor((py - y0) / cell))
     r2 = radius * radius
@@ -418,22 +424,18 @@ def _within(
             c = gx + gy * nx
             for s_ in range(starts[c], starts[c + 1]):
                 j = order[s_]
-                if j == i:
+                if j == skip:
                     continue
                 dx = pos[j, 0] - px
                 dy = pos[j, 1] - py
-                if dx * dx + dy * dy < r2:
+                d2 = dx * dx + dy * dy
+                if (d2 < r2) if strict else (d2 <= r2):
                     if start >= 0:
-                        out[start + count] = j
+                        out_j[start + count] = j
+                        out_d2[start + count] = d2
                     count += 1
-    if start >= 0:  # insertion sort: sums then run in the same order as the dense path
-        for a in range(start + 1, start + count):
-            v = out[a]
-            b = a - 1
-            while b >= start and out[b] > v:
-                out[b + 1] = out[b]
-                b -= 1
-            out[b + 1] = v
+    if start >= 0:
+        _sort_by_key(out_j, out_d2, start, count)
     return count
 
 
@@ -558,6 +560,7 @@ def _run_chunk_impl(
     nbr_count = np.zeros(n, dtype=np.int64)
     everyone = np.ones(n, dtype=np.bool_)
     nbr_idx = np.empty(n * (n - 1) if not use_cells else 64 * n, dtype=np.int64)
+    nbr_d2 = np.empty(nbr_idx.shape[0])  # squared distances, filled alongside (cell mode)
     for k in range(k0, k1):
         c = k - k0
         t = k * dt
@@ -589,22 +592,10 @@ def _run_chunk_impl(
                     continue
                 ncand = 0
                 if use_cells:
-                    ncand = _neighbours(
-                        q[i, 0],
-                        q[i, 1],
-                        sp[S_MAX_RANGE],
-                        q,
-                        g_starts,
-                        g_order,
-                        gx0,
-                        gy0,
-                        gcell,
-                        gnx,
-                        gny,
-                        cand_j,
-                        cand_d,
-                        False,
-                    )
+                    ncand = _cell_walk(
+                        q, q[i, 0], q[i, 1], i, sp[S_MAX_RANGE], False, g_starts, g_order,
+                        gx0, gy0, gcell, gnx, gny, cand_j, cand_d, 0,
+                    )  # fmt: skip
                     for a in range(ncand):
                         cand_d[a] = math.sqrt(cand_d[a])
                 else:
@@ -682,31 +673,23 @@ def _run_chunk_impl(
         _, b_starts, b_order, bx0, by0, bcell, bnx, bny = build_cells(belief, everyone, fp[F_R])
         for i in prange(n):
             if use_cells:
-                nbr_count[i] = _within(
-                    belief, i, fp[F_R], b_starts, b_order, bx0, by0, bcell, bnx, bny, nbr_idx, -1
-                )
+                nbr_count[i] = _cell_walk(
+                    belief, belief[i, 0], belief[i, 1], i, fp[F_R], True, b_starts, b_order,
+                    bx0, by0, bcell, bnx, bny, nbr_idx, nbr_d2, -1,
+                )  # fmt: skip
             else:
                 nbr_count[i] = n - 1
         for i in range(n):
             nbr_start[i + 1] = nbr_start[i] + nbr_count[i]
         if nbr_start[n] > nbr_idx.shape[0]:
             nbr_idx = np.empty(2 * nbr_start[n], dtype=np.int64)
+            nbr_d2 = np.empty(2 * nbr_start[n])
         for i in prange(n):
             if use_cells:
-                _within(
-                    belief,
-                    i,
-                    fp[F_R],
-                    b_starts,
-                    b_order,
-                    bx0,
-                    by0,
-                    bcell,
-                    bnx,
-                    bny,
-                    nbr_idx,
-                    nbr_start[i],
-                )
+                _cell_walk(
+                    belief, belief[i, 0], belief[i, 1], i, fp[F_R], True, b_starts, b_order,
+                    bx0, by0, bcell, bnx, bny, nbr_idx, nbr_d2, nbr_start[i],
+                )  # fmt: skip
             else:
                 e_ = nbr_start[i]
                 for j in range(n):
@@ -1015,41 +998,3 @@ def build_cells(
             order[fill[c]] = i
             fill[c] += 1
     return cell_of, starts, order, x0, y0, cell, nx, ny
-
-
-@njit(cache=True)
-def _neighbours(
-    px: float,
-    py: float,
-    radius: float,
-    pos: np.ndarray,
-    starts: np.ndarray,
-    order: np.ndarray,
-    x0: float,
-    y0: float,
-    cell: float,
-    nx: int,
-    ny: int,
-    out_j: np.ndarray,
-    out_d2: np.ndarray,
-    strict: bool,
-) -> int:
-    """Members within ``radius`` of (px, py) (``<`` if strict else ``<=``), sorted by index."""
-    cx = int(math.floor((px - x0) / cell))
-    cy = int(math.floor((py - y0) / cell))
-    r2 = radius * radius
-    count = 0
-    for gy in range(max(cy - 1, 0), min(cy + 2, ny)):
-        for gx in range(max(cx - 1, 0), min(cx + 2, nx)):
-            c = gx + gy * nx
-            for s in range(starts[c], starts[c + 1]):
-                j = order[s]
-                dx = pos[j, 0] - px
-                dy = pos[j, 1] - py
-                d2 = dx * dx + dy * dy
-                if (d2 < r2) if strict else (d2 <= r2):
-                    out_j[count] = j  # out has room for every robot (N)
-                    out_d2[count] = d2
-                    count += 1
-    _sort_by_key(out_j, out_d2, 0, count)
-    return count
