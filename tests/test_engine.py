@@ -126,7 +126,7 @@ def test_channel_reseeded_after_silence():
         {
             "simulation.duration": 30.0,
             "sensors.range.dropout": 0.9,
-            "estimator.avt.reset_after": 0.05,
+            "estimator.reset_after": 0.05,
         },
     )
     r = avtflock.simulate(sc, seed=0)

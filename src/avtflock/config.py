@@ -23,8 +23,15 @@ from pydantic import BaseModel, ConfigDict, Field, StrictInt, ValidationError, m
 from avtflock.flocking import FlockingParams, OlfatiSaberGains, PIGains
 from avtflock.obstacles import Obstacles
 from avtflock.reference import CircleSegment, PointSegment, Reference, WaypointSegment
-from avtflock.scenario import EstimatorParams, InitialConditions, RandomGPSEvents, Scenario
-from avtflock.sensing import GPSParams, GPSSchedule, RangeSensorParams
+from avtflock.scenario import (
+    EstimatorKind,
+    EstimatorParams,
+    InitialConditions,
+    RandomGPSEvents,
+    RefineKind,
+    Scenario,
+)
+from avtflock.sensing import GPSParams, GPSSchedule, OdometryParams, RangeSensorParams
 from avtflock.unicycle import UnicycleParams
 
 PosFloat = Annotated[float, Field(gt=0)]
@@ -218,9 +225,15 @@ class GPSConfig(_Model):
         return self
 
 
+class OdometryConfig(_Model):
+    v_noise_std: NonNegFloat = 0.0
+    omega_noise_std: NonNegFloat = 0.0
+
+
 class SensorsConfig(_Model):
     range: RangeConfig = RangeConfig()
     gps: GPSConfig = GPSConfig()
+    odometry: OdometryConfig = OdometryConfig()
 
 
 class AVTConfig(_Model):
@@ -230,7 +243,6 @@ class AVTConfig(_Model):
     decrease_factor: Annotated[float, Field(gt=1)] = 3.0
     boost_after_preserve: bool = False
     tolerance: NonNegFloat = 0.0
-    reset_after: PosFloat = 1.0
 
     @model_validator(mode="after")
     def _deltas(self) -> AVTConfig:
@@ -241,10 +253,44 @@ class AVTConfig(_Model):
         return self
 
 
+class MovingConfig(_Model):
+    window: Annotated[StrictInt, Field(ge=1, le=10_000)] = 10
+
+
+class KFConfig(_Model):
+    process_noise: NonNegFloat = 0.01
+    measurement_variance: PosFloat | None = None  # None: sensors.range.noise_std²
+    initial_rate_std: NonNegFloat = 0.3
+
+
+class EKFConfig(_Model):
+    initial_std: NonNegFloat = 0.05
+    process_noise: NonNegFloat = 1e-5
+    measurement_variance: PosFloat | None = None  # None: range + GPS noise variances
+    odometry_v_std: NonNegFloat | None = None  # None: sensors.odometry.v_noise_std
+    odometry_omega_std: NonNegFloat | None = None  # None: sensors.odometry.omega_noise_std
+
+
 class EstimatorConfig(_Model):
-    kind: Literal["avt", "raw"] = "avt"
+    kind: EstimatorKind = "avt"
     max_condition: Annotated[float, Field(ge=1)] = 1e3
+    reset_after: PosFloat = 1.0
+    refine: RefineKind = "none"
+    refine_iterations: Annotated[StrictInt, Field(ge=1, le=100)] = 5
+    huber_scale: PosFloat = 0.05
     avt: AVTConfig = AVTConfig()
+    moving: MovingConfig = MovingConfig()
+    kf: KFConfig = KFConfig()
+    ekf: EKFConfig = EKFConfig()
+
+    @model_validator(mode="after")
+    def _refine_range_level(self) -> EstimatorConfig:
+        if self.refine != "none" and self.kind in ("ekf", "cooperative"):
+            raise ValueError(
+                f"refine: refines the multilateration of range-level estimators (raw, avt, "
+                f"mean, median, kf); kind {self.kind!r} does not multilaterate"
+            )
+        return self
 
 
 class ScenarioConfig(_Model):
@@ -273,10 +319,10 @@ class ScenarioConfig(_Model):
                 f"simulation.dt: duration / dt = {sim.duration / sim.dt:.3g} steps, "
                 f"more than {MAX_STEPS:.0e}"
             )
-        reset_after = self.estimator.avt.reset_after
+        reset_after = self.estimator.reset_after
         if reset_after < sim.dt:
             raise ValueError(
-                f"estimator.avt.reset_after: must be >= simulation.dt ({sim.dt}), or every "
+                f"estimator.reset_after: must be >= simulation.dt ({sim.dt}), or every "
                 f"reading would restart its tracker (got {reset_after})"
             )
         gps = self.sensors.gps
@@ -426,12 +472,30 @@ def _warn_doubtful(cfg: ScenarioConfig) -> None:
         )
 
 
+#: Floor of a filter's measurement variance when the sensor is noise-free (m²): a Kalman gain
+#: needs R > 0.
+MIN_MEASUREMENT_VARIANCE = 1e-6
+
+
+def _variance(given: float | None, sensor: float) -> float:
+    """A filter's measurement variance: the one given, else the sensor's (floored)."""
+    return given if given is not None else max(sensor, MIN_MEASUREMENT_VARIANCE)
+
+
+def _default(given: float | None, fallback: float) -> float:
+    return given if given is not None else fallback
+
+
 def config_to_dict(cfg: ScenarioConfig) -> dict[str, Any]:
-    """Every key of a validated scenario, as TOML-ready plain data."""
+    """Every key of a validated scenario, as TOML-ready plain data.
+
+    Keys left unset (``None``: "derive from the sensor model", e.g. a filter's measurement
+    variance) are omitted — TOML has no null, and reading the text back derives them again.
+    """
 
     def clean(x: Any) -> Any:
         if isinstance(x, dict):
-            return {str(k): clean(v) for k, v in x.items()}
+            return {str(k): clean(v) for k, v in x.items() if v is not None}
         if isinstance(x, list | tuple):
             return [clean(v) for v in x]
         return x
@@ -513,7 +577,9 @@ def build_scenario(cfg: ScenarioConfig) -> Scenario:
         wall_ends=np.array([w.end for w in cfg.obstacles.walls]).reshape(-1, 2),
     )
     gps = cfg.sensors.gps
-    avt = cfg.estimator.avt
+    est = cfg.estimator
+    noise_var = cfg.sensors.range.noise_std**2
+    odo = cfg.sensors.odometry
     return Scenario(
         name=cfg.name,
         description=cfg.description,
@@ -564,10 +630,26 @@ def build_scenario(cfg: ScenarioConfig) -> Scenario:
         gps_schedule=GPSSchedule.from_events(
             n, never=[i - 1 for i in gps.never], lost_at={i - 1: t for i, t in gps.lost_at.items()}
         ),
+        odometry=OdometryParams(v_noise_std=odo.v_noise_std, omega_noise_std=odo.omega_noise_std),
         estimator=EstimatorParams(
-            kind=cfg.estimator.kind,
-            max_condition=cfg.estimator.max_condition,
-            **avt.model_dump(),
+            kind=est.kind,
+            max_condition=est.max_condition,
+            reset_after=est.reset_after,
+            refine=est.refine,
+            refine_iterations=est.refine_iterations,
+            huber_scale=est.huber_scale,
+            **est.avt.model_dump(),
+            window=est.moving.window,
+            kf_process_noise=est.kf.process_noise,
+            kf_measurement_variance=_variance(est.kf.measurement_variance, noise_var),
+            kf_initial_rate_std=est.kf.initial_rate_std,
+            ekf_initial_std=est.ekf.initial_std,
+            ekf_process_noise=est.ekf.process_noise,
+            ekf_measurement_variance=_variance(
+                est.ekf.measurement_variance, noise_var + cfg.sensors.gps.noise_std**2
+            ),
+            odometry_v_std=_default(est.ekf.odometry_v_std, odo.v_noise_std),
+            odometry_omega_std=_default(est.ekf.odometry_omega_std, odo.omega_noise_std),
         ),
         source=to_toml(cfg),
     )

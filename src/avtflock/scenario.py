@@ -16,11 +16,18 @@ from numpy.typing import NDArray
 from avtflock.flocking import FlockingParams
 from avtflock.obstacles import Obstacles
 from avtflock.reference import Reference
-from avtflock.sensing import GPSParams, GPSSchedule, RangeSensorParams
+from avtflock.sensing import GPSParams, GPSSchedule, OdometryParams, RangeSensorParams
 from avtflock.unicycle import UnicycleParams
 
 FloatArray = NDArray[np.float64]
-EstimatorKind = Literal["avt", "raw"]
+EstimatorKind = Literal["raw", "avt", "mean", "median", "kf", "ekf", "cooperative"]
+#: Every estimator, in the order reports list them.
+ESTIMATOR_KINDS: tuple[str, ...] = ("raw", "avt", "mean", "median", "kf", "ekf", "cooperative")
+#: Range-level estimators: one filter per range channel, then multilateration (eq. 18-20).
+RANGE_LEVEL_KINDS: tuple[str, ...] = ("raw", "avt", "mean", "median", "kf")
+#: Position-level estimators: a filter over the robot's position, fed with ranges and odometry.
+POSITION_LEVEL_KINDS: tuple[str, ...] = ("ekf", "cooperative")
+RefineKind = Literal["none", "gauss-newton", "huber"]
 
 
 @dataclass(frozen=True)
@@ -70,19 +77,46 @@ class RandomGPSEvents:
 
 @dataclass(frozen=True)
 class EstimatorParams:
-    """How GPS-denied robots estimate their position (paper §4.2-4.3).
+    """How GPS-denied robots estimate their position (paper §4.2-4.3 and issue 4's rivals).
 
     Attributes
     ----------
-    kind : {"avt", "raw"}
-        "avt": each range channel filtered by its own Adaptive Value Tracker (Algorithm 1);
-        "raw": measured ranges go straight to multilateration.
+    kind : one of ``ESTIMATOR_KINDS``
+        Range level — each range channel is filtered, then multilateration (eq. 18-20):
+        "raw" (readings as they are), "avt" (Adaptive Value Tracker, Algorithm 1), "mean" /
+        "median" (moving mean / median of the channel's last ``window`` readings), "kf" (a
+        Kalman filter per channel with a constant-velocity range model).
+        Position level — "ekf": an extended Kalman filter per GPS-denied robot over its
+        offset-point position, predicted with its odometry (applied v, ω plus odometry noise,
+        heading known) and updated with each range to a GPS robot; "cooperative": the same
+        filter, also ranging to GPS-denied neighbours, whose broadcast prior estimate is used
+        as an anchor with its covariance added to the range noise.
     delta_min, delta_max : float, m — AVT step bounds (Δ_min is the precision).
     increase_factor, decrease_factor : float — AVT λ_inc, λ_dec.
     boost_after_preserve : bool — reference-library variant of the step rule (NOTES.md).
     tolerance : float, m — |error| ≤ tolerance gives PRESERVE feedback.
-    reset_after : float, s — a channel silent for longer restarts at its next reading.
+    reset_after : float, s — a range channel (any range-level filter) silent for longer
+        restarts at its next reading; a filtered range is usable for this long after its
+        last reading.
     max_condition : float — multilateration refuses anchor geometries with cond(X) above this.
+    window : int ≥ 1 — readings in the moving mean / median.
+    kf_process_noise : float ≥ 0, m²/s³ — spectral density q of the range acceleration
+        (white-noise-acceleration model) in the per-channel Kalman filter.
+    kf_measurement_variance : float > 0, m² — R of the per-channel Kalman filter.
+    kf_initial_rate_std : float ≥ 0, m/s — prior std of the range rate at a channel start.
+    ekf_initial_std : float ≥ 0, m — prior std of a robot's position when it starts without
+        GPS (its deployment point is known).
+    ekf_process_noise : float ≥ 0, m²/s — extra random-walk variance rate added to the
+        odometry-driven process noise.
+    ekf_measurement_variance : float > 0, m² — R of a range update.
+    odometry_v_std, odometry_omega_std : float ≥ 0 — the odometry noise the EKF assumes, m/s
+        and rad/s (normally the simulated odometry noise).
+    refine : {"none", "gauss-newton", "huber"}
+        Range-level kinds only: after the linear solution of eq. 18-20, ``refine_iterations``
+        Gauss–Newton steps on the range residuals Σ ρ(‖x − a_j‖ − r_j), ρ quadratic or
+        Huber with scale ``huber_scale`` (iteratively reweighted).
+    refine_iterations : int ≥ 1
+    huber_scale : float > 0, m
     """
 
     kind: EstimatorKind = "avt"
@@ -94,6 +128,18 @@ class EstimatorParams:
     tolerance: float = 0.0
     reset_after: float = 1.0
     max_condition: float = 1e3
+    window: int = 10
+    kf_process_noise: float = 0.01
+    kf_measurement_variance: float = 0.0025
+    kf_initial_rate_std: float = 0.3
+    ekf_initial_std: float = 0.05
+    ekf_process_noise: float = 1e-5
+    ekf_measurement_variance: float = 0.0025
+    odometry_v_std: float = 0.0
+    odometry_omega_std: float = 0.0
+    refine: RefineKind = "none"
+    refine_iterations: int = 5
+    huber_scale: float = 0.05
 
 
 @dataclass(frozen=True)
@@ -114,6 +160,7 @@ class Scenario:
     reference : Reference
     range_sensor : RangeSensorParams
     gps : GPSParams
+    odometry : OdometryParams — noise on the measured inputs (dead reckoning, EKF)
     gps_schedule : GPSSchedule (fixed events)
     gps_events : RandomGPSEvents (drawn per run)
     estimator : EstimatorParams
@@ -135,6 +182,7 @@ class Scenario:
     obstacles: Obstacles = field(default_factory=Obstacles)
     range_sensor: RangeSensorParams = field(default_factory=RangeSensorParams)
     gps: GPSParams = field(default_factory=GPSParams)
+    odometry: OdometryParams = field(default_factory=OdometryParams)
     gps_events: RandomGPSEvents = field(default_factory=RandomGPSEvents)
     estimator: EstimatorParams = field(default_factory=EstimatorParams)
     source: str = ""

@@ -240,6 +240,42 @@ class GPSParams:
             raise ValueError(f"noise_std must be finite and >= 0 (m), got {self.noise_std!r}")
 
 
+@dataclass(frozen=True)
+class OdometryParams:
+    """Noise of a robot's odometry: what it measures of its own applied inputs [v, ω].
+
+    Parameters
+    ----------
+    v_noise_std : float, default 0.0
+        Standard deviation in m/s of the Gaussian noise on the measured forward speed, ``>= 0``.
+    omega_noise_std : float, default 0.0
+        Standard deviation in rad/s of the Gaussian noise on the measured turn rate, ``>= 0``.
+
+    Notes
+    -----
+    Dead reckoning (every estimator, when it has too few anchors) and the EKF's prediction
+    integrate the *measured* inputs; the heading is taken as known (compass). With both zero
+    dead reckoning is exact. The paper does not model odometry.
+    """
+
+    v_noise_std: float = 0.0
+    omega_noise_std: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("v_noise_std", "omega_noise_std"):
+            value = _real(name, getattr(self, name))
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"{name} must be finite and >= 0, got {getattr(self, name)!r}")
+
+
+def odometry_readings(
+    params: OdometryParams, inputs: np.ndarray, z_odometry: np.ndarray
+) -> np.ndarray:
+    """Measured inputs (N, 2): applied [v, ω] plus noise; ``z_odometry`` are N(0, 1) draws."""
+    scale = np.array([params.v_noise_std, params.omega_noise_std])
+    return np.asarray(inputs, dtype=float) + scale * np.asarray(z_odometry, dtype=float)
+
+
 def _frozen_times(name: str, value: object) -> np.ndarray:
     arr = np.array(value, dtype=float)  # always a copy, so freezing cannot affect the caller
     if arr.ndim != 1:
