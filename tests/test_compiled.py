@@ -46,9 +46,62 @@ CONFIGS = {
             "sensors.gps.never": [6, 9],
         },
     ),
-    "dead-reckoning": (
+    "dead-reckoning-odometry-noise": (
         "paper",
         {"robots.count": 4, "sensors.gps.never": [3, 4], "sensors.gps.lost_at": {}},
+    ),
+    # issue 4's estimators; robot 3 loses GPS at 4 s so channels and filters (re)start mid-run
+    "mean-window5-dropout": (
+        "paper",
+        {
+            "estimator.kind": "mean",
+            "estimator.moving.window": 5,
+            "sensors.range.dropout": 0.3,
+            "sensors.gps.lost_at": {"3": 4.0},
+        },
+    ),
+    "median-window4": (
+        "paper",
+        {
+            "estimator.kind": "median",
+            "estimator.moving.window": 4,
+            "estimator.reset_after": 0.05,
+            "sensors.range.dropout": 0.3,
+            "sensors.gps.lost_at": {"3": 4.0},
+        },
+    ),
+    "kf-dropout": (
+        "paper",
+        {"estimator.kind": "kf", "sensors.range.dropout": 0.2, "sensors.gps.lost_at": {"3": 4.0}},
+    ),
+    "ekf-rk4-gpsnoise": (
+        "paper",
+        {
+            "estimator.kind": "ekf",
+            "robots.integrator": "rk4",
+            "sensors.gps.noise_std": 0.02,
+            "sensors.range.dropout": 0.2,
+            "sensors.gps.lost_at": {"3": 4.0},
+        },
+    ),
+    "cooperative-few-anchors": (
+        "paper",
+        {
+            "estimator.kind": "cooperative",
+            "sensors.range.max_anchors": 3,
+            "sensors.gps.never": [5, 6],
+            "sensors.gps.lost_at": {"3": 4.0},
+        },
+    ),
+    "raw-gauss-newton": ("paper", {"estimator.kind": "raw", "estimator.refine": "gauss-newton"}),
+    "avt-huber-3-iterations": (
+        "paper",
+        {
+            "estimator.refine": "huber",
+            "estimator.refine_iterations": 3,
+            "estimator.huber_scale": 0.02,
+            "sensors.gps.lost_at": {"3": 4.0},
+        },
     ),
 }
 
@@ -85,12 +138,29 @@ def test_unknown_backend_rejected():
         avtflock.simulate(sc, backend="cuda")
 
 
+SWARM_30 = {
+    "robots.count": 30,
+    "robots.initial.x_range": [0.0, 3.0],
+    "robots.initial.y_range": [0.0, 3.0],
+    "robots.initial.min_spacing": 0.35,
+    "sensors.gps.never": [6, 11, 17, 23, 29],
+    "sensors.range.max_range": 1.2,
+    "sensors.range.max_anchors": 5,
+    "sensors.range.dropout": 0.1,
+}
+
+
 @pytest.mark.parametrize(
     ("name", "overrides"),
     [
         ("paper", {}),
         ("paper", {"estimator.kind": "raw"}),
         ("paper", {"flocking.controller": "olfati-saber"}),
+        *[
+            ("paper", {**SWARM_30, "estimator.kind": kind})
+            for kind in ("mean", "median", "kf", "ekf", "cooperative")
+        ],
+        ("paper", {**SWARM_30, "estimator.refine": "huber"}),
         (
             "paper",
             {

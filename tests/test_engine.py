@@ -140,23 +140,45 @@ def test_channel_reseeded_after_silence():
     assert np.isnan(r.range_filtered[:, 5, 5]).all()  # no channel to itself
 
 
+THREE_ROBOTS_ONE_DENIED = {
+    "robots.count": 3,
+    "sensors.gps.never": [3],
+    "sensors.gps.lost_at": {},
+    "simulation.duration": 10.0,
+    "simulation.settle_time": 1.0,
+}
+
+
 def test_dead_reckoning_with_too_few_anchors():
     """Three robots: the GPS-denied one has only two anchors, so it must dead-reckon."""
     sc = avtflock.load_scenario(
         "paper",
-        {
-            "robots.count": 3,
-            "sensors.gps.never": [3],
-            "sensors.gps.lost_at": {},
-            "simulation.duration": 10.0,
-            "simulation.settle_time": 1.0,
-        },
-    )
+        {**THREE_ROBOTS_ONE_DENIED, "sensors.odometry.v_noise_std": 0.0,
+         "sensors.odometry.omega_noise_std": 0.0},
+    )  # fmt: skip
     r = avtflock.simulate(sc, seed=0)
     assert (r.mode[:, 2] == MODE_DEAD_RECKONING).all()
     assert r.metrics["dead_reckoning_fraction"] == 1.0
     # Dead reckoning integrates the robot's own applied motion exactly (no odometry noise):
     np.testing.assert_allclose(r.q_belief[:, 2], r.q_true[:, 2], atol=1e-9)
+
+
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+def test_dead_reckoning_drifts_like_a_random_walk_with_odometry_noise(backend):
+    """With odometry noise σ_v the dead-reckoned point drifts; after T s its error is of the
+    order σ_v·√(dt·T) per axis (a random walk of T/dt steps of σ_v·dt) — here ≈ 0.009 m."""
+    sc = avtflock.load_scenario(
+        "paper",
+        {**THREE_ROBOTS_ONE_DENIED, "sensors.odometry.v_noise_std": 0.02,
+         "sensors.odometry.omega_noise_std": 0.0},
+    )  # fmt: skip
+    errors = []
+    for seed in range(8):
+        r = avtflock.simulate(sc, seed=seed, backend=backend)
+        errors.append(np.linalg.norm(r.q_belief[-1, 2] - r.q_true[-1, 2]))
+    walk = 0.02 * np.sqrt(sc.dt * sc.duration)
+    rms = float(np.sqrt(np.mean(np.square(errors))))
+    assert 0.2 * walk < rms < 3.0 * walk
 
 
 def test_rk4_and_euler_close_on_short_run():

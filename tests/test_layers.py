@@ -21,6 +21,8 @@ LAYERS = {
     "reference": 1,
     "noise": 1,
     "bounds": 1,
+    "rangefilters": 1,
+    "ekf": 1,
     "flocking": 2,
     "compiled": 2,
     "scenario": 3,

@@ -59,11 +59,23 @@ N_F = 28
 U_OFFSET, U_OMEGA_MAX, U_SPEED_MAX, U_RK4 = range(4)
 N_U = 4
 # Sensor parameters.
-S_RANGE_NOISE, S_MAX_RANGE, S_DROPOUT, S_GPS_NOISE, S_MAX_ANCHORS = range(5)
-N_S = 5
+S_RANGE_NOISE, S_MAX_RANGE, S_DROPOUT, S_GPS_NOISE, S_MAX_ANCHORS, S_ODO_V, S_ODO_W = range(7)
+N_S = 7
+# Estimator kinds (E_KIND), in scenario.ESTIMATOR_KINDS order.
+K_RAW, K_AVT, K_MEAN, K_MEDIAN, K_KF, K_EKF, K_COOPERATIVE = range(7)
+KIND_CODES = {
+    "raw": K_RAW,
+    "avt": K_AVT,
+    "mean": K_MEAN,
+    "median": K_MEDIAN,
+    "kf": K_KF,
+    "ekf": K_EKF,
+    "cooperative": K_COOPERATIVE,
+}
+REFINE_CODES = {"none": 0, "gauss-newton": 1, "huber": 2}
 # Estimator parameters.
 (
-    E_AVT,
+    E_KIND,
     E_DELTA_MIN,
     E_DELTA_MAX,
     E_INC,
@@ -74,15 +86,25 @@ N_S = 5
     E_MAX_COND,
     E_V_MIN,
     E_V_MAX,
-) = range(11)
-N_E = 11
+    E_KF_Q,
+    E_KF_R,
+    E_KF_RATE_STD,
+    E_EKF_Q,
+    E_EKF_R,
+    E_EKF_ODO_V,
+    E_EKF_ODO_W,
+    E_REFINE,
+    E_REFINE_ITERS,
+    E_HUBER,
+) = range(21)
+N_E = 21
 NO_FEEDBACK = 2
 MODE_GPS, MODE_MULTILATERATION, MODE_DEAD_RECKONING = 0, 1, 2
 # Counter-based noise: the numba twin of avtflock.noise (same constants and streams).
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _MIX_1 = np.uint64(0xBF58476D1CE4E5B9)
 _MIX_2 = np.uint64(0x94D049BB133111EB)
-STREAM_RANGE_NOISE, STREAM_DROPOUT, STREAM_GPS_X, STREAM_GPS_Y = 0, 2, 3, 5
+STREAM_RANGE_NOISE, STREAM_DROPOUT, STREAM_GPS_X, STREAM_GPS_Y, STREAM_ODOMETRY = 0, 2, 3, 5, 7
 
 
 @njit(cache=True, inline="always")
@@ -374,6 +396,189 @@ def _avt_channel_step(
     last_seen[i, j] = t
 
 
+@njit(cache=True)
+def _channel_step(
+    kind: int,
+    value: np.ndarray,
+    delta: np.ndarray,
+    last: np.ndarray,
+    buf: np.ndarray,
+    last_seen: np.ndarray,
+    i: int,
+    j: int,
+    reading: float,
+    t: float,
+    ep: np.ndarray,
+) -> None:
+    """One reading on range channel (i, j) with the scenario's filter; ``value[i, j]`` is the
+    channel's filtered range afterwards (rangefilters / avt; the channel starts at its first
+    reading and after a silence > reset_after)."""
+    if kind == K_AVT:
+        _avt_channel_step(value, delta, last, last_seen, i, j, reading, t, ep)
+        return
+    seen = last_seen[i, j]
+    restart = seen == -np.inf or t - seen > ep[E_RESET_AFTER]
+    if kind == K_KF:  # rangefilters.kf_reset / kf_update
+        if restart:
+            buf[i, j, 0] = reading
+            buf[i, j, 1] = 0.0
+            buf[i, j, 2] = ep[E_KF_R]
+            buf[i, j, 3] = 0.0
+            buf[i, j, 4] = ep[E_KF_RATE_STD] * ep[E_KF_RATE_STD]
+        else:
+            dt = t - seen
+            q = ep[E_KF_Q]
+            r, rd, p00, p01, p11 = (buf[i, j, 0], buf[i, j, 1], buf[i, j, 2], buf[i, j, 3],
+                                    buf[i, j, 4])  # fmt: skip
+            r_p = r + dt * rd
+            p00_p = p00 + 2.0 * dt * p01 + dt * dt * p11 + q * dt**3 / 3.0
+            p01_p = p01 + dt * p11 + q * dt**2 / 2.0
+            p11_p = p11 + q * dt
+            s = p00_p + ep[E_KF_R]
+            k0 = p00_p / s
+            k1 = p01_p / s
+            innovation = reading - r_p
+            buf[i, j, 0] = r_p + k0 * innovation
+            buf[i, j, 1] = rd + k1 * innovation
+            buf[i, j, 2] = (1.0 - k0) * p00_p
+            buf[i, j, 3] = (1.0 - k0) * p01_p
+            buf[i, j, 4] = p11_p - k1 * p01_p
+        value[i, j] = buf[i, j, 0]
+    else:  # moving mean / median: rangefilters.moving_reset / moving_update
+        w = buf.shape[2] - 1
+        if restart:
+            for s_ in range(w):
+                buf[i, j, s_] = np.nan
+            buf[i, j, 0] = reading
+            buf[i, j, w] = 1.0
+        else:
+            count = buf[i, j, w]
+            buf[i, j, int(count % w)] = reading
+            buf[i, j, w] = count + 1.0
+        m = 0
+        total = 0.0
+        for s_ in range(w):  # the filled slots, in ring order (what the median sorts)
+            x = buf[i, j, s_]
+            if x == x:
+                total += x
+                m += 1
+        if kind == K_MEAN:
+            value[i, j] = total / m
+        else:
+            value[i, j] = _ring_median(buf, i, j, w, m)
+    last_seen[i, j] = t
+
+
+@njit(cache=True)
+def _ring_median(buf: np.ndarray, i: int, j: int, w: int, m: int) -> float:
+    """Median of the m filled ring slots of channel (i, j): rangefilters.moving_median, by
+    selecting the (m−1)//2-th and m//2-th smallest (O(m²), small windows)."""
+    lo_rank = (m - 1) // 2
+    hi_rank = m // 2
+    lo = np.nan
+    hi = np.nan
+    for a in range(w):
+        x = buf[i, j, a]
+        if x != x:
+            continue
+        below = 0
+        equal_before = 0
+        for b in range(w):
+            y = buf[i, j, b]
+            if y != y:
+                continue
+            if y < x:
+                below += 1
+            elif y == x and b < a:
+                equal_before += 1
+        rank = below + equal_before  # x's position in a stable sort
+        if rank == lo_rank:
+            lo = x
+        if rank == hi_rank:
+            hi = x
+    return 0.5 * (lo + hi)
+
+
+@njit(cache=True)
+def _refine_row(
+    anchors: np.ndarray, ranges: np.ndarray, m: int, x: float, y: float, ep: np.ndarray
+) -> tuple[float, float]:
+    """Gauss–Newton / Huber-IRLS refinement of one multilaterated position:
+    multilateration.refine_positions."""
+    huber = ep[E_REFINE] > 1.5
+    s = ep[E_HUBER]
+    for _ in range(int(ep[E_REFINE_ITERS])):
+        a11 = 0.0
+        a12 = 0.0
+        a22 = 0.0
+        g1 = 0.0
+        g2 = 0.0
+        for a in range(m):
+            dx = x - anchors[a, 0]
+            dy = y - anchors[a, 1]
+            h = math.sqrt(dx * dx + dy * dy)
+            if not h > 0.0:
+                continue
+            jx = dx / h
+            jy = dy / h
+            e = h - ranges[a]
+            wgt = min(1.0, s / max(abs(e), 1e-300)) if huber else 1.0
+            a11 += wgt * jx * jx
+            a12 += wgt * jx * jy
+            a22 += wgt * jy * jy
+            g1 += wgt * jx * e
+            g2 += wgt * jy * e
+        det = a11 * a22 - a12 * a12
+        if not det > 1e-12 * (a11 + a22) ** 2:
+            continue
+        sx = -(a22 * g1 - a12 * g2) / det
+        sy = -(a11 * g2 - a12 * g1) / det
+        if math.isfinite(sx) and math.isfinite(sy):
+            x += sx
+            y += sy
+    return x, y
+
+
+@njit(cache=True)
+def _ekf_update_row(
+    mean: np.ndarray,
+    cov: np.ndarray,
+    i: int,
+    ax: float,
+    ay: float,
+    a_cov: np.ndarray,
+    j: int,
+    use_a_cov: bool,
+    reading: float,
+    r_var: float,
+) -> None:
+    """One range update of robot i's EKF (ekf.ekf_range_update), in place."""
+    dx = mean[i, 0] - ax
+    dy = mean[i, 1] - ay
+    h = math.sqrt(dx * dx + dy * dy)
+    if not h > 1e-9:
+        return
+    hx = dx / h
+    hy = dy / h
+    pxx, pxy, pyy = cov[i, 0], cov[i, 1], cov[i, 2]
+    ph_x = pxx * hx + pxy * hy
+    ph_y = pxy * hx + pyy * hy
+    anchor_var = 0.0
+    if use_a_cov:
+        anchor_var = hx * (a_cov[j, 0] * hx + a_cov[j, 1] * hy) + hy * (
+            a_cov[j, 1] * hx + a_cov[j, 2] * hy
+        )
+    s = hx * ph_x + hy * ph_y + r_var + anchor_var
+    kx = ph_x / s
+    ky = ph_y / s
+    innovation = reading - h
+    mean[i, 0] += kx * innovation
+    mean[i, 1] += ky * innovation
+    cov[i, 0] = pxx - kx * s * kx
+    cov[i, 1] = pxy - kx * s * ky
+    cov[i, 2] = pyy - ky * s * ky
+
+
 @njit(cache=True, inline="always")
 def _sort_by_key(keys: np.ndarray, values: np.ndarray, start: int, count: int) -> None:
     """Insertion sort of keys[start:start+count] (with their values) by increasing key: small
@@ -479,6 +684,8 @@ def _run_chunk_impl(
     avt_delta: np.ndarray,
     avt_last: np.ndarray,
     last_seen: np.ndarray,
+    chan_buf: np.ndarray,
+    cov: np.ndarray,
     slot_anchor: np.ndarray,
     use_cells: bool,
     n_blocks: int,
@@ -523,7 +730,11 @@ def _run_chunk_impl(
     l_off = up[U_OFFSET]
     rk4 = up[U_RK4] > 0.5
     eps = fp[F_EPS]
-    use_avt = ep[E_AVT] > 0.5
+    kind = int(ep[E_KIND])
+    channels = kind == K_AVT or kind == K_MEAN or kind == K_MEDIAN or kind == K_KF
+    position_level = kind == K_EKF or kind == K_COOPERATIVE
+    refine = ep[E_REFINE] > 0.5
+    gps_var = sp[S_GPS_NOISE] * sp[S_GPS_NOISE]
     unit = fp[F_UNIT] > 0.5
     pi_law = fp[F_CONTROLLER] < 0.5
     n_obs = circle_r.shape[0] + wall_s.shape[0]
@@ -541,6 +752,9 @@ def _run_chunk_impl(
     command = np.empty((n, 2))
     inputs = np.empty((n, 2))
     believed_pose = np.empty((n, 3))
+    odometry = np.empty((n, 2))
+    partner = np.empty(n, dtype=np.bool_)  # who can be ranged to: GPS robots (+ all, coop)
+    cov_prior = np.empty((n, 3))
     cap = n  # candidate buffers hold every robot: no silent truncation
     # per-robot readings of this step (for the record) and usable anchors (for eq. (18)-(20))
     n_chan = avt_value.shape[1]
@@ -567,6 +781,7 @@ def _run_chunk_impl(
         for i in range(n):
             avail[i] = gps_from[i] <= t and t < gps_until[i]
             denied[i] = not avail[i]
+            partner[i] = avail[i] or kind == K_COOPERATIVE
             th = pose[i, 2]
             q[i, 0] = pose[i, 0] + l_off * math.cos(th)  # eq. (14)
             q[i, 1] = pose[i, 1] + l_off * math.sin(th)
@@ -581,7 +796,7 @@ def _run_chunk_impl(
                 fix[i, 1] = np.nan
         # Ranging of GPS-denied robots to their nearest GPS robots (sensor model of
         # sensing.range_readings), each reading into its AVT channel (§4.2, Algorithm 1).
-        _, g_starts, g_order, gx0, gy0, gcell, gnx, gny = build_cells(q, avail, sp[S_MAX_RANGE])
+        _, g_starts, g_order, gx0, gy0, gcell, gnx, gny = build_cells(q, partner, sp[S_MAX_RANGE])
         for block in prange(n_blocks):  # a contiguous block of robots per thread, one scratch row
             cand_j = cand_j_t[block]
             cand_d = cand_d_t[block]
@@ -600,7 +815,7 @@ def _run_chunk_impl(
                         cand_d[a] = math.sqrt(cand_d[a])
                 else:
                     for j in range(n):
-                        if avail[j] and j != i:
+                        if partner[j] and j != i:
                             dx = q[j, 0] - q[i, 0]
                             dy = q[j, 1] - q[i, 1]
                             true = math.sqrt(dx * dx + dy * dy)
@@ -622,12 +837,18 @@ def _run_chunk_impl(
                     read_j[i, n_read[i]] = j
                     read_v[i, n_read[i]] = reading
                     n_read[i] += 1
-                    if use_avt:
+                    if channels:
                         ch = _channel(slot_anchor, last_seen, i, j, t, reset_after)
-                        _avt_channel_step(
-                            avt_value, avt_delta, avt_last, last_seen, i, ch, reading, t, ep
-                        )
-        # Beliefs: GPS fix, multilateration (eq. (18)-(20)) or dead reckoning.
+                        _channel_step(
+                            kind, avt_value, avt_delta, avt_last, chan_buf, last_seen, i, ch,
+                            reading, t, ep,
+                        )  # fmt: skip
+        # Beliefs: GPS fix, multilateration (eq. (18)-(20)), EKF update or dead reckoning.
+        if position_level:
+            for i in range(n):
+                cov_prior[i, 0] = cov[i, 0]
+                cov_prior[i, 1] = cov[i, 1]
+                cov_prior[i, 2] = cov[i, 2]
         for block in prange(n_blocks):
             use_j = use_j_t[block]
             use_v = use_v_t[block]
@@ -637,9 +858,33 @@ def _run_chunk_impl(
                     belief[i, 0] = fix[i, 0]
                     belief[i, 1] = fix[i, 1]
                     mode[i] = MODE_GPS
+                    if position_level:
+                        cov[i, 0] = gps_var
+                        cov[i, 1] = 0.0
+                        cov[i, 2] = gps_var
                     continue
                 m = 0
-                if not use_avt:
+                if position_level:  # EKF (ekf.py): sequential range updates, by anchor index
+                    for a in range(n_read[i]):
+                        use_j[m] = read_j[i, a]
+                        use_v[m] = read_v[i, a]
+                        m += 1
+                    _sort_by_key(use_j, use_v, 0, m)
+                    belief[i, 0] = predicted[i, 0]
+                    belief[i, 1] = predicted[i, 1]
+                    for a in range(m):
+                        j = use_j[a]
+                        if avail[j]:
+                            ax, ay = fix[j, 0], fix[j, 1]
+                        else:
+                            ax, ay = predicted[j, 0], predicted[j, 1]
+                        _ekf_update_row(
+                            belief, cov, i, ax, ay, cov_prior, j, not avail[j], use_v[a],
+                            ep[E_EKF_R],
+                        )  # fmt: skip
+                    mode[i] = MODE_MULTILATERATION if m > 0 else MODE_DEAD_RECKONING
+                    continue
+                if not channels:
                     for a in range(n_read[i]):  # raw: this step's readings
                         use_j[m] = read_j[i, a]
                         use_v[m] = read_v[i, a]
@@ -660,6 +905,8 @@ def _run_chunk_impl(
                     anchors[a, 0] = fix[use_j[a], 0]
                     anchors[a, 1] = fix[use_j[a], 1]
                 ok, bx, by = _multilaterate_row(anchors[:m], use_v[:m], ones[:m], ep[E_MAX_COND])
+                if ok and refine:
+                    bx, by = _refine_row(anchors, use_v, m, bx, by, ep)
                 if ok:
                     belief[i, 0] = bx
                     belief[i, 1] = by
@@ -810,10 +1057,15 @@ def _run_chunk_impl(
                         rec_meas[row, i, j] = np.nan
                         rec_filt[row, i, j] = np.nan
                     for a in range(n_read[i]):
-                        rec_meas[row, i, read_j[i, a]] = read_v[i, a]
-                        if not use_avt:
-                            rec_filt[row, i, read_j[i, a]] = read_v[i, a]
-            if record_ranges and use_avt:
+                        j = read_j[i, a]
+                        rec_meas[row, i, j] = read_v[i, a]
+                        if kind == K_RAW:
+                            rec_filt[row, i, j] = read_v[i, a]
+                        elif position_level:  # the range the estimate implies
+                            ax = fix[j, 0] if avail[j] else predicted[j, 0]
+                            ay = fix[j, 1] if avail[j] else predicted[j, 1]
+                            rec_filt[row, i, j] = math.hypot(belief[i, 0] - ax, belief[i, 1] - ay)
+            if record_ranges and channels:
                 for i in range(n):
                     if avail[i]:
                         continue
@@ -830,15 +1082,31 @@ def _run_chunk_impl(
         if k == n_steps:
             break
         # Dead reckoning with the robot's own motion model; then the true motion (eq. (13)).
+        # Dead reckoning integrates the measured inputs (odometry: applied + noise).
         for i in range(n):
             believed_pose[i, 0] = pose[i, 0] + belief[i, 0] - q[i, 0]
             believed_pose[i, 1] = pose[i, 1] + belief[i, 1] - q[i, 1]
             believed_pose[i, 2] = pose[i, 2]
+            odometry[i, 0] = inputs[i, 0]
+            odometry[i, 1] = inputs[i, 1]
+            if sp[S_ODO_V] > 0.0:
+                odometry[i, 0] += sp[S_ODO_V] * counter_normal(key, STREAM_ODOMETRY, k, i, 0)
+            if sp[S_ODO_W] > 0.0:
+                odometry[i, 1] += sp[S_ODO_W] * counter_normal(key, STREAM_ODOMETRY, k, i, 1)
         for i in prange(n):
-            _integrate_row(believed_pose, inputs, i, dt, rk4)
+            _integrate_row(believed_pose, odometry, i, dt, rk4)
         for i in range(n):
             predicted[i, 0] = believed_pose[i, 0] + l_off * math.cos(believed_pose[i, 2])
             predicted[i, 1] = believed_pose[i, 1] + l_off * math.sin(believed_pose[i, 2])
+        if position_level:  # EKF covariance prediction, ekf.ekf_predict_covariance
+            sv = ep[E_EKF_ODO_V] * ep[E_EKF_ODO_V]
+            sw = (l_off * ep[E_EKF_ODO_W]) ** 2
+            for i in range(n):
+                co = math.cos(pose[i, 2])
+                si = math.sin(pose[i, 2])
+                cov[i, 0] += dt * dt * (co * co * sv + si * si * sw) + ep[E_EKF_Q] * dt
+                cov[i, 1] += dt * dt * co * si * (sv - sw)
+                cov[i, 2] += dt * dt * (si * si * sv + co * co * sw) + ep[E_EKF_Q] * dt
         for i in prange(n):
             _integrate_row(pose, inputs, i, dt, rk4)
         if not pi_law:

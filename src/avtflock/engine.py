@@ -28,18 +28,31 @@ from typing import Literal
 import numpy as np
 
 from avtflock.avt import NO_FEEDBACK, AVTParams, AVTState, avt_reset, avt_track
+from avtflock.ekf import ekf_predict_covariance, ekf_range_update, isotropic_covariance
 from avtflock.flocking import ControllerState, flocking_command
 from avtflock.metrics import compute_metrics
-from avtflock.multilateration import multilaterate_batch
-from avtflock.noise import step_draws, stream_key
+from avtflock.multilateration import multilaterate_batch, refine_positions
+from avtflock.noise import odometry_draws, step_draws, stream_key
+from avtflock.rangefilters import (
+    KF_SLOTS,
+    RangeKFParams,
+    kf_reset,
+    kf_update,
+    kf_value,
+    moving_mean,
+    moving_median,
+    moving_reset,
+    moving_slots,
+    moving_update,
+)
 from avtflock.results import (
     MODE_DEAD_RECKONING,
     MODE_GPS,
     MODE_MULTILATERATION,
     SimulationResult,
 )
-from avtflock.scenario import InitialConditions, Scenario
-from avtflock.sensing import GPSSchedule, gps_fixes, range_readings
+from avtflock.scenario import POSITION_LEVEL_KINDS, InitialConditions, Scenario
+from avtflock.sensing import GPSSchedule, gps_fixes, odometry_readings, range_readings
 from avtflock.unicycle import (
     integrate_pose,
     inverse_offset_map,
@@ -268,6 +281,8 @@ class _EngineState:
     avt_last: np.ndarray  # (N, N) int8
     last_seen: np.ndarray  # (N, N) time of each channel's last reading, s
     slot_anchor: np.ndarray  # (N, S) anchor of each AVT slot (cell mode), (N, 0) when dense
+    chan_buf: np.ndarray  # (N, C, B) state of the moving-window / Kalman range filters
+    cov: np.ndarray  # (N, 3) EKF covariance [P_xx, P_xy, P_yy] of each robot's position
     schedule: GPSSchedule  # this run's GPS schedule (fixed events + random ones)
 
     @classmethod
@@ -284,8 +299,98 @@ class _EngineState:
             avt_last=np.full((n, c), NO_FEEDBACK, dtype=np.int8),
             last_seen=np.full((n, c), -np.inf),
             slot_anchor=np.full((n, slots), -1, dtype=np.int64),
+            chan_buf=np.full((n, c, _channel_slots(scenario)), np.nan),
+            cov=isotropic_covariance(scenario.estimator.ekf_initial_std, n),
             schedule=scenario.gps_schedule,
         )
+
+
+def _channel_slots(scenario: Scenario) -> int:
+    """Float slots per range channel of the scenario's range filter (0: none beyond the AVT's)."""
+    kind = scenario.estimator.kind
+    if kind in ("mean", "median"):
+        return moving_slots(scenario.estimator.window)
+    return KF_SLOTS if kind == "kf" else 0
+
+
+def _kf_params(scenario: Scenario) -> RangeKFParams:
+    e = scenario.estimator
+    return RangeKFParams(e.kf_process_noise, e.kf_measurement_variance, e.kf_initial_rate_std)
+
+
+def _filter_channels(scenario, state, t, measured, valid):
+    """Step every range channel that has a reading with the scenario's range filter.
+
+    A channel starts at its first reading and again after a silence > reset_after; its
+    filtered value stays usable for reset_after after its last reading. Returns the filtered
+    ranges (NaN where no usable channel) and the new state arrays (assigned to ``state``).
+    """
+    est = scenario.estimator
+    last_seen = state.last_seen
+    restart = valid & (np.isneginf(last_seen) | (t - last_seen > est.reset_after))
+    active = valid & ~restart
+    if est.kind == "avt":
+        avt_p = _avt_params(scenario)
+        avt_state = AVTState(state.avt_value, state.avt_delta, state.avt_last)
+        avt_state = avt_reset(avt_p, avt_state, restart, measured, initial_delta=est.delta_min)
+        avt_state = avt_track(avt_p, avt_state, measured, active=active)
+        state.avt_value = avt_state.value
+        state.avt_delta = avt_state.delta
+        state.avt_last = avt_state.last_feedback
+        value = avt_state.value
+    elif est.kind in ("mean", "median"):
+        buf = moving_reset(state.chan_buf, restart, measured)
+        state.chan_buf = moving_update(buf, active, measured)
+        value = (moving_mean if est.kind == "mean" else moving_median)(state.chan_buf)
+    else:  # kf
+        kf_p = _kf_params(scenario)
+        with np.errstate(invalid="ignore"):
+            elapsed = t - last_seen
+        buf = kf_reset(kf_p, state.chan_buf, restart, measured)
+        state.chan_buf = kf_update(kf_p, buf, active, measured, elapsed)
+        value = kf_value(state.chan_buf)
+    state.last_seen = np.where(valid, t, last_seen)
+    seen = state.last_seen
+    usable = np.isfinite(seen) & (t - seen <= est.reset_after)
+    return np.where(usable, value, np.nan), usable
+
+
+def _ekf_beliefs(scenario, state, avail, fix, measured, valid):
+    """EKF update of every GPS-denied robot with its readings (increasing anchor index).
+
+    Priors: the dead-reckoned ``state.predicted`` and ``state.cov``. Anchors: GPS fixes
+    (covariance 0) and, for the cooperative filter, the other denied robots' priors with
+    their covariance. Returns beliefs (N, 2) and whether each robot was updated.
+    """
+    est = scenario.estimator
+    n = avail.size
+    prior_mean, prior_cov = state.predicted, state.cov
+    gps_cov = isotropic_covariance(scenario.gps.noise_std, n)
+    anchor_pos = np.where(avail[:, None], fix, prior_mean)
+    anchor_cov = np.where(avail[:, None], 0.0, prior_cov)
+    rows = np.flatnonzero(~avail)
+    mean, cov = prior_mean[rows], prior_cov[rows]
+    v = valid[rows]
+    order = np.argsort(~v, axis=1, kind="stable")  # each row's readings first, by anchor index
+    count = v.sum(axis=1)
+    for rank in range(int(count.max(initial=0))):
+        j = order[:, rank]
+        mean, cov = ekf_range_update(
+            mean,
+            cov,
+            anchor_pos[j],
+            anchor_cov[j],
+            measured[rows, j],
+            est.ekf_measurement_variance,
+            rank < count,
+        )
+    belief = fix.copy()
+    belief[rows] = mean
+    state.cov = gps_cov.copy()
+    state.cov[rows] = cov
+    updated = np.zeros(n, dtype=bool)
+    updated[rows] = count > 0
+    return belief, updated
 
 
 def _run_chunk_numpy(scenario, state, k0, k1, key, q_refs, v_refs, k_rec, row, rec) -> int:
@@ -296,11 +401,11 @@ def _run_chunk_numpy(scenario, state, k0, k1, key, q_refs, v_refs, k_rec, row, r
     uni = scenario.unicycle
     l_off = uni.offset
     est = scenario.estimator
-    use_avt = est.kind == "avt"
-    avt_p = _avt_params(scenario)
-    avt_state = AVTState(state.avt_value, state.avt_delta, state.avt_last)
+    position_level = est.kind in POSITION_LEVEL_KINDS
+    huber = est.huber_scale if est.refine == "huber" else None
     ctrl = ControllerState(state.integral, state.velocity)
-    pose, predicted, last_seen = state.pose, state.predicted, state.last_seen
+    pose = state.pose
+    not_self = ~np.eye(n, dtype=bool)
     for k in range(k0, k1):
         c = k - k0
         t = k * dt
@@ -308,35 +413,47 @@ def _run_chunk_numpy(scenario, state, k0, k1, key, q_refs, v_refs, k_rec, row, r
         q = offset_point(pose, l_off)
         z_range, u_drop, z_gps = step_draws(key, k, n)
         fix = gps_fixes(scenario.gps, q, avail, z_gps)
-        requested = ~avail[:, None] & avail[None, :]
+        partners = avail[None, :] | (est.kind == "cooperative")
+        requested = ~avail[:, None] & partners & not_self
         measured, valid = range_readings(scenario.range_sensor, q, z_range, u_drop, requested)
 
-        if use_avt:
-            # A channel starts at its first reading, and again after a silence > reset_after.
-            restart = valid & (np.isneginf(last_seen) | (t - last_seen > est.reset_after))
-            avt_state = avt_reset(avt_p, avt_state, restart, measured, initial_delta=est.delta_min)
-            avt_state = avt_track(avt_p, avt_state, measured, active=valid & ~restart)
-            last_seen = np.where(valid, t, last_seen)
-            usable = requested & np.isfinite(last_seen) & (t - last_seen <= est.reset_after)
-            filtered = np.where(usable, avt_state.value, np.nan)
+        if position_level:
+            belief, ok = _ekf_beliefs(scenario, state, avail, fix, measured, valid)
+            # the ranges the estimate implies, for the record (and the CRLB's anchor set)
+            anchor_pos = np.where(avail[:, None], fix, state.predicted)
+            implied = np.linalg.norm(belief[:, None, :] - anchor_pos[None, :, :], axis=2)
+            filtered = np.where(valid, implied, np.nan)
         else:
-            usable = valid
-            filtered = measured
-
-        # Only GPS-denied robots multilaterate; non-GPS anchor rows are masked out by `usable`.
-        anchors = np.where(avail[:, None], fix, 0.0)
-        denied = np.flatnonzero(~avail)
-        estimate = np.full((n, 2), np.nan)
-        ok = np.zeros(n, dtype=bool)
-        if denied.size:
-            estimate[denied], ok[denied] = multilaterate_batch(
-                anchors,
-                filtered[denied],
-                usable[denied],
-                max_condition=est.max_condition,
-                check=False,
-            )
-        belief = np.where(avail[:, None], fix, np.where(ok[:, None], estimate, predicted))
+            if est.kind == "raw":
+                usable, filtered = valid, measured
+            else:
+                filtered, usable = _filter_channels(scenario, state, t, measured, valid)
+                usable &= requested  # only anchors that have GPS now
+                filtered = np.where(usable, filtered, np.nan)
+            # Only GPS-denied robots multilaterate; non-GPS anchor rows are masked by `usable`.
+            anchors = np.where(avail[:, None], fix, 0.0)
+            denied = np.flatnonzero(~avail)
+            estimate = np.full((n, 2), np.nan)
+            ok = np.zeros(n, dtype=bool)
+            if denied.size:
+                estimate[denied], ok[denied] = multilaterate_batch(
+                    anchors,
+                    filtered[denied],
+                    usable[denied],
+                    max_condition=est.max_condition,
+                    check=False,
+                )
+                if est.refine != "none":
+                    good = denied[ok[denied]]
+                    estimate[good] = refine_positions(
+                        estimate[good],
+                        anchors,
+                        filtered[good],
+                        usable[good],
+                        iterations=est.refine_iterations,
+                        huber_scale=huber,
+                    )
+            belief = np.where(avail[:, None], fix, np.where(ok[:, None], estimate, state.predicted))
 
         q_ref, v_ref = q_refs[c], v_refs[c]
         command, ctrl = flocking_command(
@@ -360,18 +477,26 @@ def _run_chunk_numpy(scenario, state, k0, k1, key, q_refs, v_refs, k_rec, row, r
             row += 1
         if k == n_steps:
             break
-        # Dead reckoning: the robot moves its belief with its own applied inputs through the
-        # same motion model (heading assumed known, e.g. from a compass).
+        # Dead reckoning: the robot moves its belief with its measured inputs (odometry)
+        # through the same motion model (heading assumed known, e.g. from a compass).
+        odometry = odometry_readings(scenario.odometry, inputs, odometry_draws(key, k, n))
         believed_pose = pose.copy()
         believed_pose[:, :2] += belief - q
-        predicted = offset_point(integrate_pose(believed_pose, inputs, dt, uni.integrator), l_off)
+        state.predicted = offset_point(
+            integrate_pose(believed_pose, odometry, dt, uni.integrator), l_off
+        )
+        if position_level:
+            state.cov = ekf_predict_covariance(
+                state.cov,
+                pose[:, 2],
+                dt,
+                l_off,
+                est.odometry_v_std,
+                est.odometry_omega_std,
+                est.ekf_process_noise,
+            )
         pose = integrate_pose(pose, inputs, dt, uni.integrator)
-    state.pose, state.predicted, state.last_seen = pose, predicted, last_seen
-    state.avt_value, state.avt_delta, state.avt_last = (
-        avt_state.value,
-        avt_state.delta,
-        avt_state.last_feedback,
-    )
+    state.pose = pose
     state.integral, state.velocity = ctrl.integral, ctrl.velocity
     return row
 
@@ -417,12 +542,23 @@ def _packed_params(scenario: Scenario) -> tuple[np.ndarray, ...]:
     u = scenario.unicycle
     up = np.array([u.offset, u.omega_max, u.speed_max, float(u.integrator == "rk4")])
     rs = scenario.range_sensor
-    sp = np.array([rs.noise_std, rs.max_range, rs.dropout, scenario.gps.noise_std, rs.max_anchors])
+    odo = scenario.odometry
+    sp = np.array(
+        [
+            rs.noise_std,
+            rs.max_range,
+            rs.dropout,
+            scenario.gps.noise_std,
+            rs.max_anchors,
+            odo.v_noise_std,
+            odo.omega_noise_std,
+        ]
+    )
     e = scenario.estimator
     avt_p = _avt_params(scenario)
     ep = np.array(
         [
-            float(e.kind == "avt"),
+            c.KIND_CODES[e.kind],
             e.delta_min,
             e.delta_max,
             e.increase_factor,
@@ -433,6 +569,16 @@ def _packed_params(scenario: Scenario) -> tuple[np.ndarray, ...]:
             e.max_condition,
             avt_p.v_min,
             avt_p.v_max,
+            e.kf_process_noise,
+            e.kf_measurement_variance,
+            e.kf_initial_rate_std,
+            e.ekf_process_noise,
+            e.ekf_measurement_variance,
+            e.odometry_v_std,
+            e.odometry_omega_std,
+            c.REFINE_CODES[e.refine],
+            e.refine_iterations,
+            e.huber_scale,
         ]
     )
     return fp, up, sp, ep
@@ -452,7 +598,8 @@ def _run_chunk_numba(scenario, state, k0, k1, key, q_ref, v_ref, k_rec, row, rec
         k0, k1, scenario.n_steps, scenario.dt,
         state.pose, state.predicted, state.integral, state.velocity,
         state.avt_value, state.avt_delta, state.avt_last, state.last_seen,
-        state.slot_anchor, cells, numba.get_num_threads() if cells else 1,
+        state.chan_buf, state.cov, state.slot_anchor,
+        cells, numba.get_num_threads() if cells else 1,
         np.ascontiguousarray(sched.available_from, dtype=float),
         np.ascontiguousarray(sched.available_until, dtype=float),
         np.uint64(key), q_ref, v_ref, fp, up, sp, ep,

@@ -299,3 +299,65 @@ def multilaterate_batch(
     b = np.einsum("nkj,nk->nj", vt, coeffs)
     positions = np.where(ok[:, None], b + origin, np.nan)
     return positions, ok
+
+
+def refine_positions(
+    positions: np.ndarray,
+    anchors: np.ndarray,
+    ranges: np.ndarray,
+    valid: np.ndarray,
+    *,
+    iterations: int = 5,
+    huber_scale: float | None = None,
+) -> np.ndarray:
+    """Gauss–Newton refinement of multilaterated positions on the range residuals.
+
+    Minimises Σ_j ρ(‖x − a_j‖ − r_j) over x for every row, starting from ``positions`` (the
+    linear solution of eq. (18)-(20)): ρ(e) = e² (plain nonlinear least squares) or, with
+    ``huber_scale`` = s, Huber's loss (quadratic for |e| ≤ s, linear beyond), by iteratively
+    reweighted Gauss–Newton with weights w_j = min(1, s / |e_j|). Each of the ``iterations``
+    steps solves the 2 × 2 normal equations (Jᵀ W J) δ = −Jᵀ W e in closed form; a row whose
+    normal matrix is singular, or whose step is not finite, keeps its current position.
+    ``scipy.optimize.least_squares`` finds the same minimiser (tested); this form is
+    vectorised over robots and has a twin in :mod:`avtflock.compiled`.
+
+    Parameters
+    ----------
+    positions : (N, 2) — starting points; rows with NaN are returned as they are.
+    anchors : (M, 2) shared anchors, or (N, M, 2) per robot.
+    ranges, valid : (N, M) — measured ranges and which of them to use.
+    iterations : int ≥ 1.
+    huber_scale : float > 0 or None (plain least squares).
+    """
+    if iterations < 1:
+        raise ValueError(f"iterations must be >= 1, got {iterations}")
+    if huber_scale is not None and not huber_scale > 0:
+        raise ValueError(f"huber_scale must be > 0, got {huber_scale}")
+    x = np.array(positions, dtype=float)
+    a = np.asarray(anchors, dtype=float)
+    if a.ndim == 2:
+        a = np.broadcast_to(a, (x.shape[0],) + a.shape)
+    r = np.where(valid, ranges, 0.0)
+    for _ in range(iterations):
+        d = x[:, None, :] - a  # (N, M, 2)
+        h = np.hypot(d[..., 0], d[..., 1])
+        use = valid & (h > 0)
+        safe = np.where(use, h, 1.0)
+        jx, jy = d[..., 0] / safe, d[..., 1] / safe
+        e = np.where(use, h - r, 0.0)
+        w = use.astype(float)
+        if huber_scale is not None:
+            w *= np.minimum(1.0, huber_scale / np.maximum(np.abs(e), 1e-300))
+        a11 = np.sum(w * jx * jx, axis=1)
+        a12 = np.sum(w * jx * jy, axis=1)
+        a22 = np.sum(w * jy * jy, axis=1)
+        g1 = np.sum(w * jx * e, axis=1)
+        g2 = np.sum(w * jy * e, axis=1)
+        det = a11 * a22 - a12 * a12
+        ok = det > 1e-12 * (a11 + a22) ** 2
+        with np.errstate(invalid="ignore", divide="ignore"):
+            dx = -(a22 * g1 - a12 * g2) / det
+            dy = -(a11 * g2 - a12 * g1) / det
+        ok &= np.isfinite(dx) & np.isfinite(dy)
+        x = np.where(ok[:, None], x + np.column_stack([dx, dy]), x)
+    return x

@@ -33,6 +33,7 @@ STREAM_RANGE_NOISE = 0
 STREAM_DROPOUT = 2
 STREAM_GPS_X = 3
 STREAM_GPS_Y = 5
+STREAM_ODOMETRY = 7  # j = 0: forward speed, j = 1: turn rate
 TWO_POW_53 = float(2**53)
 
 U64 = NDArray[np.uint64]
@@ -97,3 +98,10 @@ def step_draws(key: int, step: int, n: int) -> tuple[np.ndarray, np.ndarray, np.
         counter_uniform(key, STREAM_DROPOUT, step, i, j),
         gps,
     )
+
+
+def odometry_draws(key: int, step: int, n: int) -> np.ndarray:
+    """Standard normals (N, 2) of one step's odometry noise: robot i's [v, ω] readings."""
+    i = np.arange(n, dtype=np.uint64)[:, None]
+    j = np.arange(2, dtype=np.uint64)[None, :]
+    return counter_normal(key, STREAM_ODOMETRY, step, i, j)
