@@ -351,3 +351,73 @@ def test_batch_empty_and_too_few_anchor_columns() -> None:
     assert positions.shape == (0, 2) and ok.shape == (0,)
     positions, ok = multilaterate_batch(np.eye(2), np.ones((4, 2)), np.ones((4, 2), bool))
     assert positions.shape == (4, 2) and not ok.any() and np.isnan(positions).all()
+
+
+# --- Gauss–Newton / Huber refinement (refine_positions) ----------------------------------
+
+
+def _refine_problem(seed: int, outlier: float = 0.0):
+    from avtflock.multilateration import multilaterate_batch
+
+    rng = np.random.default_rng(seed)
+    anchors = rng.uniform(-4.0, 4.0, size=(6, 2))
+    truth = rng.uniform(-1.0, 1.0, size=2)
+    ranges = np.linalg.norm(anchors - truth, axis=1) + 0.05 * rng.standard_normal(6)
+    ranges[0] += outlier
+    valid = np.ones((1, 6), dtype=bool)
+    start, ok = multilaterate_batch(anchors, ranges[None], valid, max_condition=1e6, check=False)
+    return anchors, truth, ranges, valid, start, bool(ok[0])
+
+
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize(
+    ("loss", "scale", "outlier"), [("linear", None, 0.0), ("huber", 0.05, 1.0)]
+)
+def test_refinement_finds_scipy_least_squares_minimiser(seed, loss, scale, outlier):
+    """The vectorised Gauss–Newton / IRLS step converges to scipy.optimize.least_squares'
+    minimiser of Σ ρ(‖x − a_j‖ − r_j) (plain or Huber loss with f_scale = huber_scale)."""
+    from scipy.optimize import least_squares
+
+    from avtflock.multilateration import refine_positions
+
+    anchors, _, ranges, valid, start, ok = _refine_problem(seed, outlier)
+    assert ok
+    mine = refine_positions(start, anchors, ranges[None], valid, iterations=60, huber_scale=scale)
+    ref = least_squares(
+        lambda x: np.linalg.norm(anchors - x, axis=1) - ranges,
+        start[0], loss=loss, f_scale=scale or 1.0, xtol=1e-14, ftol=1e-14, gtol=1e-14,
+    )  # fmt: skip
+    np.testing.assert_allclose(mine[0], ref.x, atol=1e-7)
+
+
+def test_refinement_keeps_noise_free_exact_point_and_helps_with_an_outlier():
+    from avtflock.multilateration import refine_positions
+
+    anchors = np.array([[0.0, 0.0], [4.0, 0.0], [0.0, 4.0], [4.0, 4.0]])
+    truth = np.array([1.0, 2.5])
+    exact = np.linalg.norm(anchors - truth, axis=1)
+    valid = np.ones((1, 4), dtype=bool)
+    np.testing.assert_allclose(
+        refine_positions(truth[None], anchors, exact[None], valid, iterations=5), [truth],
+        atol=1e-12,
+    )  # fmt: skip
+    errs = {}
+    for scale in (None, 0.05):
+        errs[scale] = []
+        for seed in range(20):
+            a, t, r, v, start, ok = _refine_problem(seed, outlier=1.0)
+            if ok:
+                x = refine_positions(start, a, r[None], v, iterations=20, huber_scale=scale)
+                errs[scale].append(np.linalg.norm(x[0] - t))
+    assert np.median(errs[0.05]) < np.median(errs[None])  # Huber resists the 1 m outlier
+
+
+def test_refinement_rejects_bad_arguments():
+    from avtflock.multilateration import refine_positions
+
+    with pytest.raises(ValueError, match="iterations"):
+        refine_positions(np.zeros((1, 2)), np.zeros((3, 2)), np.ones((1, 3)),
+                         np.ones((1, 3), bool), iterations=0)  # fmt: skip
+    with pytest.raises(ValueError, match="huber_scale"):
+        refine_positions(np.zeros((1, 2)), np.zeros((3, 2)), np.ones((1, 3)),
+                         np.ones((1, 3), bool), huber_scale=0.0)  # fmt: skip
