@@ -3,19 +3,24 @@
 Every step, for all robots at once:
 
 1. GPS robots read a (noisy) GPS fix of their offset point.
-2. GPS-denied robots measure ranges to the GPS robots within sensor range; each range channel
-   is filtered by its own Adaptive Value Tracker (``avt``) or used as is (``raw``).
-3. With ≥ 3 usable anchors and a well-conditioned geometry, a GPS-denied robot multilaterates
-   (eq. (18)-(20)); otherwise it dead-reckons: last belief + its own applied motion × dt.
+2. GPS-denied robots measure ranges to the GPS robots within sensor range (the
+   ``cooperative`` estimator: to every robot in range).
+3. Range-level estimators (``raw``, ``avt``, ``mean``, ``median``, ``kf``) filter each range
+   channel; with ≥ 3 usable anchors and a well-conditioned geometry the robot multilaterates
+   (eq. (18)-(20), optionally refined by Gauss–Newton / Huber), otherwise it dead-reckons.
+   Position-level estimators (``ekf``, ``cooperative``) update the robot's EKF prior (its
+   dead-reckoned point and covariance) with each range.
 4. Every robot's belief (fix, estimate or dead-reckoned point) is what it broadcasts and what
    the flocking controllers use. True positions only drive the dynamics and the metrics.
 5. The flocking command u_p becomes unicycle inputs [v, ω] = Λ⁻¹(θ) u_p (eq. (16)),
-   saturated, and eq. (13) is integrated over dt.
+   saturated, and eq. (13) is integrated over dt. Each robot's next prior is its belief
+   moved by its *measured* inputs (odometry: applied inputs + noise), heading known.
 
 Randomness: initial positions come from ``SeedSequence(seed)``; sensor noise (range noise,
-range dropouts, GPS noise) from the counter-based generator of :mod:`avtflock.noise`, keyed by
-the seed: the noise of a reading is a function of (seed, step, robot, anchor) only, so every
-estimator, backend and neighbour-search method sees the same noise for the same seed.
+range dropouts, GPS noise, odometry noise) from the counter-based generator of
+:mod:`avtflock.noise`, keyed by the seed: the noise of a reading is a function of (seed, step,
+robot, anchor) only, so every estimator, backend and neighbour-search method sees the same
+noise for the same seed.
 """
 
 from __future__ import annotations
