@@ -79,26 +79,83 @@ def _pair_statistics(
     return min_dist, lattice, n_connected / t
 
 
-def _crlb_per_robot(result: SimulationResult, ids: NDArray[np.intp]) -> dict[str, float] | None:
-    """Per GPS-denied robot: RMS over its GPS-less samples of the snapshot CRLB for the anchors
-    it used (those with a filtered range) at their true positions (bounds.range_crlb_rmse).
-    Samples without a determined geometry (dead reckoning) are left out."""
+def crlb_series(result: SimulationResult) -> NDArray[np.float64]:
+    """Per sample and robot, the snapshot CRLB on position RMSE (bounds.range_crlb_rmse), m.
+
+    For robot i at sample k without GPS: √trace(J⁻¹) of the anchors it used at that sample
+    (those with a finite ``range_filtered[k, i]``), at their true positions, with σ the
+    scenario's range noise. ``inf`` where those anchors do not determine the position (fewer
+    than two, or collinear with the robot: dead reckoning).
+
+    Returns
+    -------
+    array (T, N), m. NaN where the robot has GPS, and everywhere when σ = 0 or the run
+    recorded no (N, N) range series (cell-list runs of large swarms).
+    """
+    q = result.q_true
+    t, n, _ = q.shape
+    out = np.full((t, n), np.nan)
     sigma = result.scenario.range_sensor.noise_std
-    if sigma <= 0:
+    if sigma <= 0 or result.range_filtered.shape[-1] != n:
+        return out
+    for i in np.flatnonzero((~result.gps).any(axis=0)):  # one robot at a time: (T', N, 2)
+        rows = ~result.gps[:, i]
+        out[rows, i] = range_crlb_rmse(
+            q[rows], q[rows, i], np.isfinite(result.range_filtered[rows, i]), sigma
+        )
+    return out
+
+
+def _crlb_per_robot(result: SimulationResult, ids: NDArray[np.intp]) -> dict[str, float] | None:
+    """Per GPS-denied robot: RMS over its GPS-less samples of :func:`crlb_series`, leaving
+    out the samples whose anchors do not determine the position (dead reckoning)."""
+    if result.scenario.range_sensor.noise_std <= 0:
         return None
+    bound = crlb_series(result)
     out = {}
     for i in ids:
-        rows = ~result.gps[:, i]
-        bound = range_crlb_rmse(
-            result.q_true[rows],
-            result.q_true[rows, i],
-            np.isfinite(result.range_filtered[rows, i]),
-            sigma,
-        )
-        bound = bound[np.isfinite(bound)]
-        if bound.size:
-            out[str(i + 1)] = float(np.sqrt(np.mean(bound**2)))
+        b = bound[:, i]
+        b = b[np.isfinite(b)]
+        if b.size:
+            out[str(i + 1)] = float(np.sqrt(np.mean(b**2)))
     return out
+
+
+def flock_broken(result: SimulationResult) -> bool:
+    """Whether the flock broke in this run (the paper's "robot 3 diverges" as a yes/no).
+
+    True if either
+
+    - at the last sample some robot is more than ``flocking.r`` from every other robot (true
+      positions): it has left the flock; or
+    - some robot, at some sample with ``t ≥ settle_time`` at which it has no GPS, has a
+      position error ‖q_belief − q_true‖ greater than ``flocking.d``.
+
+    Both comparisons are strict. With one robot only the second condition applies.
+
+    References
+    ----------
+    Seed paper §5.2, Fig. 8-9 (robot 3 diverging without AVT); ``scripts/paper_tables.py
+    --divergence`` counts the same two events (there for robot 3 over its whole GPS-less
+    time, which in ``paper`` starts after the settle time).
+    """
+    fp = result.scenario.flocking
+    q_end = result.q_true[-1]
+    n = q_end.shape[0]
+    isolated = False
+    if n > 1:
+        if n <= DENSE_METRICS_MAX_ROBOTS:
+            dist = pair_distances(q_end[None])[0]
+            np.fill_diagonal(dist, np.inf)
+            nearest = dist.min(axis=1)
+        else:
+            from scipy.spatial import cKDTree
+
+            nearest = cKDTree(q_end).query(q_end, k=2)[0][:, 1]
+        isolated = bool(nearest.max() > fp.r)
+    watched = ~result.gps & (result.t >= result.scenario.settle_time)[:, None]
+    diverged = bool(np.any(result.position_error[watched] > fp.d))
+    return isolated or diverged
 
 
 def _rmse(x: NDArray[np.float64]) -> float | None:
@@ -161,6 +218,7 @@ def compute_metrics(result: SimulationResult) -> dict[str, Any]:
         "min_obstacle_clearance_m": clearance,
         "final_goal_error_m": float(np.linalg.norm(q[-1].mean(axis=0) - goal)),
         "connected_fraction": connected_frac,
+        "flock_broken": flock_broken(result),
         "dead_reckoning_fraction": float(dr.mean()) if dr.size else 0.0,
         "wall_time_s": result.wall_time_s,
     }

@@ -93,6 +93,11 @@ METRIC_MEANINGS: dict[str, tuple[str, str]] = {
         "Fraction of samples after settling in which the neighbour graph (distance < r) is "
         "connected.",
     ),
+    "flock_broken": (
+        "flock broken",
+        "True if at the end some robot is more than r from every other robot, or after the "
+        "settle time some robot without GPS has a position error above d.",
+    ),
     "dead_reckoning_fraction": (
         "dead-reckoning fraction",
         "Fraction of the GPS-denied samples in which a robot had too few usable anchors (or "
@@ -154,7 +159,10 @@ FIGURE_CAPTIONS = {
     "(paper Fig. 6).",
     "interrobot_distances.png": "Distances between robots against the desired spacing d "
     "(paper Fig. 7; Fig. 9 for a raw run).",
-    "estimation_error.png": "Position error ‖q̂ − q‖ of each robot while it has no GPS.",
+    "estimation_error.png": (
+        "Position error ‖q̂ − q‖ of each robot while it has no GPS, with its Cramér–Rao bound "
+        "(dashed)."
+    ),
 }
 
 

@@ -788,9 +788,10 @@ def _tidy_rows(plan: SweepPlan, records: Mapping[str, Mapping[str, Any]]) -> lis
 
 
 def _finite(values: Iterable[Any]) -> list[float]:
+    """The finite numbers among ``values``; booleans count as 0 and 1 (mean = fraction)."""
     out = []
     for v in values:
-        if isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v):
+        if isinstance(v, int | float) and math.isfinite(v):
             out.append(float(v))
     return out
 
@@ -808,7 +809,8 @@ def aggregate(
         Grid keys; rows with equal values form a group (groups in order of appearance).
     metrics : sequence of str
         Metric columns to aggregate. Missing, None and non-finite values are left out
-        (``n`` counts the values used). ``wall_time_s`` is never aggregated.
+        (``n`` counts the values used); booleans (``flock_broken``) count as 0 and 1, so
+        their mean is the fraction of runs. ``wall_time_s`` is never aggregated.
 
     Returns
     -------
