@@ -27,7 +27,7 @@ from __future__ import annotations
 import math
 import os
 import tempfile
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -38,7 +38,9 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch
 from numpy.typing import NDArray
 
+from avtflock.metrics import crlb_series
 from avtflock.results import MODE_DEAD_RECKONING, SimulationResult
+from avtflock.scenario import ESTIMATOR_KINDS
 
 MAX_POINTS = 4000
 """Most samples drawn per curve; longer series are thinned by an integer stride."""
@@ -532,23 +534,28 @@ def plot_interrobot_distances(result: SimulationResult, ax: Axes | None = None) 
 # --- estimation error ------------------------------------------------------------------------
 
 
-def _moving_rms(x: NDArray[np.float64], width: int) -> NDArray[np.float64]:
-    """Centred moving RMS of ``x`` over ``width`` samples, ignoring NaN (NaN where x is NaN).
+def _moving_mean(x: NDArray[np.float64], width: int) -> NDArray[np.float64]:
+    """Centred moving mean of ``x`` over ``width`` samples, ignoring NaN (NaN where x is NaN).
 
     A window with fewer than half its samples valid (the edges of a GPS-denied interval) is
     still averaged over what it has, but needs at least one valid sample besides the centre.
     """
     valid = np.isfinite(x)
-    csum = np.concatenate([[0.0], np.cumsum(np.where(valid, x * x, 0.0))])
+    csum = np.concatenate([[0.0], np.cumsum(np.where(valid, x, 0.0))])
     ccount = np.concatenate([[0], np.cumsum(valid)])
     half = max(1, width // 2)
     k = np.arange(x.size)
     lo = np.clip(k - half, 0, x.size)
     hi = np.clip(k + half + 1, 0, x.size)
     count = ccount[hi] - ccount[lo]
-    out = np.sqrt((csum[hi] - csum[lo]) / np.maximum(count, 1))
+    out = (csum[hi] - csum[lo]) / np.maximum(count, 1)
     out[~valid | (count < 2)] = np.nan
     return out
+
+
+def _moving_rms(x: NDArray[np.float64], width: int) -> NDArray[np.float64]:
+    """Centred moving RMS of ``x`` over ``width`` samples (NaN handling of :func:`_moving_mean`)."""
+    return np.sqrt(_moving_mean(x * x, width))
 
 
 def plot_estimation_error(
@@ -560,7 +567,8 @@ def plot_estimation_error(
     sample is a thin light line, its centred moving RMS over ``window`` seconds a bold line
     (a long run is otherwise a solid band). Samples in dead-reckoning mode (``mode == 2``: too
     few anchors or a degenerate geometry) are marked with crosses. Log y axis; the range
-    noise σ is a dotted reference line.
+    noise σ is a dotted reference line, and each robot's snapshot Cramér–Rao bound
+    (:func:`avtflock.metrics.crlb_series`) a dashed line in its colour.
 
     Parameters
     ----------
@@ -573,8 +581,10 @@ def plot_estimation_error(
     -------
     Axes
         Per GPS-denied robot a line with gid ``"error"`` (every sample, NaN while it has GPS)
-        and one with gid ``"error_rms"`` (moving RMS, legend "robot i"); dead-reckoning markers
-        ``"dead_reckoning"``. Says "no GPS-denied robot" when every robot always has GPS.
+        and one with gid ``"error_rms"`` (moving RMS, legend "robot i"), its CRLB ``"crlb"``
+        (NaN where it has GPS or the bound is infinite; none without range series or noise);
+        dead-reckoning markers ``"dead_reckoning"``. Says "no GPS-denied robot" when every
+        robot always has GPS.
     """
     if ax is None:
         ax = _new_axes(1, 1, (8.0, 4.0))[0]
@@ -594,6 +604,9 @@ def plot_estimation_error(
     dt_rec = float(np.median(np.diff(result.t))) if result.t.size > 1 else 1.0
     width = int(round(window / dt_rec)) if window > 0 else 0
     dr_labelled = False
+    bound = crlb_series(result)[idx]
+    bound = np.where(np.isfinite(bound), bound, np.nan)
+    has_bound = bool(np.isfinite(bound).any())
     for i in denied:
         e = np.where(gps[:, i], np.nan, err[:, i])
         # A zero error (exact estimate) cannot be drawn on a log axis.
@@ -608,6 +621,9 @@ def plot_estimation_error(
             rl.set_gid("error_rms")
         else:
             ln.set_label(f"robot {i + 1}")
+        if has_bound:
+            (bl,) = ax.plot(t, bound[:, i], color=colors[i], linestyle="--", linewidth=1.0)
+            bl.set_gid("crlb")
         if dr[:, i].any():
             sc = ax.scatter(
                 t[dr[:, i]],
@@ -633,6 +649,10 @@ def plot_estimation_error(
             Line2D([], [], color="0.3", alpha=0.5, linewidth=0.6, label="each sample"),
             Line2D([], [], color="0.3", linewidth=2.0, label=f"moving RMS ({window:.3g} s)"),
         ]
+    if has_bound:
+        handles.append(
+            Line2D([], [], color="0.3", linestyle="--", linewidth=1.0, label="Cramér–Rao bound")
+        )
     ax.set_yscale("log")
     ax.set_xlim(result.t[0], result.t[-1])
     ax.set_xlabel("t [s]")
@@ -863,3 +883,243 @@ def save_sweep_figures(
         finally:
             fig.clear()
     return paths
+
+
+# --- comparing estimators --------------------------------------------------------------------
+
+COMPARE_FIGURE_FILES = ("error_vs_time.png", "rmse_vs_noise.png")
+_CRLB_STYLE = {"color": "black", "linestyle": "--", "linewidth": 1.2}
+
+
+def estimator_color(kind: str) -> tuple[float, float, float, float]:
+    """The colour of an estimator in every comparison figure (``tab10`` by its place in
+    :data:`avtflock.scenario.ESTIMATOR_KINDS`; grey for an unknown name)."""
+    from matplotlib import colormaps
+
+    if kind not in ESTIMATOR_KINDS:
+        return (0.5, 0.5, 0.5, 1.0)
+    return colormaps["tab10"](ESTIMATOR_KINDS.index(kind))
+
+
+def _panel_grid(n_panels: int) -> tuple[int, int]:
+    ncols = 1 if n_panels <= 1 else 2
+    return math.ceil(max(n_panels, 1) / ncols), ncols
+
+
+def plot_error_vs_time(
+    t: NDArray[np.float64],
+    errors: Mapping[str, NDArray[np.float64]],
+    robot_ids: Sequence[int],
+    crlb: NDArray[np.float64] | None = None,
+    axes: Sequence[Axes] | None = None,
+    window: float | None = None,
+) -> list[Axes]:
+    """Position error against time, one panel per GPS-denied robot, one line per estimator.
+
+    Parameters
+    ----------
+    t : array (T,), s
+    errors : mapping estimator → array (T, K), m
+        E.g. the mean over seeds of ‖q_belief − q_true‖ of the K robots (NaN while a robot
+        has GPS). Drawn as a centred moving mean over ``window`` seconds.
+    robot_ids : K ints — the paper's 1-based ids of the columns (panel titles).
+    crlb : array (T, K), m, optional
+        A Cramér–Rao bound per robot, drawn dashed black (non-finite values left out), with
+        the same moving mean.
+    axes : K Axes, optional — a new pyplot figure when omitted.
+    window : float, s, optional — default duration/100, at least the sample spacing;
+        0 draws every sample.
+
+    Returns
+    -------
+    list of Axes
+        Lines with gid ``"error_vs_time"`` (label = estimator) and ``"crlb"``. Log y axis.
+    """
+    k = len(robot_ids)
+    if axes is None:
+        nrows, ncols = _panel_grid(k)
+        axes = _new_axes(nrows, ncols, (6.0 * ncols, 1.2 + 2.6 * nrows), sharex=True)
+    if len(axes) < k:
+        raise ValueError(f"plot_error_vs_time needs {k} axes (one per robot), got {len(axes)}")
+    t = np.asarray(t, dtype=float)
+    dt_rec = float(np.median(np.diff(t))) if t.size > 1 else 1.0
+    if window is None:
+        window = max(dt_rec, float(t[-1] - t[0]) / 100.0) if t.size > 1 else 0.0
+    width = int(round(window / dt_rec)) if window > 0 else 0
+    idx = _thin(t.size)
+
+    def smooth(x: NDArray[np.float64]) -> NDArray[np.float64]:
+        x = np.where(np.isfinite(x), x, np.nan)
+        y = _moving_mean(x, width) if width > 1 else x
+        return np.where(y > 0, y, np.nan)[idx]  # log axis
+
+    for j, (ax, robot) in enumerate(zip(axes, robot_ids, strict=False)):
+        for kind, err in errors.items():
+            (ln,) = ax.plot(
+                t[idx],
+                smooth(np.asarray(err, float)[:, j]),
+                color=estimator_color(kind),
+                linewidth=1.4,
+                label=kind,
+            )
+            ln.set_gid("error_vs_time")
+        if crlb is not None and np.isfinite(crlb[:, j]).any():
+            (bl,) = ax.plot(
+                t[idx], smooth(np.asarray(crlb, float)[:, j]), label="CRLB", **_CRLB_STYLE
+            )
+            bl.set_gid("crlb")
+        ax.set_yscale("log")
+        ax.set_title(f"robot {robot}", fontsize=10)
+        ax.set_ylabel(r"$\|\hat q_i - q_i\|$ [m]")
+        ax.grid(True, which="major", linewidth=0.4, alpha=0.5)
+    for ax in axes[k:]:
+        ax.set_visible(False)
+    for ax in axes[max(0, k - 2) : k]:
+        ax.set_xlabel("t [s]")
+    if k:
+        smooth_note = f"moving mean over {window:.3g} s" if width > 1 else "every sample"
+        axes[0].legend(fontsize=8, frameon=False, title=smooth_note, title_fontsize=8)
+        axes[0].set_xlim(t[0], t[-1])
+    else:
+        _no_data(axes[0])
+    return list(axes)
+
+
+def plot_rmse_vs_noise(
+    sigma: Sequence[float],
+    rmse: Mapping[str, tuple[NDArray[np.float64], NDArray[np.float64]]],
+    robot_ids: Sequence[int],
+    crlb: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None,
+    axes: Sequence[Axes] | None = None,
+) -> list[Axes]:
+    """Position RMSE against the range noise σ, one panel per robot, one line per estimator.
+
+    Parameters
+    ----------
+    sigma : L range-noise levels, m (> 0).
+    rmse : mapping estimator → (mean, ci95), each an array (L, K), m
+        Mean over seeds of each robot's position RMSE and the half-width of its 95 %
+        confidence interval (error bars; NaN: none).
+    robot_ids : K ints — the paper's 1-based ids of the columns (panel titles).
+    crlb : (mean, ci95) arrays (L, K), optional — the Cramér–Rao bound, dashed black.
+    axes : K Axes, optional — a new pyplot figure when omitted.
+
+    Returns
+    -------
+    list of Axes
+        Error-bar lines with gid ``"rmse_vs_noise"`` (label = estimator) and ``"crlb"``;
+        log-log axes (a bound proportional to σ is a straight line).
+    """
+    k = len(robot_ids)
+    if axes is None:
+        nrows, ncols = _panel_grid(k)
+        axes = _new_axes(nrows, ncols, (5.5 * ncols, 1.2 + 3.2 * nrows))
+    if len(axes) < k:
+        raise ValueError(f"plot_rmse_vs_noise needs {k} axes (one per robot), got {len(axes)}")
+    x = np.asarray(sigma, dtype=float)
+    curves = dict(rmse)
+    # Sideways shift by a few percent of a log decade, so that error bars stay apart.
+    names = [*curves, "CRLB"]
+    shift = {name: 1.0 + 0.015 * (i - (len(names) - 1) / 2) for i, name in enumerate(names)}
+
+    def draw(ax: Axes, xs, mean, ci, gid: str, label: str, **style: object) -> list[float]:
+        """Error bars; returns the values the y range has to show."""
+        ok = np.isfinite(mean) & (mean > 0)
+        if not ok.any():
+            return []
+        err = np.where(np.isfinite(ci), ci, 0.0)[ok]
+        ax.errorbar(
+            xs[ok], mean[ok], yerr=err, capsize=3, marker="o", markersize=4, label=label,
+            gid=gid, **style,
+        )  # fmt: skip
+        low = mean[ok] - err
+        return [*mean[ok], *(mean[ok] + err), *low[low > 0]]
+
+    for j, (ax, robot) in enumerate(zip(axes, robot_ids, strict=False)):
+        shown: list[float] = []
+        for name, (mean, ci) in curves.items():
+            m, c = np.asarray(mean, float)[:, j], np.asarray(ci, float)[:, j]
+            shown += draw(
+                ax, x * shift[name], m, c, "rmse_vs_noise", name, color=estimator_color(name)
+            )
+        if crlb is not None:
+            m, c = np.asarray(crlb[0], float)[:, j], np.asarray(crlb[1], float)[:, j]
+            shown += draw(ax, x * shift["CRLB"], m, c, "crlb", "CRLB", **_CRLB_STYLE)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        if shown:
+            # An interval reaching down to 0 runs off the bottom of the (log) axis instead of
+            # stretching it over decades.
+            ax.set_ylim(min(shown) / 1.25, max(shown) * 1.25)
+        ax.set_xticks(x, [f"{v:g}" for v in x])
+        ax.minorticks_off()
+        ax.set_title(f"robot {robot}", fontsize=10)
+        ax.set_xlabel("range noise σ [m]")
+        ax.set_ylabel("position RMSE [m]")
+        ax.grid(True, which="major", linewidth=0.4, alpha=0.5)
+    for ax in axes[k:]:
+        ax.set_visible(False)
+    if k:
+        axes[0].legend(fontsize=8, frameon=False)
+    else:
+        _no_data(axes[0])
+    return list(axes)
+
+
+def _save_panels(
+    path: str | Path,
+    n_panels: int,
+    size: tuple[float, float],
+    draw: Callable[[list[Axes]], object],
+    title: str,
+    sharex: bool = False,
+) -> Path:
+    nrows, ncols = _panel_grid(n_panels)
+    fig = _agg_figure((size[0] * ncols, 1.2 + size[1] * nrows))
+    try:
+        axes = list(fig.subplots(nrows, ncols, squeeze=False, sharex=sharex).ravel())
+        draw(axes)
+        fig.suptitle(title, fontsize=10)
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        _save(fig, path)
+    finally:
+        fig.clear()
+    return path
+
+
+def save_error_vs_time(
+    path: str | Path,
+    t: NDArray[np.float64],
+    errors: Mapping[str, NDArray[np.float64]],
+    robot_ids: Sequence[int],
+    crlb: NDArray[np.float64] | None = None,
+    title: str = "",
+) -> Path:
+    """Write :func:`plot_error_vs_time` as a PNG (Agg canvas, no pyplot figure left)."""
+    return _save_panels(
+        path,
+        len(robot_ids),
+        (6.0, 2.6),
+        lambda axes: plot_error_vs_time(t, errors, robot_ids, crlb, axes=axes),
+        title,
+        sharex=True,
+    )
+
+
+def save_rmse_vs_noise(
+    path: str | Path,
+    sigma: Sequence[float],
+    rmse: Mapping[str, tuple[NDArray[np.float64], NDArray[np.float64]]],
+    robot_ids: Sequence[int],
+    crlb: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None,
+    title: str = "",
+) -> Path:
+    """Write :func:`plot_rmse_vs_noise` as a PNG (Agg canvas, no pyplot figure left)."""
+    return _save_panels(
+        path,
+        len(robot_ids),
+        (5.5, 3.2),
+        lambda axes: plot_rmse_vs_noise(sigma, rmse, robot_ids, crlb, axes=axes),
+        title,
+    )
