@@ -36,6 +36,7 @@ LAYERS = {
     "animate": 10,
     "export": 10,
     "report": 11,
+    "compare": 11,
     "cli": 12,
     "__init__": 13,
 }

@@ -27,6 +27,7 @@ from avtflock.config import (
     to_toml,
 )
 from avtflock.results import RunDirectoryError
+from avtflock.scenario import ESTIMATOR_KINDS
 
 app = typer.Typer(
     add_completion=False,
@@ -135,7 +136,8 @@ def run(
     ] = None,
     seed: Annotated[int, typer.Option(help="Seed of every random draw.", min=0)] = 0,
     estimator: Annotated[
-        str | None, typer.Option(help="Override estimator.kind: avt or raw.")
+        str | None,
+        typer.Option(help=f"Override estimator.kind: one of {', '.join(ESTIMATOR_KINDS)}."),
     ] = None,
     sets: Annotated[
         list[str] | None,
@@ -396,6 +398,160 @@ def export(
     except OSError as exc:
         _fail(escape(f"{target}: {exc.strerror or exc}"))
     out.print(f"Wrote in [bold]{escape(str(target))}[/]: {', '.join(p.name for p in paths)}")
+
+
+def _split(option: str, text: str) -> list[str]:
+    items = [x.strip() for x in text.split(",")]
+    if not all(items):
+        _fail(f"{option} {text!r}: expected a comma-separated list without empty items")
+    return items
+
+
+def _floats(option: str, text: str) -> list[float]:
+    out = []
+    for item in _split(option, text):
+        try:
+            out.append(float(item))
+        except ValueError:
+            _fail(f"{option}: {item!r} is not a number (expected e.g. 0.02,0.05,0.1)")
+    return out
+
+
+_COMPARE_OPTIONS = {
+    "estimators:": "--estimators:",
+    "seeds:": "--seeds:",
+    "noise_levels:": "--noise-levels:",
+    "noise_seeds:": "--noise-seeds:",
+    "timeseries_seeds:": "--timeseries-seeds:",
+    "overrides:": "--set:",
+}
+
+
+def _option_names(message: str) -> str:
+    """A :class:`~avtflock.compare.CompareError` message with the option as typed here."""
+    for name, option in _COMPARE_OPTIONS.items():
+        if message.startswith(name):
+            return option + message.removeprefix(name)
+    if message.startswith('overrides."'):
+        key, _, rest = message.removeprefix('overrides."').partition('"')
+        return f"--set {key}{rest}"
+    return message
+
+
+@app.command()
+def compare(
+    scenario: Annotated[
+        str,
+        typer.Argument(help="Built-in scenario name (see `avtflock scenarios`) or a TOML file."),
+    ] = "paper",
+    estimators: Annotated[
+        str,
+        typer.Option(help="Comma-separated estimators to compare (default: all)."),
+    ] = ",".join(ESTIMATOR_KINDS),
+    seeds: Annotated[
+        int, typer.Option(help="Seeds 0..N-1, the same for every estimator (same noise).")
+    ] = 20,
+    out_dir: Annotated[
+        Path | None,
+        typer.Option(
+            "--out", help="Output directory (default: results/compare-<scenario>); resumable."
+        ),
+    ] = None,
+    noise_levels: Annotated[
+        str, typer.Option(help="Range-noise σ values [m] of the RMSE-vs-noise sweep.")
+    ] = "0.02,0.05,0.1",
+    noise_seeds: Annotated[
+        int | None, typer.Option(help="Seeds per point of the noise sweep (default: --seeds).")
+    ] = None,
+    timeseries_seeds: Annotated[
+        int, typer.Option(help="Seeds averaged in the error-vs-time figure (rerun here).")
+    ] = 3,
+    sets: Annotated[
+        list[str] | None,
+        typer.Option("--set", help="Override a scenario key: dotted.key=value (repeatable)."),
+    ] = None,
+    workers: Annotated[
+        int | None,
+        typer.Option(help="Worker processes (default: all cores; 1: in this process)."),
+    ] = None,
+) -> None:
+    """Run estimators side by side on the same scenario and seeds; tables and figures.
+
+    Writes compare.md, compare.csv, rmse_vs_noise.csv, error_vs_time.png, rmse_vs_noise.png
+    and the two sweep directories (estimators/, noise/). Rerun the same command to resume.
+    Exit codes: 0 done, 1 a run failed, 2 bad input, 130 interrupted.
+    """
+    from rich.markup import escape
+
+    from avtflock.compare import load_compare, run_compare, table_cells
+    from avtflock.sweep import SweepError, SweepInterrupted, SweepProgressBar, SweepRunError
+
+    if workers is not None and workers < 1:
+        _fail(f"--workers: need at least 1 (got {workers})")
+    kinds = _split("--estimators", estimators)
+    levels = _floats("--noise-levels", noise_levels)
+    overrides = _parse_sets(sets)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", ScenarioWarning)
+        try:
+            plan = load_compare(
+                scenario,
+                kinds,
+                seeds,
+                noise_levels=levels,
+                noise_seeds=noise_seeds,
+                timeseries_seeds=timeseries_seeds,
+                overrides=overrides,
+            )
+        except SweepError as exc:
+            _fail(escape(_option_names(str(exc))))
+    for message in dict.fromkeys(str(w.message) for w in caught):
+        err.print(f"[yellow]warning:[/] {escape(message)}", soft_wrap=True)
+    if out_dir is None:
+        out_dir = Path("results") / f"compare-{Path(scenario).stem}"
+    label = (
+        f"{len(plan.estimators)} estimators × {len(plan.seeds)} seeds, then "
+        f"{len(plan.noise_levels)} σ × {len(plan.noise_seeds)} seeds"
+    )
+    bar = SweepProgressBar(console=err, description=label)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ScenarioWarning)  # already shown
+            result = run_compare(plan, out_dir=out_dir, workers=workers, progress=bar)
+    except SweepError as exc:
+        bar.close()
+        _fail(escape(str(exc)))
+    except SweepInterrupted as exc:
+        bar.close()
+        err.print(
+            f"[bold yellow]interrupted:[/] {exc.done} of {exc.total} runs done, kept in "
+            f"{escape(str(out_dir))}; rerun the same command to resume",
+            soft_wrap=True,
+        )
+        raise typer.Exit(code=130) from None
+    except SweepRunError as exc:
+        bar.close()
+        err.print(f"[bold red]error:[/] {escape(str(exc))}; finished runs are kept", soft_wrap=True)
+        raise typer.Exit(code=1) from None
+    finally:
+        bar.close()
+    header, rows = table_cells(result)
+    # One column per estimator: fits a terminal better than one column per metric.
+    table = Table(title=f"{Path(scenario).stem}: {len(plan.seeds)} seeds, mean ± 95 % CI")
+    table.add_column("metric")
+    for r in rows:
+        table.add_column(escape(r[0]), overflow="fold")
+    for j, h in enumerate(header[1:], start=1):
+        table.add_row(escape(h), *(escape(r[j]) for r in rows))
+    out.print(table)
+    out.print(
+        f"{result.n_run + result.n_skipped} runs: {result.n_run} new, {result.n_skipped} "
+        "already done"
+    )
+    out.print(
+        f"Results in [bold]{escape(str(out_dir))}[/]: {', '.join(p.name for p in result.files)}",
+        soft_wrap=True,
+    )
 
 
 # ---- further commands (animate, report, export, sweep, ...) are added above this line ----
