@@ -104,3 +104,11 @@ def test_warning_is_printed_but_run_proceeds(tmp_path):
     )
     assert p.returncode == 0, p.stderr
     assert "warning:" in p.stderr and "delta_min" in p.stderr
+
+
+def test_run_help_lists_every_estimator():
+    from avtflock.scenario import ESTIMATOR_KINDS
+
+    p = avtflock("run", "--help")
+    assert p.returncode == 0
+    assert ", ".join(ESTIMATOR_KINDS) in " ".join(p.stdout.replace("│", " ").split())

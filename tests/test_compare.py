@@ -197,7 +197,10 @@ def test_resume_runs_nothing_then_only_what_is_missing(compared):
 @pytest.mark.parametrize(
     ("kwargs", "needle"),
     [
-        ({"estimators": ["avt", "kalman"]}, "estimators: 'kalman' is not an estimator (allowed: raw"),
+        (
+            {"estimators": ["avt", "kalman"]},
+            "estimators: 'kalman' is not an estimator (allowed: raw",
+        ),
         ({"estimators": []}, "estimators: empty list"),
         ({"estimators": ["avt", "avt"]}, "estimators: 'avt' appears twice"),
         ({"seeds": 0}, "seeds: need at least 1 seed (got 0)"),

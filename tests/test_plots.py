@@ -14,6 +14,7 @@ from matplotlib.patches import Circle
 
 from avtflock import plots
 from avtflock.engine import simulate
+from avtflock.metrics import crlb_series
 from avtflock.obstacles import Obstacles
 from avtflock.reference import CircleSegment, PointSegment, Reference
 from avtflock.results import MODE_DEAD_RECKONING, SimulationResult
@@ -289,6 +290,95 @@ def test_estimation_error_marks_dead_reckoning(result: SimulationResult) -> None
     ax = plots.plot_estimation_error(res)
     (marks,) = _by_gid(ax, "dead_reckoning")
     np.testing.assert_allclose(marks.get_offsets()[:, 0], result.t[50:60])
+
+
+def test_estimation_error_draws_the_crlb(result: SimulationResult) -> None:
+    ax = plots.plot_estimation_error(result)
+    bounds = _by_gid(ax, "crlb")
+    assert len(bounds) == 2  # robots 3 and 6
+    expected = crlb_series(result)
+    for line, i in zip(bounds, (2, 5), strict=True):
+        y = line.get_ydata()
+        assert np.all(np.isnan(y[result.gps[:, i]]))
+        ok = np.isfinite(expected[:, i])
+        assert ok.sum() > 10
+        np.testing.assert_allclose(y[ok], expected[ok, i])
+    assert "Cramér–Rao bound" in [t.get_text() for t in ax.get_legend().get_texts()]
+
+
+def test_moving_mean_matches_loop() -> None:
+    rng = np.random.default_rng(4)
+    x = rng.normal(size=100)
+    x[rng.uniform(size=100) < 0.3] = np.nan
+    got = plots._moving_mean(x, 7)
+    for k in range(x.size):
+        win = x[max(0, k - 3) : k + 4]
+        win = win[np.isfinite(win)]
+        if np.isnan(x[k]) or win.size < 2:
+            assert np.isnan(got[k])
+        else:
+            assert got[k] == pytest.approx(np.mean(win), rel=1e-12, abs=1e-15)
+
+
+# --- comparing estimators --------------------------------------------------------------------
+
+
+def test_error_vs_time_panels_lines_and_bound() -> None:
+    t = np.arange(200) * 0.1
+    err = np.full((200, 2), 0.05)
+    err[:50, 0] = np.nan  # robot 3 has GPS at first
+    errors = {"raw": err, "avt": err / 3}
+    crlb = np.full((200, 2), 0.04)
+    axes = plots.plot_error_vs_time(t, errors, [3, 6], crlb, window=0)
+    assert [ax.get_title() for ax in axes] == ["robot 3", "robot 6"]
+    lines = _by_gid(axes[0], "error_vs_time")
+    assert [ln.get_label() for ln in lines] == ["raw", "avt"]
+    assert np.all(np.isnan(lines[0].get_ydata()[:50]))
+    np.testing.assert_allclose(lines[1].get_ydata()[50:], 0.05 / 3)
+    (bound,) = _by_gid(axes[1], "crlb")
+    np.testing.assert_allclose(bound.get_ydata(), 0.04)
+    assert lines[0].get_color() != lines[1].get_color()
+    assert axes[0].get_yscale() == "log"
+    # Smoothed: a constant stays constant; too few axes is an error.
+    smooth = plots.plot_error_vs_time(t, errors, [3, 6], None, window=2.0)
+    assert _by_gid(smooth[0], "crlb") == []
+    np.testing.assert_allclose(_by_gid(smooth[1], "error_vs_time")[0].get_ydata(), 0.05)
+    with pytest.raises(ValueError, match="needs 2 axes"):
+        plots.plot_error_vs_time(t, errors, [3, 6], axes=[axes[0]])
+
+
+def test_rmse_vs_noise_error_bars_and_bound(tmp_path: Path) -> None:
+    sigma = [0.02, 0.05, 0.1]
+    mean = np.array([[0.01], [0.025], [0.05]])
+    ci = np.array([[0.002], [np.nan], [0.02]])
+    rmse = {"raw": (3 * mean, ci), "avt": (mean, ci)}
+    crlb = (2 * mean, np.zeros_like(mean))
+    (ax,) = plots.plot_rmse_vs_noise(sigma, rmse, [6], crlb)
+    lines = _by_gid(ax, "rmse_vs_noise")
+    assert len(lines) == 2
+    assert [c.get_label() for c in ax.containers] == ["raw", "avt", "CRLB"]
+    np.testing.assert_allclose(lines[1].get_ydata(), mean[:, 0])
+    # Shifted sideways by at most a few percent, so error bars stay apart.
+    np.testing.assert_allclose(lines[1].get_xdata(), sigma, rtol=0.05)
+    (bound,) = _by_gid(ax, "crlb")
+    np.testing.assert_allclose(bound.get_ydata(), 2 * mean[:, 0])
+    assert ax.get_xscale() == ax.get_yscale() == "log"
+    lo, hi = ax.get_ylim()
+    assert lo <= 0.008 and hi >= 0.21
+    path = plots.save_rmse_vs_noise(tmp_path / "r.png", sigma, rmse, [6], crlb, title="t")
+    assert path.read_bytes()[:8] == PNG_MAGIC
+    path = plots.save_error_vs_time(
+        tmp_path / "e.png", np.arange(5.0), {"avt": np.ones((5, 0))}, [], None
+    )
+    assert path.read_bytes()[:8] == PNG_MAGIC  # no GPS-denied robot: an empty panel
+
+
+def test_estimator_colors_are_fixed() -> None:
+    from avtflock.scenario import ESTIMATOR_KINDS
+
+    colors = [plots.estimator_color(k) for k in ESTIMATOR_KINDS]
+    assert len(set(colors)) == len(colors)
+    assert plots.estimator_color("nonsense") == (0.5, 0.5, 0.5, 1.0)
 
 
 # --- no GPS-denied robot, no obstacle --------------------------------------------------------

@@ -1007,7 +1007,8 @@ def plot_rmse_vs_noise(
     Returns
     -------
     list of Axes
-        Error-bar lines with gid ``"rmse_vs_noise"`` (label = estimator) and ``"crlb"``;
+        Error bars (containers labelled with the estimator, "CRLB") whose data lines have
+        gid ``"rmse_vs_noise"`` and ``"crlb"``;
         log-log axes (a bound proportional to σ is a straight line).
     """
     k = len(robot_ids)
@@ -1028,10 +1029,11 @@ def plot_rmse_vs_noise(
         if not ok.any():
             return []
         err = np.where(np.isfinite(ci), ci, 0.0)[ok]
-        ax.errorbar(
+        bars = ax.errorbar(
             xs[ok], mean[ok], yerr=err, capsize=3, marker="o", markersize=4, label=label,
-            gid=gid, **style,
+            **style,
         )  # fmt: skip
+        bars.lines[0].set_gid(gid)  # the data line, not the caps
         low = mean[ok] - err
         return [*mean[ok], *(mean[ok] + err), *low[low > 0]]
 
