@@ -18,6 +18,7 @@ from avtflock.compare import (
     NOISE_DIR,
     TIMESERIES_DIR,
     CompareError,
+    _columns_of,
     load_compare,
     run_compare,
     wilson_interval,
@@ -233,6 +234,15 @@ def test_load_compare_defaults():
     assert plan.timeseries_seeds == (0, 1, 2)
     n = len(plan.estimators)
     assert plan.total == n * 3 + 3 * n * 3 + n * 3
+
+
+def test_series_of_a_robot_with_gps_all_along_are_nan():
+    # With random GPS events the denied robots differ between seeds.
+    data = {"t": np.arange(3.0), "ids": np.array([2, 5]), "error": np.arange(6.0).reshape(3, 2)}
+    got = _columns_of(data, "error", [5, 7, 2])
+    np.testing.assert_array_equal(got[:, 0], [1.0, 3.0, 5.0])
+    assert np.isnan(got[:, 1]).all()
+    np.testing.assert_array_equal(got[:, 2], [0.0, 2.0, 4.0])
 
 
 def test_wilson_interval():

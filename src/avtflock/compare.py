@@ -589,6 +589,17 @@ def _seed_text(seeds: Sequence[int]) -> str:
     return ("seed " if len(seeds) == 1 else "seeds ") + ", ".join(map(str, seeds))
 
 
+def _columns_of(data: Mapping[str, NDArray[Any]], key: str, ids: Sequence[int]) -> NDArray[Any]:
+    """Columns of robots ``ids`` of a cached series; NaN for a robot that had GPS all along in
+    that run (with random GPS events, the denied robots differ between seeds)."""
+    out = np.full((data["t"].size, len(ids)), np.nan)
+    where = {int(i): j for j, i in enumerate(data["ids"])}
+    for k, i in enumerate(ids):
+        if i in where:
+            out[:, k] = data[key][:, where[i]]
+    return out
+
+
 def _figures(result: CompareResult, series: Mapping[str, Mapping[str, NDArray[Any]]]) -> list[Path]:
     from avtflock.plots import save_error_vs_time, save_rmse_vs_noise
 
@@ -606,9 +617,8 @@ def _figures(result: CompareResult, series: Mapping[str, Mapping[str, NDArray[An
         for run in runs:
             data = series[run.run_id]
             t = data["t"]
-            col = [int(np.flatnonzero(data["ids"] == i)[0]) for i in ids]
-            stack.append(data["error"][:, col])
-            bounds.append(data["crlb"][:, col])
+            stack.append(_columns_of(data, "error", ids))
+            bounds.append(_columns_of(data, "crlb", ids))
         errors[kind] = _nanmean(stack)
     crlb = _nanmean(bounds) if bounds and np.isfinite(np.stack(bounds)).any() else None
     n = len(plan.seeds)
@@ -713,7 +723,7 @@ def compare_markdown(result: CompareResult) -> str:
     sets = ", ".join(f"`{point_label({k: v})}`" for k, v in plan.overrides.items()) or "none"
     all_ids = _robot_ids(result.estimators_sweep.rows)
     more = (
-        f" (robots {', '.join(ids)} of the {len(all_ids)} GPS-denied robots shown)"
+        f" (robots {', '.join(ids)} shown of the {len(all_ids)} robots without GPS in some run)"
         if len(all_ids) > len(ids)
         else ""
     )
