@@ -333,7 +333,7 @@ def _hand_result(q_true, q_belief=None, gps=None, settle=1.0, ranges=None, sigma
         q_belief=q_true.copy() if q_belief is None else np.asarray(q_belief, float),
         gps=np.ones((t_n, n), bool) if gps is None else np.asarray(gps, bool),
         mode=np.zeros((t_n, n), np.int8),
-        range_measured=nan,
+        range_measured=nan if ranges is None else ranges,
         range_filtered=nan if ranges is None else ranges,
         command=np.zeros((t_n, n, 2)),
         inputs=np.zeros((t_n, n, 2)),
@@ -411,3 +411,8 @@ def test_crlb_series_symmetric_three_anchors():
     assert crlb == {"1": pytest.approx(math.sqrt((bound[1, 0] ** 2 + bound[2, 0] ** 2) / 2))}
     # σ = 0: no bound at all.
     assert np.isnan(crlb_series(_hand_result(q, gps=gps, ranges=ranges, sigma=0.0))).all()
+    # A range to a robot without GPS (the cooperative estimator's) is not an anchor.
+    gps_lost = gps.copy()
+    gps_lost[1, 3] = False
+    lost = crlb_series(_hand_result(q, gps=gps_lost, ranges=ranges, sigma=0.1))
+    assert lost[1, 0] == pytest.approx(float(two), rel=1e-12)

@@ -82,10 +82,13 @@ def _pair_statistics(
 def crlb_series(result: SimulationResult) -> NDArray[np.float64]:
     """Per sample and robot, the snapshot CRLB on position RMSE (bounds.range_crlb_rmse), m.
 
-    For robot i at sample k without GPS: √trace(J⁻¹) of the anchors it used at that sample
-    (those with a finite ``range_filtered[k, i]``), at their true positions, with σ the
-    scenario's range noise. ``inf`` where those anchors do not determine the position (fewer
-    than two, or collinear with the robot: dead reckoning).
+    For robot i at sample k without GPS: √trace(J⁻¹) of the GPS robots it measured a range to
+    at that sample (finite ``range_measured[k, i, j]`` and ``gps[k, j]``), at their true
+    positions, with σ the scenario's range noise — the same definition for every estimator
+    (the cooperative one's ranges to GPS-denied robots are not counted: those anchors are not
+    known). It bounds any unbiased estimator that uses only that sample's readings; filters
+    that combine readings over time (or odometry) can go below it. ``inf`` where those
+    anchors do not determine the position (fewer than two, or collinear with the robot).
 
     Returns
     -------
@@ -96,13 +99,12 @@ def crlb_series(result: SimulationResult) -> NDArray[np.float64]:
     t, n, _ = q.shape
     out = np.full((t, n), np.nan)
     sigma = result.scenario.range_sensor.noise_std
-    if sigma <= 0 or result.range_filtered.shape[-1] != n:
+    if sigma <= 0 or result.range_measured.shape[-1] != n:
         return out
     for i in np.flatnonzero((~result.gps).any(axis=0)):  # one robot at a time: (T', N, 2)
         rows = ~result.gps[:, i]
-        out[rows, i] = range_crlb_rmse(
-            q[rows], q[rows, i], np.isfinite(result.range_filtered[rows, i]), sigma
-        )
+        anchors = np.isfinite(result.range_measured[rows, i]) & result.gps[rows]
+        out[rows, i] = range_crlb_rmse(q[rows], q[rows, i], anchors, sigma)
     return out
 
 

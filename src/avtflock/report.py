@@ -59,8 +59,9 @@ METRIC_MEANINGS: dict[str, tuple[str, str]] = {
     "crlb_rmse_m": (
         "Cramér–Rao bound [m]",
         "Per robot, the RMS over its GPS-less samples of the snapshot Cramér–Rao lower bound on "
-        "position RMSE for the anchors it used and the range noise: the limit of an estimator "
-        "that uses one snapshot of ranges (filters that use history, like AVT, can go below).",
+        "position RMSE for the GPS robots it measured and the range noise: the limit of an "
+        "estimator that uses one snapshot of ranges (filters that use history or odometry, "
+        "like AVT or the EKF, can go below).",
     ),
     "range_rmse_measured_m": (
         "range RMSE, measured [m]",
