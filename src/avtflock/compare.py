@@ -752,8 +752,9 @@ one after the other in one process with the engine compiled.
 
 - RMSE robot i: RMS of ‖q_belief − q_true‖ over the samples in which robot i has no GPS;
   max err: the largest such error; pooled RMSE: over every GPS-denied robot and sample.
-- CRLB robot i: RMS over the same samples of the snapshot Cramér–Rao bound for the anchors the
-  robot used and the range noise σ (estimators that use past readings can go below it).
+- CRLB robot i: RMS over the same samples of the snapshot Cramér–Rao bound for the GPS robots
+  it measured and the range noise σ (estimators that use past readings or odometry can go
+  below it).
 - min distance: closest two robots after the settle time; min clearance: closest approach to
   an obstacle surface (negative: inside); goal error: the flock's barycentre at the end
   against the final reference point.
