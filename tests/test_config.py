@@ -8,7 +8,14 @@ import warnings
 import pytest
 
 import avtflock
-from avtflock.config import ScenarioError, ScenarioWarning, load_config, parse_value, to_toml
+from avtflock.config import (
+    ScenarioError,
+    ScenarioWarning,
+    load_config,
+    parse_value,
+    to_toml,
+    validate_config,
+)
 
 
 def test_builtins_listed_and_load():
@@ -123,3 +130,12 @@ def test_given_positions_must_match_count():
         avtflock.load_scenario(
             "paper", {"robots.initial.kind": "given", "robots.initial.positions": [[0, 0]]}
         )
+
+
+def test_show_lists_unset_derived_keys_as_comments_and_round_trips():
+    text = to_toml(load_config("paper"))
+    assert "# measurement_variance: unset, = sensors.range.noise_std²" in text
+    assert "# odometry_v_std: unset, = sensors.odometry.v_noise_std" in text
+    again = tomllib.loads(text)
+    assert "measurement_variance" not in again["estimator"]["kf"]
+    assert to_toml(validate_config(again)) == text

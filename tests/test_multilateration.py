@@ -421,3 +421,39 @@ def test_refinement_rejects_bad_arguments():
     with pytest.raises(ValueError, match="huber_scale"):
         refine_positions(np.zeros((1, 2)), np.zeros((3, 2)), np.ones((1, 3)),
                          np.ones((1, 3), bool), huber_scale=0.0)  # fmt: skip
+
+
+def test_refinement_never_raises_the_cost_on_near_collinear_anchors():
+    """Undamped Gauss–Newton can jump across a line of anchors; with step halving the refined
+    cost is never above the linear solution's (3 anchors within ±3 cm of a line, the robot
+    5–50 cm off it: the reviewer's adversarial family)."""
+    from avtflock.multilateration import (
+        multilaterate_batch,
+        range_residual_cost,
+        refine_positions,
+    )
+
+    rng = np.random.default_rng(5)
+    n = 3000
+    x_line = rng.uniform(-2.0, 2.0, size=(n, 3))
+    anchors = np.stack([x_line, rng.uniform(-0.03, 0.03, size=(n, 3))], axis=-1)
+    truth = np.column_stack(
+        [rng.uniform(-1, 1, n), rng.choice([-1, 1], n) * rng.uniform(0.05, 0.5, n)]
+    )
+    ranges = np.linalg.norm(anchors - truth[:, None, :], axis=-1) + 0.05 * rng.standard_normal(
+        (n, 3)
+    )
+    valid = np.ones((n, 3), dtype=bool)
+    start = np.empty((n, 2))
+    ok = np.zeros(n, dtype=bool)
+    for k in range(n):  # per-robot anchors: one problem at a time
+        start[k], ok[k] = multilaterate_batch(anchors[k], ranges[k : k + 1], valid[k : k + 1],
+                                              max_condition=1e3, check=False)  # fmt: skip
+    assert ok.sum() > 500
+    s, a, r, v = start[ok], anchors[ok], ranges[ok], valid[ok]
+    for scale in (None, 0.05):
+        refined = refine_positions(s, a, r, v, iterations=5, huber_scale=scale)
+        before = range_residual_cost(s, a, r, v, scale)
+        after = range_residual_cost(refined, a, r, v, scale)
+        assert np.all(after <= before * (1 + 1e-9) + 1e-15)
+        assert np.mean(after < before * (1 - 1e-6)) > 0.5  # and it does improve most of them

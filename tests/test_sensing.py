@@ -373,3 +373,22 @@ def test_max_anchors_keeps_the_nearest() -> None:
     assert not valid[1:].any()
     with pytest.raises(ValueError, match="max_anchors"):
         RangeSensorParams(max_anchors=0)
+
+
+def test_preferred_partners_are_selected_first():
+    """max_anchors = 2 of three candidates: the far preferred one beats the nearer other."""
+    from avtflock.sensing import RangeSensorParams, range_readings
+
+    q = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [3.0, 0.0]])
+    params = RangeSensorParams(noise_std=0.0, max_range=10.0, max_anchors=2)
+    zeros = np.zeros((4, 4))
+    requested = np.zeros((4, 4), dtype=bool)
+    requested[0, 1:] = True
+    _, plain = range_readings(params, q, zeros, np.ones((4, 4)), requested)
+    assert plain[0].tolist() == [False, True, True, False]  # the two nearest
+    preferred = np.array([False, False, True, True])
+    _, pref = range_readings(params, q, zeros, np.ones((4, 4)), requested, preferred=preferred)
+    assert pref[0].tolist() == [False, False, True, True]  # both preferred, though farther
+    preferred = np.array([False, False, False, True])
+    _, one = range_readings(params, q, zeros, np.ones((4, 4)), requested, preferred=preferred)
+    assert one[0].tolist() == [False, True, False, True]  # the preferred, then the nearest

@@ -23,6 +23,9 @@ import types
 import numpy as np
 from numba import njit, prange
 
+from avtflock.ekf import MIN_ANCHOR_DISTANCE
+from avtflock.multilateration import MAX_STEP_HALVINGS, SMALL_STEP
+
 # Flocking parameters (FlockingParams, PIGains, OlfatiSaberGains).
 (
     F_A,
@@ -333,16 +336,27 @@ def _integrate_row(pose: np.ndarray, inputs: np.ndarray, i: int, dt: float, rk4:
 
 @njit(cache=True)
 def _select_nearest(
-    cand_j: np.ndarray, cand_d: np.ndarray, ncand: int, max_anchors: int, selected: np.ndarray
+    cand_j: np.ndarray,
+    cand_d: np.ndarray,
+    ncand: int,
+    max_anchors: int,
+    preferred: np.ndarray,
+    selected: np.ndarray,
 ) -> None:
-    """Mark the max_anchors nearest candidates (ties by index), as sensing.range_readings."""
+    """Mark the max_anchors nearest candidates (ties by index), preferred partners (robots
+    with GPS) first, as sensing.range_readings."""
     for a in range(ncand):
         if ncand <= max_anchors:
             selected[a] = True
             continue
         rank = 0
+        pa = preferred[cand_j[a]]
         for b in range(ncand):
-            if cand_d[b] < cand_d[a] or (cand_d[b] == cand_d[a] and cand_j[b] < cand_j[a]):
+            pb = preferred[cand_j[b]]
+            if (pb and not pa) or (
+                pb == pa
+                and (cand_d[b] < cand_d[a] or (cand_d[b] == cand_d[a] and cand_j[b] < cand_j[a]))
+            ):
                 rank += 1
         selected[a] = rank < max_anchors
 
@@ -500,11 +514,28 @@ def _ring_median(buf: np.ndarray, i: int, j: int, w: int, m: int) -> float:
 
 
 @njit(cache=True)
+def _residual_cost(
+    anchors: np.ndarray, ranges: np.ndarray, m: int, x: float, y: float, huber: bool, s: float
+) -> float:
+    """Σ ρ(‖x − a‖ − r) over the m anchors: multilateration.range_residual_cost."""
+    total = 0.0
+    for a in range(m):
+        dx = x - anchors[a, 0]
+        dy = y - anchors[a, 1]
+        e = math.sqrt(dx * dx + dy * dy) - ranges[a]
+        if huber and abs(e) > s:
+            total += s * (abs(e) - 0.5 * s)
+        else:
+            total += 0.5 * e * e
+    return total
+
+
+@njit(cache=True)
 def _refine_row(
     anchors: np.ndarray, ranges: np.ndarray, m: int, x: float, y: float, ep: np.ndarray
 ) -> tuple[float, float]:
-    """Gauss–Newton / Huber-IRLS refinement of one multilaterated position:
-    multilateration.refine_positions."""
+    """Gauss–Newton / Huber-IRLS refinement of one multilaterated position, with step
+    halving until the cost decreases: multilateration.refine_positions."""
     huber = ep[E_REFINE] > 1.5
     s = ep[E_HUBER]
     for _ in range(int(ep[E_REFINE_ITERS])):
@@ -533,9 +564,22 @@ def _refine_row(
             continue
         sx = -(a22 * g1 - a12 * g2) / det
         sy = -(a11 * g2 - a12 * g1) / det
-        if math.isfinite(sx) and math.isfinite(sy):
+        if not (math.isfinite(sx) and math.isfinite(sy)):
+            continue
+        if math.sqrt(sx * sx + sy * sy) < SMALL_STEP:  # converged: no cost test on rounding
             x += sx
             y += sy
+            continue
+        cost = _residual_cost(anchors, ranges, m, x, y, huber, s)
+        scale = 1.0
+        for _ in range(MAX_STEP_HALVINGS + 1):
+            tx = x + scale * sx
+            ty = y + scale * sy
+            if _residual_cost(anchors, ranges, m, tx, ty, huber, s) < cost:
+                x = tx
+                y = ty
+                break
+            scale *= 0.5
     return x, y
 
 
@@ -556,7 +600,7 @@ def _ekf_update_row(
     dx = mean[i, 0] - ax
     dy = mean[i, 1] - ay
     h = math.sqrt(dx * dx + dy * dy)
-    if not h > 1e-9:
+    if not h > MIN_ANCHOR_DISTANCE:
         return
     hx = dx / h
     hy = dy / h
@@ -823,7 +867,7 @@ def _run_chunk_impl(
                                 cand_j[ncand] = j
                                 cand_d[ncand] = true
                                 ncand += 1
-                _select_nearest(cand_j, cand_d, ncand, max_anchors, selected)
+                _select_nearest(cand_j, cand_d, ncand, max_anchors, avail, selected)
                 for a in range(ncand):
                     if not selected[a]:
                         continue

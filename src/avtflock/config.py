@@ -236,6 +236,10 @@ class SensorsConfig(_Model):
     odometry: OdometryConfig = OdometryConfig()
 
 
+#: Largest moving-window length (readings): the compiled median ranks its window, O(W²).
+MAX_WINDOW = 200
+
+
 class AVTConfig(_Model):
     delta_min: PosFloat = 0.001
     delta_max: PosFloat = 0.05
@@ -254,18 +258,18 @@ class AVTConfig(_Model):
 
 
 class MovingConfig(_Model):
-    window: Annotated[StrictInt, Field(ge=1, le=10_000)] = 10
+    window: Annotated[StrictInt, Field(ge=1, le=MAX_WINDOW)] = 10
 
 
 class KFConfig(_Model):
-    process_noise: NonNegFloat = 0.01
+    process_noise: PosFloat = 0.01  # 0 would freeze the gain: channels live the whole run
     measurement_variance: PosFloat | None = None  # None: sensors.range.noise_std²
     initial_rate_std: NonNegFloat = 0.3
 
 
 class EKFConfig(_Model):
     initial_std: NonNegFloat = 0.05
-    process_noise: NonNegFloat = 1e-5
+    process_noise: PosFloat = 1e-5  # > 0: with P = 0 the filter would ignore every range
     measurement_variance: PosFloat | None = None  # None: range + GPS noise variances
     odometry_v_std: NonNegFloat | None = None  # None: sensors.odometry.v_noise_std
     odometry_omega_std: NonNegFloat | None = None  # None: sensors.odometry.omega_noise_std
@@ -503,9 +507,37 @@ def config_to_dict(cfg: ScenarioConfig) -> dict[str, Any]:
     return clean(cfg.model_dump(mode="python"))
 
 
+#: What an unset (None) key derives from, for the comments of :func:`to_toml`.
+DERIVED_KEYS = {
+    "estimator.kf.measurement_variance": "sensors.range.noise_std²",
+    "estimator.ekf.measurement_variance": "sensors.range.noise_std² + sensors.gps.noise_std²",
+    "estimator.ekf.odometry_v_std": "sensors.odometry.v_noise_std",
+    "estimator.ekf.odometry_omega_std": "sensors.odometry.omega_noise_std",
+}
+
+
+def _unset_keys(data: Any, prefix: str = "") -> list[str]:
+    if not isinstance(data, dict):
+        return []
+    out = []
+    for k, v in data.items():
+        key = f"{prefix}{k}"
+        out += [key] if v is None else _unset_keys(v, key + ".")
+    return out
+
+
 def to_toml(cfg: ScenarioConfig) -> str:
-    """The full scenario as TOML text (every key, defaults included)."""
-    return tomli_w.dumps(config_to_dict(cfg))
+    """The full scenario as TOML text (every key, defaults included; keys left unset appear
+    as a comment under their table saying what they derive from)."""
+    text = tomli_w.dumps(config_to_dict(cfg))
+    for key in reversed(_unset_keys(cfg.model_dump(mode="python"))):  # keep their order
+        table, _, name = key.rpartition(".")
+        rule = DERIVED_KEYS.get(key, "derived from the sensors")
+        comment = f"# {name}: unset, = {rule} (set it to override)\n"
+        header = f"[{table}]\n"
+        if header in text:
+            text = text.replace(header, header + comment, 1)
+    return text
 
 
 def load_config(

@@ -420,7 +420,9 @@ def _run_chunk_numpy(scenario, state, k0, k1, key, q_refs, v_refs, k_rec, row, r
         fix = gps_fixes(scenario.gps, q, avail, z_gps)
         partners = avail[None, :] | (est.kind == "cooperative")
         requested = ~avail[:, None] & partners & not_self
-        measured, valid = range_readings(scenario.range_sensor, q, z_range, u_drop, requested)
+        measured, valid = range_readings(
+            scenario.range_sensor, q, z_range, u_drop, requested, preferred=avail
+        )
 
         if position_level:
             belief, ok = _ekf_beliefs(scenario, state, avail, fix, measured, valid)

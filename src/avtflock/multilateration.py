@@ -301,6 +301,33 @@ def multilaterate_batch(
     return positions, ok
 
 
+#: Step halvings tried before a Gauss–Newton step is given up (the cost must decrease).
+MAX_STEP_HALVINGS = 8
+#: Gauss–Newton steps shorter than this (m) are taken without the cost test: near the minimum
+#: the cost change is below rounding, and the test would decide on rounding noise.
+SMALL_STEP = 1e-6
+
+
+def range_residual_cost(
+    positions: np.ndarray,
+    anchors: np.ndarray,
+    ranges: np.ndarray,
+    valid: np.ndarray,
+    huber_scale: float | None = None,
+) -> np.ndarray:
+    """Σ_j ρ(‖x − a_j‖ − r_j) per row: ρ(e) = e²/2, or Huber's e²/2 for |e| ≤ s and
+    s·(|e| − s/2) beyond (``huber_scale`` = s). Shapes as in :func:`refine_positions`."""
+    x = np.asarray(positions, dtype=float)
+    d = x[:, None, :] - anchors
+    e = np.where(valid, np.hypot(d[..., 0], d[..., 1]) - np.where(valid, ranges, 0.0), 0.0)
+    if huber_scale is None:
+        rho = 0.5 * e * e
+    else:
+        a = np.abs(e)
+        rho = np.where(a <= huber_scale, 0.5 * e * e, huber_scale * (a - 0.5 * huber_scale))
+    return np.sum(rho, axis=1)
+
+
 def refine_positions(
     positions: np.ndarray,
     anchors: np.ndarray,
@@ -313,11 +340,14 @@ def refine_positions(
     """Gauss–Newton refinement of multilaterated positions on the range residuals.
 
     Minimises Σ_j ρ(‖x − a_j‖ − r_j) over x for every row, starting from ``positions`` (the
-    linear solution of eq. (18)-(20)): ρ(e) = e² (plain nonlinear least squares) or, with
+    linear solution of eq. (18)-(20)): ρ(e) = e²/2 (plain nonlinear least squares) or, with
     ``huber_scale`` = s, Huber's loss (quadratic for |e| ≤ s, linear beyond), by iteratively
     reweighted Gauss–Newton with weights w_j = min(1, s / |e_j|). Each of the ``iterations``
-    steps solves the 2 × 2 normal equations (Jᵀ W J) δ = −Jᵀ W e in closed form; a row whose
-    normal matrix is singular, or whose step is not finite, keeps its current position.
+    steps solves the 2 × 2 normal equations (Jᵀ W J) δ = −Jᵀ W e in closed form and takes
+    the longest of δ, δ/2, δ/4, … (at most ``MAX_STEP_HALVINGS`` halvings) that lowers the cost
+    (:func:`range_residual_cost`); a row whose normal matrix is singular, or that finds no
+    lower cost, keeps its position. Steps shorter than ``SMALL_STEP`` (converged: a cost
+    change below rounding) are taken as they are.
     ``scipy.optimize.least_squares`` finds the same minimiser (tested); this form is
     vectorised over robots and has a twin in :mod:`avtflock.compiled`.
 
@@ -354,10 +384,21 @@ def refine_positions(
         g1 = np.sum(w * jx * e, axis=1)
         g2 = np.sum(w * jy * e, axis=1)
         det = a11 * a22 - a12 * a12
-        ok = det > 1e-12 * (a11 + a22) ** 2
+        pending = det > 1e-12 * (a11 + a22) ** 2
         with np.errstate(invalid="ignore", divide="ignore"):
-            dx = -(a22 * g1 - a12 * g2) / det
-            dy = -(a11 * g2 - a12 * g1) / det
-        ok &= np.isfinite(dx) & np.isfinite(dy)
-        x = np.where(ok[:, None], x + np.column_stack([dx, dy]), x)
+            step = np.column_stack([-(a22 * g1 - a12 * g2) / det, -(a11 * g2 - a12 * g1) / det])
+        pending &= np.isfinite(step).all(axis=1)
+        small = pending & (np.hypot(step[:, 0], step[:, 1]) < SMALL_STEP)
+        pending &= ~small
+        cost = range_residual_cost(x, a, r, valid, huber_scale)
+        new = x.copy()
+        new[small] += step[small]
+        scale = 1.0
+        for _ in range(MAX_STEP_HALVINGS + 1):  # backtracking: first step that lowers the cost
+            trial = x + scale * step
+            better = pending & (range_residual_cost(trial, a, r, valid, huber_scale) < cost)
+            new[better] = trial[better]
+            pending &= ~better
+            scale *= 0.5
+        x = new
     return x

@@ -88,7 +88,8 @@ class RangeKFParams:
 
     Attributes
     ----------
-    process_noise : float ≥ 0, m²/s³ — q.
+    process_noise : float > 0, m²/s³ — q (with 0 the gain decays to 0: a channel that lives
+        the whole run would stop following a changing range).
     measurement_variance : float > 0, m² — R (the range sensor's noise variance).
     initial_rate_std : float ≥ 0, m/s — std of ṙ when a channel starts (r starts at the
         reading with variance R).
@@ -104,8 +105,11 @@ class RangeKFParams:
     initial_rate_std: float = 0.3
 
     def __post_init__(self) -> None:
-        if not (np.isfinite(self.process_noise) and self.process_noise >= 0):
-            raise ValueError(f"process_noise must be finite and >= 0, got {self.process_noise}")
+        if not (np.isfinite(self.process_noise) and self.process_noise > 0):
+            raise ValueError(
+                f"process_noise must be finite and > 0 (with 0 the gain decays to 0 and a "
+                f"long-lived channel stops following the range), got {self.process_noise}"
+            )
         if not (np.isfinite(self.measurement_variance) and self.measurement_variance > 0):
             raise ValueError(
                 f"measurement_variance must be finite and > 0, got {self.measurement_variance}"

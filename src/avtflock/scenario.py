@@ -89,8 +89,12 @@ class EstimatorParams:
         Position level — "ekf": an extended Kalman filter per GPS-denied robot over its
         offset-point position, predicted with its odometry (applied v, ω plus odometry noise,
         heading known) and updated with each range to a GPS robot; "cooperative": the same
-        filter, also ranging to GPS-denied neighbours, whose broadcast prior estimate is used
-        as an anchor with its covariance added to the range noise.
+        filter, also ranging to GPS-denied neighbours (after the GPS robots in the
+        ``max_anchors`` budget), whose broadcast prior estimate is used as an anchor with its
+        covariance added to the range noise. Cross-correlations between robots' estimates
+        are ignored (two robots ranging each other reuse each other's information, so the
+        covariances are somewhat optimistic), and the default R (which includes the GPS
+        noise) is also used for ranges to GPS-denied anchors.
     delta_min, delta_max : float, m — AVT step bounds (Δ_min is the precision).
     increase_factor, decrease_factor : float — AVT λ_inc, λ_dec.
     boost_after_preserve : bool — reference-library variant of the step rule (NOTES.md).
@@ -100,14 +104,15 @@ class EstimatorParams:
         last reading.
     max_condition : float — multilateration refuses anchor geometries with cond(X) above this.
     window : int ≥ 1 — readings in the moving mean / median.
-    kf_process_noise : float ≥ 0, m²/s³ — spectral density q of the range acceleration
+    kf_process_noise : float > 0, m²/s³ — spectral density q of the range acceleration
         (white-noise-acceleration model) in the per-channel Kalman filter.
     kf_measurement_variance : float > 0, m² — R of the per-channel Kalman filter.
     kf_initial_rate_std : float ≥ 0, m/s — prior std of the range rate at a channel start.
     ekf_initial_std : float ≥ 0, m — prior std of a robot's position when it starts without
-        GPS (its deployment point is known).
-    ekf_process_noise : float ≥ 0, m²/s — extra random-walk variance rate added to the
-        odometry-driven process noise.
+        GPS (the prior mean is its deployment point, which is known; the std only inflates
+        the prior).
+    ekf_process_noise : float > 0, m²/s — extra random-walk variance rate added to the
+        odometry-driven process noise (> 0: a zero covariance would ignore every range).
     ekf_measurement_variance : float > 0, m² — R of a range update.
     odometry_v_std, odometry_omega_std : float ≥ 0 — the odometry noise the EKF assumes, m/s
         and rad/s (normally the simulated odometry noise).
@@ -140,6 +145,33 @@ class EstimatorParams:
     refine: RefineKind = "none"
     refine_iterations: int = 5
     huber_scale: float = 0.05
+
+    def __post_init__(self) -> None:
+        if self.kind not in ESTIMATOR_KINDS:
+            raise ValueError(f"kind must be one of {', '.join(ESTIMATOR_KINDS)}, got {self.kind!r}")
+        if self.refine not in ("none", "gauss-newton", "huber"):
+            raise ValueError(f"refine must be none, gauss-newton or huber, got {self.refine!r}")
+        for name in ("window", "refine_iterations"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+        positive = (
+            "delta_min", "delta_max", "reset_after", "kf_process_noise",
+            "kf_measurement_variance", "ekf_process_noise", "ekf_measurement_variance",
+            "huber_scale",
+        )  # fmt: skip
+        non_negative = (
+            "tolerance", "kf_initial_rate_std", "ekf_initial_std", "odometry_v_std",
+            "odometry_omega_std",
+        )  # fmt: skip
+        for name in positive + non_negative:
+            value = float(getattr(self, name))
+            low_ok = value > 0 if name in positive else value >= 0
+            if not (np.isfinite(value) and low_ok):
+                bound = "> 0" if name in positive else ">= 0"
+                raise ValueError(f"{name} must be finite and {bound}, got {getattr(self, name)!r}")
+        if not self.max_condition >= 1:
+            raise ValueError(f"max_condition must be >= 1, got {self.max_condition!r}")
 
 
 @dataclass(frozen=True)

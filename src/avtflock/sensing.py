@@ -77,7 +77,8 @@ class RangeSensorParams:
         ordered pair and per call.
     max_anchors : int, default 8
         A robot ranges to at most this many of its requested partners, the nearest ones (by
-        true distance, ties by index), ``>= 1`` — a bound real ranging radios have, and what
+        true distance, ties by index; with ``preferred`` partners — GPS robots, for the
+        cooperative estimator — first), ``>= 1`` — a bound real ranging radios have, and what
         keeps a large swarm's estimation O(N). Dropout applies after this selection.
 
     References
@@ -184,6 +185,7 @@ def range_readings(
     noise: np.ndarray,
     uniform: np.ndarray,
     requested: np.ndarray | None = None,
+    preferred: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Range readings from pre-drawn noise: the deterministic part of :func:`measure_ranges`.
 
@@ -194,6 +196,9 @@ def range_readings(
     noise : numpy.ndarray, shape (N, N), standard normal draws z_ij
     uniform : numpy.ndarray, shape (N, N), U[0, 1) draws u_ij (dropout when u_ij < dropout)
     requested : numpy.ndarray of bool, shape (N, N), optional
+    preferred : numpy.ndarray of bool, shape (N,), optional
+        Partners ranked before all others in the ``max_anchors`` selection (the cooperative
+        estimator: GPS robots first, then the nearest GPS-denied ones).
 
     Returns
     -------
@@ -208,8 +213,14 @@ def range_readings(
         candidate &= requested
     n = true.shape[0]
     if n > params.max_anchors:
-        # Keep each row's max_anchors nearest candidates (stable sort: ties by index).
-        order = np.argsort(np.where(candidate, true, np.inf), axis=1, kind="stable")
+        # Keep each row's max_anchors nearest candidates (stable sort: ties by index),
+        # preferred partners first.
+        dist = np.where(candidate, true, np.inf)
+        if preferred is None:
+            order = np.argsort(dist, axis=1, kind="stable")
+        else:
+            group = np.where(candidate, np.where(np.asarray(preferred)[None, :], 0, 1), 2)
+            order = np.lexsort((dist, group), axis=1)
         rank = np.empty_like(order)
         np.put_along_axis(rank, order, np.arange(n)[None, :], axis=1)
         candidate &= rank < params.max_anchors
