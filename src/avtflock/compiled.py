@@ -724,7 +724,7 @@ def _run_chunk_impl(
     predicted: np.ndarray,
     integral: np.ndarray,
     velocity: np.ndarray,
-    avt_value: np.ndarray,
+    chan_value: np.ndarray,
     avt_delta: np.ndarray,
     avt_last: np.ndarray,
     last_seen: np.ndarray,
@@ -763,7 +763,7 @@ def _run_chunk_impl(
 
     Dense mode (``use_cells`` False, AVT arrays (N, N), ``slot_anchor`` (N, 0)) visits all
     pairs; cell mode finds neighbours with cell lists (O(N) per step) and keeps each robot's
-    AVT channels in S slots (AVT arrays and ``slot_anchor`` (N, S)). Both visit neighbours in
+    range channels in S slots (channel arrays and ``slot_anchor`` (N, S)). Both visit neighbours in
     increasing index order and so compute the same sums. Noise comes from the counter-based
     generator keyed by ``key`` (avtflock.noise); reference arrays are indexed by ``k − k0``;
     samples are written at the steps in ``k_rec`` from ``row`` on (ranges only if ``rec_meas``
@@ -801,7 +801,7 @@ def _run_chunk_impl(
     cov_prior = np.empty((n, 3))
     cap = n  # candidate buffers hold every robot: no silent truncation
     # per-robot readings of this step (for the record) and usable anchors (for eq. (18)-(20))
-    n_chan = avt_value.shape[1]
+    n_chan = chan_value.shape[1]
     read_j = np.empty((n, max_anchors), dtype=np.int64)
     read_v = np.empty((n, max_anchors))
     n_read = np.zeros(n, dtype=np.int64)
@@ -838,8 +838,9 @@ def _run_chunk_impl(
             else:
                 fix[i, 0] = np.nan
                 fix[i, 1] = np.nan
-        # Ranging of GPS-denied robots to their nearest GPS robots (sensor model of
-        # sensing.range_readings), each reading into its AVT channel (§4.2, Algorithm 1).
+        # Ranging of GPS-denied robots to their nearest partners — GPS robots, and for the
+        # cooperative EKF the others after them (sensing.range_readings) — each reading into
+        # its range channel (AVT §4.2 Algorithm 1, or rangefilters), none for raw / EKF.
         _, g_starts, g_order, gx0, gy0, gcell, gnx, gny = build_cells(q, partner, sp[S_MAX_RANGE])
         for block in prange(n_blocks):  # a contiguous block of robots per thread, one scratch row
             cand_j = cand_j_t[block]
@@ -884,7 +885,7 @@ def _run_chunk_impl(
                     if channels:
                         ch = _channel(slot_anchor, last_seen, i, j, t, reset_after)
                         _channel_step(
-                            kind, avt_value, avt_delta, avt_last, chan_buf, last_seen, i, ch,
+                            kind, chan_value, avt_delta, avt_last, chan_buf, last_seen, i, ch,
                             reading, t, ep,
                         )  # fmt: skip
         # Beliefs: GPS fix, multilateration (eq. (18)-(20)), EKF update or dead reckoning.
@@ -941,7 +942,7 @@ def _run_chunk_impl(
                         seen = last_seen[i, ch]
                         if seen > -np.inf and t - seen <= reset_after:
                             use_j[m] = j
-                            use_v[m] = avt_value[i, ch]
+                            use_v[m] = chan_value[i, ch]
                             m += 1
                 # increasing anchor index, as the dense reference (first usable = reference)
                 _sort_by_key(use_j, use_v, 0, m)
@@ -1119,7 +1120,7 @@ def _run_chunk_impl(
                             continue
                         seen = last_seen[i, ch]
                         if seen > -np.inf and t - seen <= reset_after:
-                            rec_filt[row, i, j] = avt_value[i, ch]
+                            rec_filt[row, i, j] = chan_value[i, ch]
             rec_ref[row, 0] = qrx
             rec_ref[row, 1] = qry
             row += 1
@@ -1257,7 +1258,7 @@ def _olfati_saber_rest(
 
 
 # ---------------------------------------------------------------------------------------------
-# Neighbour-list path for large swarms: cell lists instead of all pairs, AVT channels in slots.
+# Neighbour-list path for large swarms: cell lists instead of all pairs, range channels in slots.
 # ---------------------------------------------------------------------------------------------
 
 

@@ -160,7 +160,8 @@ def simulate(
     scenario : Scenario
         Usually from :func:`avtflock.load_scenario`.
     seed : int
-        Seed of every random draw (initial positions, range noise, range dropout, GPS noise).
+        Seed of every random draw (initial positions, random GPS events, range noise, range
+        dropout, GPS noise, odometry noise).
         The same seed gives bit-identical results on the same machine and backend.
     progress : callable(step, n_steps), optional
         Called after every chunk of steps (``CHUNK_STEPS``, 1024 for small swarms).
@@ -170,7 +171,7 @@ def simulate(
         tolerance and much faster; "auto" takes numba when it is installed.
     neighbours : {"auto", "dense", "cells"}
         How the compiled path finds neighbours: all pairs (O(N²) per step) or cell lists with
-        each robot's AVT channels in 2·max_anchors slots (O(N)); "auto" uses cells above
+        each robot's range channels in 2·max_anchors slots (O(N)); "auto" uses cells above
         ``DENSE_MAX_ROBOTS`` robots. The two agree to floating-point tolerance (tested). The
         NumPy reference is always dense. Cell runs record no (N, N) range series.
 
@@ -281,11 +282,12 @@ class _EngineState:
     predicted: np.ndarray  # (N, 2) dead-reckoned belief for the next step
     integral: np.ndarray  # (N, 2) PI integral
     velocity: np.ndarray  # (N, 2) commanded velocity (Olfati-Saber law)
-    avt_value: np.ndarray  # (N, N)
-    avt_delta: np.ndarray  # (N, N)
-    avt_last: np.ndarray  # (N, N) int8
-    last_seen: np.ndarray  # (N, N) time of each channel's last reading, s
-    slot_anchor: np.ndarray  # (N, S) anchor of each AVT slot (cell mode), (N, 0) when dense
+    # Range channels (N, C): C = N (dense: channel j is the range to robot j) or S slots.
+    chan_value: np.ndarray  # (N, C) filtered range: the AVT value; compiled: every filter
+    avt_delta: np.ndarray  # (N, C) AVT step
+    avt_last: np.ndarray  # (N, C) int8 AVT last feedback
+    last_seen: np.ndarray  # (N, C) time of each channel's last reading, s
+    slot_anchor: np.ndarray  # (N, S) anchor of each channel slot (cell mode), (N, 0) when dense
     chan_buf: np.ndarray  # (N, C, B) state of the moving-window / Kalman range filters
     cov: np.ndarray  # (N, 3) EKF covariance [P_xx, P_xy, P_yy] of each robot's position
     schedule: GPSSchedule  # this run's GPS schedule (fixed events + random ones)
@@ -299,7 +301,7 @@ class _EngineState:
             predicted=offset_point(pose, scenario.unicycle.offset),  # deployment point known
             integral=np.zeros((n, 2)),
             velocity=np.zeros((n, 2)),
-            avt_value=np.zeros((n, c)),
+            chan_value=np.zeros((n, c)),
             avt_delta=np.full((n, c), scenario.estimator.delta_min),
             avt_last=np.full((n, c), NO_FEEDBACK, dtype=np.int8),
             last_seen=np.full((n, c), -np.inf),
@@ -336,10 +338,10 @@ def _filter_channels(scenario, state, t, measured, valid):
     active = valid & ~restart
     if est.kind == "avt":
         avt_p = _avt_params(scenario)
-        avt_state = AVTState(state.avt_value, state.avt_delta, state.avt_last)
+        avt_state = AVTState(state.chan_value, state.avt_delta, state.avt_last)
         avt_state = avt_reset(avt_p, avt_state, restart, measured, initial_delta=est.delta_min)
         avt_state = avt_track(avt_p, avt_state, measured, active=active)
-        state.avt_value = avt_state.value
+        state.chan_value = avt_state.value
         state.avt_delta = avt_state.delta
         state.avt_last = avt_state.last_feedback
         value = avt_state.value
@@ -604,7 +606,7 @@ def _run_chunk_numba(scenario, state, k0, k1, key, q_ref, v_ref, k_rec, row, rec
     return kernel(
         k0, k1, scenario.n_steps, scenario.dt,
         state.pose, state.predicted, state.integral, state.velocity,
-        state.avt_value, state.avt_delta, state.avt_last, state.last_seen,
+        state.chan_value, state.avt_delta, state.avt_last, state.last_seen,
         state.chan_buf, state.cov, state.slot_anchor,
         cells, numba.get_num_threads() if cells else 1,
         np.ascontiguousarray(sched.available_from, dtype=float),
