@@ -206,3 +206,37 @@ def test_cell_mode_bit_identical_whatever_the_thread_count():
         numba.set_num_threads(before)
     for key, arr in one.series().items():
         np.testing.assert_array_equal(arr, many.series()[key], err_msg=key)
+
+
+@pytest.mark.parametrize("kind", ["kf", "median", "ekf", "cooperative"])
+def test_filter_state_carries_across_chunks_and_gps_regained(monkeypatch, kind):
+    """Chunks of 37 steps (the filters' state — chan_buf, cov — crosses 16 chunk boundaries),
+    robot 6 starting without GPS and gaining it at 3 s, robot 3 losing it at 6 s: the compiled
+    path equals the NumPy reference, and equals itself run in one chunk."""
+    import dataclasses
+
+    import avtflock.engine as engine
+    from avtflock.sensing import GPSSchedule
+
+    sc = avtflock.load_scenario(
+        "paper",
+        {"simulation.duration": 12.0, "estimator.kind": kind, "sensors.range.dropout": 0.2,
+         "sensors.gps.noise_std": 0.01},
+    )  # fmt: skip
+    start = np.full(6, -np.inf)
+    start[5] = 3.0
+    until = np.full(6, np.inf)
+    until[2] = 6.0
+    sc = dataclasses.replace(sc, gps_schedule=GPSSchedule(start, until))
+    whole = avtflock.simulate(sc, seed=3, backend="numba")
+    monkeypatch.setattr(engine, "CHUNK_STEPS", 37)
+    ref = avtflock.simulate(sc, seed=3, backend="numpy")
+    fast = avtflock.simulate(sc, seed=3, backend="numba")
+    assert ref.gps[:, 5].any() and not ref.gps[0, 5] and not ref.gps[-1, 2]
+    for key, a in ref.series().items():
+        b = fast.series()[key]
+        np.testing.assert_array_equal(b, whole.series()[key], err_msg=key)
+        if a.dtype.kind in "bi":
+            np.testing.assert_array_equal(a, b, err_msg=key)
+        else:
+            np.testing.assert_allclose(a, b, rtol=0, atol=1e-9, equal_nan=True, err_msg=key)

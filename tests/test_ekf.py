@@ -50,10 +50,21 @@ def test_inactive_rows_and_zero_distance_are_left_alone():
     np.testing.assert_array_equal(cov, cov0)
 
 
+@pytest.mark.parametrize("theta", [0.3, 2.0, -2.5])
+def test_predict_covariance_equals_g_sigma_gt(theta):
+    """P gain = Δt² G(θ) diag(σ_v², σ_ω²) G(θ)ᵀ + q_c Δt I with the explicit matrix product,
+    σ_v ≠ l·σ_ω so the cross term is not zero."""
+    dt, l_off, sv, sw, qc = 0.05, 0.2, 0.03, 0.4, 1e-4
+    g = np.array([[np.cos(theta), -l_off * np.sin(theta)], [np.sin(theta), l_off * np.cos(theta)]])
+    want = dt**2 * g @ np.diag([sv**2, sw**2]) @ g.T + qc * dt * np.eye(2)
+    got = ekf_predict_covariance(np.zeros((1, 3)), np.array([theta]), dt, l_off, sv, sw, qc)
+    np.testing.assert_allclose(got[0], [want[0, 0], want[0, 1], want[1, 1]], rtol=1e-12)
+    assert abs(want[0, 1]) > 1e-7
+
+
 def test_predict_covariance_hand_computed():
     """dt = 0.1, l = 0.1, σ_v = 0.1, σ_ω = 1, q_c = 0: G Σ Gᵀ dt² = diag(1e-4, 1e-4) at θ = 0;
-    at θ = π/4 the cross term is dt²·cs·(σ_v² − l²σ_ω²) = 0 too, at θ = π/4 with σ_ω = 0 it
-    is 0.01 · 0.5 · 0.01 = 5e-5."""
+    at θ = π/4 with σ_ω = 0 every entry is dt²·σ_v²/2 = 5e-5; q_c = 0.02 alone adds q_c·Δt I."""
     zero = np.zeros((1, 3))
     np.testing.assert_allclose(
         ekf_predict_covariance(zero, np.array([0.0]), 0.1, 0.1, 0.1, 1.0, 0.0),

@@ -178,7 +178,7 @@ def test_dead_reckoning_drifts_like_a_random_walk_with_odometry_noise(backend):
         errors.append(np.linalg.norm(r.q_belief[-1, 2] - r.q_true[-1, 2]))
     walk = 0.02 * np.sqrt(sc.dt * sc.duration)
     rms = float(np.sqrt(np.mean(np.square(errors))))
-    assert 0.2 * walk < rms < 3.0 * walk
+    assert 0.6 * walk < rms < 1.5 * walk  # measured ≈ 0.95 × walk over these 8 seeds
 
 
 def test_rk4_and_euler_close_on_short_run():

@@ -69,3 +69,17 @@ def test_numba_twin_equals_numpy():
         assert compiled.counter_normal(np.uint64(key), stream, step, i, j) == pytest.approx(
             ref_z, rel=1e-14, abs=1e-14
         )
+
+
+def test_odometry_draws_depend_only_on_seed_step_and_robot():
+    """Robot i's odometry noise at step k is the same whatever N (and so whatever estimator
+    or backend asks for it), differs between steps and between v and ω, and is N(0, 1)."""
+    from avtflock.noise import odometry_draws, stream_key
+
+    key = stream_key(3)
+    small, large = odometry_draws(key, 17, 4), odometry_draws(key, 17, 50)
+    np.testing.assert_array_equal(small, large[:4])
+    assert not np.array_equal(odometry_draws(key, 18, 4), small)
+    assert not np.array_equal(small[:, 0], small[:, 1])
+    z = np.concatenate([odometry_draws(key, k, 200).ravel() for k in range(100)])
+    assert abs(z.mean()) < 0.02 and abs(z.std() - 1.0) < 0.02

@@ -136,15 +136,44 @@ def test_kf_equals_filterpy():
 # lags by s·dt·(W−1)/2; the CV Kalman filter tracks a ramp without lag.
 
 
+def _kf_steady_error_std(q: float, r: float, dt: float) -> float:
+    """Std of the KF's range error on a truly constant range, in steady state.
+
+    The filter's gain K comes from its own Riccati recursion (model noise q); the actual
+    error e = x̂ − x then obeys e ← (I − KH) F e + K v with no process noise (the range is
+    constant), so its covariance C solves C = A C Aᵀ + K R Kᵀ, A = (I − KH) F. Both are
+    iterated to convergence here; the answer is √C₀₀.
+    """
+    f = np.array([[1.0, dt], [0.0, 1.0]])
+    qm = q * np.array([[dt**3 / 3, dt**2 / 2], [dt**2 / 2, dt]])
+    h = np.array([[1.0, 0.0]])
+    p = np.diag([r, 0.3**2])
+    c = p.copy()
+    for _ in range(20000):
+        pp = f @ p @ f.T + qm
+        k = pp @ h.T / (pp[0, 0] + r)
+        p = (np.eye(2) - k @ h) @ pp
+        a = (np.eye(2) - k @ h) @ f
+        c = a @ c @ a.T + r * (k @ k.T)
+    return float(np.sqrt(c[0, 0]))
+
+
 @pytest.mark.parametrize("kind", ["mean", "median", "kf"])
-def test_constant_range_converges_below_the_raw_noise(kind):
-    truth = np.full(500, 3.0)
+def test_constant_range_converges_to_the_expected_error(kind):
+    """Error std on a constant range after settling, against its known value: σ/√W for the
+    mean, σ·√(π/(2W)) for the median (asymptotic), and the steady-state Lyapunov solution
+    for the Kalman filter (≈ 0.0139 m at q = 0.01 m²/s³, R = σ², dt = 0.02 s)."""
+    truth = np.full(3000, 3.0)
     out = _run(kind, truth)
-    err = out[100:] - 3.0  # after settling
-    bound = {"mean": SIGMA / np.sqrt(10), "median": SIGMA * np.sqrt(np.pi / 2 / 10)}
-    expected = bound.get(kind, SIGMA / 2)  # the kf (q = 0.01) must at least halve the noise
+    err = out[1000:] - 3.0  # after settling
+    expected = {
+        "mean": SIGMA / np.sqrt(10),
+        "median": SIGMA * np.sqrt(np.pi / 2 / 10),
+        "kf": _kf_steady_error_std(0.01, SIGMA**2, DT),
+    }[kind]
     assert abs(np.mean(err)) < 0.1 * SIGMA  # unbiased
-    assert _rmse(err) < 1.15 * expected
+    tolerance = 0.1 if kind == "median" else 0.03  # the median formula is asymptotic in W
+    assert _rmse(err) == pytest.approx(expected, rel=tolerance)
 
 
 @pytest.mark.parametrize("kind", ["mean", "median", "kf"])
