@@ -281,7 +281,7 @@ class EstimatorConfig(_Model):
     reset_after: PosFloat = 1.0
     refine: RefineKind = "none"
     refine_iterations: Annotated[StrictInt, Field(ge=1, le=100)] = 5
-    huber_scale: PosFloat = 0.05
+    huber_scale: PosFloat | None = None  # None: HUBER_K × sensors.range.noise_std
     avt: AVTConfig = AVTConfig()
     moving: MovingConfig = MovingConfig()
     kf: KFConfig = KFConfig()
@@ -476,6 +476,10 @@ def _warn_doubtful(cfg: ScenarioConfig) -> None:
         )
 
 
+#: Default Huber scale in units of the range noise σ (95 % efficiency under Gaussian noise),
+#: and its floor (m) for a noise-free sensor.
+HUBER_K = 1.345
+MIN_HUBER_SCALE = 1e-3
 #: Floor of a filter's measurement variance when the sensor is noise-free (m²): a Kalman gain
 #: needs R > 0.
 MIN_MEASUREMENT_VARIANCE = 1e-6
@@ -513,6 +517,7 @@ DERIVED_KEYS = {
     "estimator.ekf.measurement_variance": "sensors.range.noise_std² + sensors.gps.noise_std²",
     "estimator.ekf.odometry_v_std": "sensors.odometry.v_noise_std",
     "estimator.ekf.odometry_omega_std": "sensors.odometry.omega_noise_std",
+    "estimator.huber_scale": f"{HUBER_K} × sensors.range.noise_std",
 }
 
 
@@ -669,7 +674,9 @@ def build_scenario(cfg: ScenarioConfig) -> Scenario:
             reset_after=est.reset_after,
             refine=est.refine,
             refine_iterations=est.refine_iterations,
-            huber_scale=est.huber_scale,
+            huber_scale=_default(
+                est.huber_scale, max(HUBER_K * cfg.sensors.range.noise_std, MIN_HUBER_SCALE)
+            ),
             **est.avt.model_dump(),
             window=est.moving.window,
             kf_process_noise=est.kf.process_noise,

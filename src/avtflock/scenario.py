@@ -121,7 +121,7 @@ class EstimatorParams:
         Gauss–Newton steps on the range residuals Σ ρ(‖x − a_j‖ − r_j), ρ quadratic or
         Huber with scale ``huber_scale`` (iteratively reweighted).
     refine_iterations : int ≥ 1
-    huber_scale : float > 0, m
+    huber_scale : float > 0, m (from a scenario file: 1.345 × the range noise σ unless set)
     """
 
     kind: EstimatorKind = "avt"
