@@ -94,15 +94,17 @@ def test_moving_filters_equal_numpy_over_the_last_window(readings, window):
 
 
 def test_kf_first_update_hand_computed():
-    """r₀ = 1, ṙ₀ = 0, P₀ = diag(R, v₀²); one reading z = 1.1 after Δt = 1 s, q = 0."""
-    p = RangeKFParams(process_noise=0.0, measurement_variance=0.01, initial_rate_std=0.1)
+    """r₀ = 1, ṙ₀ = 0, P₀ = diag(R, v₀²) = diag(0.01, 0.01); q = 0.03; z = 1.1 after Δt = 1 s.
+
+    Predicted P = [[0.01 + 0.01 + q/3, 0.01 + q/2], [·, 0.01 + q]] = [[0.03, 0.025], [·, 0.04]],
+    S = 0.04, K = [0.75, 0.625], innovation 0.1: r = 1.075, ṙ = 0.0625,
+    P = [[0.25 · 0.03, 0.25 · 0.025], [·, 0.04 − 0.625 · 0.025]].
+    """
+    p = RangeKFParams(process_noise=0.03, measurement_variance=0.01, initial_rate_std=0.1)
     buf = kf_reset(p, np.zeros((1, KF_SLOTS)), np.array([True]), np.array([1.0]))
     np.testing.assert_allclose(buf[0], [1.0, 0.0, 0.01, 0.0, 0.01])
     buf = kf_update(p, buf, np.array([True]), np.array([1.1]), np.array([1.0]))
-    # predicted P = [[0.02, 0.01], [0.01, 0.01]], S = 0.03, K = [2/3, 1/3]
-    np.testing.assert_allclose(
-        buf[0], [1.0 + 0.1 * 2 / 3, 0.1 / 3, 0.02 / 3, 0.01 / 3, 0.01 - 0.01 / 3]
-    )
+    np.testing.assert_allclose(buf[0], [1.075, 0.0625, 0.0075, 0.00625, 0.024375], rtol=1e-12)
 
 
 def test_kf_equals_filterpy():
@@ -196,7 +198,8 @@ def test_step_is_followed_within_the_settling_time(kind, settle):
     assert np.all(np.abs(np.mean(out[200 + settle : 260], axis=1) - 2.5) < 0.03)
 
 
-@pytest.mark.parametrize("bad", [{"process_noise": -1.0}, {"measurement_variance": 0.0},
+@pytest.mark.parametrize("bad", [{"process_noise": -1.0}, {"process_noise": 0.0},
+                                 {"measurement_variance": 0.0},
                                  {"measurement_variance": float("nan")},
                                  {"initial_rate_std": -0.1}])  # fmt: skip
 def test_kf_params_validated(bad):
