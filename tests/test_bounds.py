@@ -53,3 +53,62 @@ def test_raw_pipeline_does_not_beat_the_bound_on_the_paper_run():
     for robot, bound in m["crlb_rmse_m"].items():
         assert bound > 0
         assert m["position_rmse_m"][robot] >= 0.9 * bound  # LS is near-efficient, never far below
+
+
+# --- posterior (Bayesian) CRLB ------------------------------------------------------------
+
+
+def test_posterior_bound_of_a_static_robot_is_the_bayesian_bound_of_k_snapshots():
+    """No motion noise: after k samples of J each, P = (P₀⁻¹ + k J)⁻¹ (matrix algebra)."""
+    from avtflock.bounds import posterior_crlb_rmse, range_fisher_information
+
+    anchors = np.array([[2.0, 0.5], [-1.5, 1.8], [-1.0, -2.2]])
+    truth = np.array([0.3, -0.2])
+    info = range_fisher_information(anchors, truth, np.ones(3, bool), 0.05)
+    t_n = 50
+    bound = posterior_crlb_rmse(
+        np.broadcast_to(info, (t_n, 1, 3)), np.zeros((t_n, 1, 3)), np.zeros((t_n, 1), bool),
+        np.array([[0.01, 0.0, 0.01]]),
+    )  # fmt: skip
+    j = np.array([[info[0], info[1]], [info[1], info[2]]])
+    for k in (1, 10, 50):
+        want = np.sqrt(np.trace(np.linalg.inv(np.eye(2) / 0.01 + k * j)))
+        assert bound[k - 1, 0] == pytest.approx(want, rel=1e-12)
+    # one snapshot, no prior knowledge (huge P₀): the snapshot bound
+    flat = posterior_crlb_rmse(info[None, None], np.zeros((1, 1, 3)), np.zeros((1, 1), bool),
+                               np.array([[1e12, 0.0, 1e12]]))  # fmt: skip
+    assert flat[0, 0] == pytest.approx(float(range_crlb_rmse(anchors, truth, [1, 1, 1], 0.05)))
+
+
+def test_posterior_bound_steady_state_hand_computed():
+    """J = j I, Q = q I per sample: the steady state p per axis solves p = (p + q)/(1 + (p + q) j),
+    i.e. j p² + q j p − q = 0; the bound is √(2p). A GPS fix resets it to its covariance."""
+    from avtflock.bounds import posterior_crlb_rmse
+
+    j, q, t_n = 400.0, 1e-6, 3000
+    info = np.broadcast_to([j, 0.0, j], (t_n, 1, 3))
+    proc = np.broadcast_to([q, 0.0, q], (t_n, 1, 3))
+    reset = np.zeros((t_n, 1), bool)
+    reset[2000] = True
+    bound = posterior_crlb_rmse(info, proc, reset, np.zeros((1, 3)))
+    p = (-q * j + math.sqrt((q * j) ** 2 + 4 * q * j)) / (2 * j)
+    assert bound[1999, 0] == pytest.approx(math.sqrt(2 * p), rel=1e-9)
+    assert bound[0, 0] == pytest.approx(math.sqrt(2 * q / (1 + q * j)), rel=1e-12)  # from P = 0
+    assert bound[2000, 0] == 0.0
+
+
+def test_every_estimator_is_above_the_posterior_bound_and_the_ekf_is_close_to_it():
+    """The posterior CRLB bounds every estimator (it uses all readings and the odometry);
+    the EKF, which uses exactly that information, is within 1.5× of it (paper, seed 0)."""
+    from avtflock.scenario import ESTIMATOR_KINDS
+
+    for kind in ESTIMATOR_KINDS:
+        if kind == "cooperative":  # also ranges to GPS-denied robots: more information
+            continue
+        m = avtflock.simulate(avtflock.load_scenario("paper", {"estimator.kind": kind})).metrics
+        for robot, rmse in m["position_rmse_m"].items():
+            bound = m["posterior_crlb_rmse_m"][robot]
+            assert rmse > 0.95 * bound, (kind, robot)
+            assert bound < m["crlb_rmse_m"][robot]  # more information, lower bound
+            if kind == "ekf":
+                assert rmse < 1.5 * bound, (kind, robot)

@@ -119,7 +119,7 @@ def test_intervals_contain_the_mean(compared):
     result, _ = compared
     for row in result.table:
         means = [k for k in row if k.endswith("_mean")]
-        assert len(means) == 3 * 2 + 4
+        assert len(means) == 4 * 2 + 4  # 4 per-robot metrics × robots 3, 6 + 4 scalars
         for key in means:
             base = key.removesuffix("_mean")
             assert row[f"{base}_lo"] <= row[key] <= row[f"{base}_hi"], key

@@ -292,6 +292,25 @@ def test_estimation_error_marks_dead_reckoning(result: SimulationResult) -> None
     np.testing.assert_allclose(marks.get_offsets()[:, 0], result.t[50:60])
 
 
+def test_estimation_error_draws_the_posterior_crlb(result: SimulationResult) -> None:
+    from avtflock.metrics import posterior_crlb_series
+    from avtflock.sensing import OdometryParams
+
+    # without odometry noise the bound is 0 (exact dead reckoning) and is not drawn
+    assert _by_gid(plots.plot_estimation_error(result), "posterior_crlb") == []
+    noisy = dataclasses.replace(result.scenario, odometry=OdometryParams(0.02, 0.02))
+    result = dataclasses.replace(result, scenario=noisy)
+    ax = plots.plot_estimation_error(result)
+    lines = _by_gid(ax, "posterior_crlb")
+    assert len(lines) == 2  # robots 3 and 6
+    expected = posterior_crlb_series(result)
+    for line, i in zip(lines, (2, 5), strict=True):
+        y = line.get_ydata()
+        ok = expected[:, i] > 0
+        assert ok.sum() > 10 and np.all(np.isnan(y[result.gps[:, i]]))
+        np.testing.assert_allclose(y[ok], expected[ok, i])
+
+
 def test_estimation_error_draws_the_crlb(result: SimulationResult) -> None:
     ax = plots.plot_estimation_error(result)
     bounds = _by_gid(ax, "crlb")
@@ -345,6 +364,11 @@ def test_error_vs_time_panels_lines_and_bound() -> None:
     np.testing.assert_allclose(_by_gid(smooth[1], "error_vs_time")[0].get_ydata(), 0.05)
     with pytest.raises(ValueError, match="needs 2 axes"):
         plots.plot_error_vs_time(t, errors, [3, 6], axes=[axes[0]])
+    posterior = np.full((200, 2), 0.004)
+    withp = plots.plot_error_vs_time(t, errors, [3, 6], crlb, window=0, posterior=posterior)
+    (pline,) = _by_gid(withp[0], "posterior_crlb")
+    np.testing.assert_allclose(pline.get_ydata(), 0.004)
+    assert pline.get_label() == "posterior CRLB"
 
 
 def test_rmse_vs_noise_error_bars_and_bound(tmp_path: Path) -> None:
@@ -365,6 +389,10 @@ def test_rmse_vs_noise_error_bars_and_bound(tmp_path: Path) -> None:
     assert ax.get_xscale() == ax.get_yscale() == "log"
     lo, hi = ax.get_ylim()
     assert lo <= 0.008 and hi >= 0.21
+    (axp,) = plots.plot_rmse_vs_noise(sigma, rmse, [6], crlb, posterior=(mean / 5, ci))
+    assert [c.get_label() for c in axp.containers] == ["raw", "avt", "CRLB", "posterior CRLB"]
+    (pline,) = _by_gid(axp, "posterior_crlb")
+    np.testing.assert_allclose(pline.get_ydata(), mean[:, 0] / 5)
     path = plots.save_rmse_vs_noise(tmp_path / "r.png", sigma, rmse, [6], crlb, title="t")
     assert path.read_bytes()[:8] == PNG_MAGIC
     path = plots.save_error_vs_time(

@@ -44,7 +44,7 @@ from numpy.typing import NDArray
 
 from avtflock.config import ScenarioWarning, build_scenario, builtin_scenarios, validate_config
 from avtflock.engine import simulate
-from avtflock.metrics import crlb_series
+from avtflock.metrics import crlb_series, posterior_crlb_series
 from avtflock.scenario import ESTIMATOR_KINDS
 from avtflock.sweep import (
     ProgressCallback,
@@ -70,11 +70,12 @@ MAX_ROBOTS_SHOWN = 6
 
 ESTIMATORS_DIR, NOISE_DIR, TIMESERIES_DIR = "estimators", "noise", "timeseries"
 TIMESERIES_FORMAT = "avtflock-compare-timeseries"
-TIMESERIES_FORMAT_VERSION = 1
+TIMESERIES_FORMAT_VERSION = 2  # 2: with the posterior CRLB
 
 PER_ROBOT_METRICS = (
     ("position_rmse_m", "RMSE robot {} [m]"),
     ("crlb_rmse_m", "CRLB robot {} [m]"),
+    ("posterior_crlb_rmse_m", "posterior CRLB robot {} [m]"),
     ("max_position_error_m", "max err robot {} [m]"),
 )
 SCALAR_METRICS = (
@@ -320,11 +321,15 @@ def estimator_table(
     return table
 
 
+#: Per-robot columns of the RMSE-vs-noise table.
+NOISE_BOUND_METRICS = ("position_rmse_m", "crlb_rmse_m", "posterior_crlb_rmse_m")
+
+
 def noise_table(result: SweepResult, ids: Sequence[str]) -> list[dict[str, Any]]:
     """``rmse_vs_noise.csv``: per (σ, estimator) the mean and 95 % interval half-width of each
     robot's position RMSE, the pooled RMSE and each robot's CRLB (``<metric>_mean``,
     ``<metric>_ci95``)."""
-    columns = [f"{h}.{i}" for h in ("position_rmse_m", "crlb_rmse_m") for i in ids]
+    columns = [f"{h}.{i}" for h in NOISE_BOUND_METRICS for i in ids]
     columns.append("position_rmse_all_m")
     out = []
     for a_rows in _by_point(aggregate(result.rows, [NOISE_KEY, ESTIMATOR_KEY], columns)):
@@ -366,7 +371,8 @@ def _read_timeseries(path: Path) -> dict[str, NDArray[Any]] | None:
                 return None
             if int(data["format_version"]) != TIMESERIES_FORMAT_VERSION:
                 return None
-            return {k: data[k] for k in ("t", "ids", "error", "crlb", "cost_per_step_us")}
+            keys = ("t", "ids", "error", "crlb", "posterior_crlb", "cost_per_step_us")
+            return {k: data[k] for k in keys}
     except (OSError, KeyError, ValueError):
         return None
 
@@ -376,7 +382,8 @@ def run_timeseries(run: SweepRun) -> dict[str, NDArray[Any]]:
 
     Returns ``t`` (T,), ``ids`` (K,) paper ids of the robots without GPS at some sample,
     ``error`` (T, K) ‖q_belief − q_true‖ (NaN while the robot has GPS), ``crlb`` (T, K)
-    (:func:`avtflock.metrics.crlb_series`, non-finite values as NaN) and
+    (:func:`avtflock.metrics.crlb_series`, non-finite values as NaN), ``posterior_crlb``
+    (T, K) (:func:`avtflock.metrics.posterior_crlb_series`) and
     ``cost_per_step_us`` () — the run's ``wall_time_s`` (simulation and metrics) per step, µs.
     """
     with warnings.catch_warnings():
@@ -386,11 +393,13 @@ def run_timeseries(run: SweepRun) -> dict[str, NDArray[Any]]:
     denied = np.flatnonzero((~res.gps).any(axis=0))
     err = np.where(res.gps, np.nan, res.position_error)[:, denied]
     bound = crlb_series(res)[:, denied]
+    posterior = posterior_crlb_series(res)[:, denied]
     return {
         "t": np.asarray(res.t, dtype=float),
         "ids": denied + 1,
         "error": err,
         "crlb": np.where(np.isfinite(bound), bound, np.nan),
+        "posterior_crlb": posterior,
         "cost_per_step_us": np.array(1e6 * res.wall_time_s / max(1, scenario.n_steps)),
     }
 
@@ -610,6 +619,7 @@ def _figures(result: CompareResult, series: Mapping[str, Mapping[str, NDArray[An
     # Error vs time: mean over the time-series seeds, per estimator; CRLB: mean over all.
     errors: dict[str, NDArray[np.float64]] = {}
     bounds: list[NDArray[np.float64]] = []
+    posteriors: list[NDArray[np.float64]] = []
     t = np.zeros(0)
     for kind in plan.estimators:
         runs = [r for r in plan.timeseries_runs if r.point[ESTIMATOR_KEY] == kind]
@@ -619,15 +629,23 @@ def _figures(result: CompareResult, series: Mapping[str, Mapping[str, NDArray[An
             t = data["t"]
             stack.append(_columns_of(data, "error", ids))
             bounds.append(_columns_of(data, "crlb", ids))
+            posteriors.append(_columns_of(data, "posterior_crlb", ids))
         errors[kind] = _nanmean(stack)
     crlb = _nanmean(bounds) if bounds and np.isfinite(np.stack(bounds)).any() else None
+    posterior = (
+        _nanmean(posteriors) if posteriors and np.isfinite(np.stack(posteriors)).any() else None
+    )
     n = len(plan.seeds)
     title = (
         f"{Path(plan.scenario).stem}: position error of GPS-denied robots, mean over "
         f"{_seed_text(plan.timeseries_seeds)} (of {n} seed{'s' * (n > 1)}); "
-        "CRLB dashed (mean over the same runs)"
+        "CRLB dashed, posterior CRLB dotted (means over the same runs)"
     )
-    files.append(save_error_vs_time(out / "error_vs_time.png", t, errors, ids, crlb, title))
+    files.append(
+        save_error_vs_time(
+            out / "error_vs_time.png", t, errors, ids, crlb, title, posterior=posterior
+        )
+    )
     # RMSE vs noise.
     levels = list(plan.noise_levels)
     rmse = {}
@@ -643,17 +661,24 @@ def _figures(result: CompareResult, series: Mapping[str, Mapping[str, NDArray[An
         )
         rmse[kind] = (mean, ci)
     # The CRLB depends on the geometry only: pooled over the runs of every estimator.
-    cols = [f"crlb_rmse_m.{i}" for i in ids]
-    pooled = _group_stats(result.noise_sweep.rows, NOISE_KEY, cols)
-    crlb_mean = np.array([[pooled[s][c]["mean"] for c in cols] for s in levels], dtype=float)
-    crlb_ci = np.array([[pooled[s][c]["ci95"] for c in cols] for s in levels], dtype=float)
-    bound = (crlb_mean, crlb_ci) if np.isfinite(crlb_mean).any() else None
+    pooled_bounds = []
+    for metric in ("crlb_rmse_m", "posterior_crlb_rmse_m"):
+        cols = [f"{metric}.{i}" for i in ids]
+        pooled = _group_stats(result.noise_sweep.rows, NOISE_KEY, cols)
+        b_mean = np.array([[pooled[s][c]["mean"] for c in cols] for s in levels], dtype=float)
+        b_ci = np.array([[pooled[s][c]["ci95"] for c in cols] for s in levels], dtype=float)
+        pooled_bounds.append((b_mean, b_ci) if np.isfinite(b_mean).any() else None)
+    bound, posterior_bound = pooled_bounds
     ns = len(plan.noise_seeds)
     title = (
         f"{Path(plan.scenario).stem}: position RMSE vs range noise, mean ± 95 % CI over "
-        f"{ns} seed{'s' * (ns > 1)}; CRLB dashed (pooled over estimators)"
+        f"{ns} seed{'s' * (ns > 1)}; CRLB dashed, posterior CRLB dotted (pooled over estimators)"
     )
-    files.append(save_rmse_vs_noise(out / "rmse_vs_noise.png", levels, rmse, ids, bound, title))
+    files.append(
+        save_rmse_vs_noise(
+            out / "rmse_vs_noise.png", levels, rmse, ids, bound, title, posterior=posterior_bound
+        )
+    )
     return files
 
 
@@ -709,12 +734,13 @@ def compare_markdown(result: CompareResult) -> str:
         "estimator",
         *(f"RMSE robot {i} [m]" for i in ids),
         *(f"CRLB robot {i} [m]" for i in ids),
+        *(f"posterior CRLB robot {i} [m]" for i in ids),
         "pooled RMSE [m]",
     ]
     nrows = []
     for r in result.noise_table:
         cells = [f"{r['noise_std_m']:g}", r["estimator"]]
-        for col in [*(f"position_rmse_m.{i}" for i in ids), *(f"crlb_rmse_m.{i}" for i in ids)]:
+        for col in [f"{h}.{i}" for h in NOISE_BOUND_METRICS for i in ids]:
             mean, ci = r.get(f"{col}_mean"), r.get(f"{col}_ci95")
             cells.append(_pm(mean, mean - ci, mean + ci) if mean is not None else "—")
         mean, ci = r.get("position_rmse_all_m_mean"), r.get("position_rmse_all_m_ci95")
@@ -754,7 +780,8 @@ one after the other in one process with the engine compiled.
   max err: the largest such error; pooled RMSE: over every GPS-denied robot and sample.
 - CRLB robot i: RMS over the same samples of the snapshot Cramér–Rao bound for the GPS robots
   it measured and the range noise σ (estimators that use past readings or odometry can go
-  below it).
+  below it). Posterior CRLB: the bound of any estimator that uses all the robot's readings so
+  far and its odometry — filters included.
 - min distance: closest two robots after the settle time; min clearance: closest approach to
   an obstacle surface (negative: inside); goal error: the flock's barycentre at the end
   against the final reference point.

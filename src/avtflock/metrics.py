@@ -11,7 +11,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from avtflock.bounds import range_crlb_rmse
+from avtflock.bounds import posterior_crlb_rmse, range_crlb_rmse, range_fisher_information
+from avtflock.ekf import ekf_predict_covariance, isotropic_covariance
 from avtflock.obstacles import obstacle_clearance
 from avtflock.results import MODE_DEAD_RECKONING, SimulationResult
 
@@ -108,12 +109,49 @@ def crlb_series(result: SimulationResult) -> NDArray[np.float64]:
     return out
 
 
-def _crlb_per_robot(result: SimulationResult, ids: NDArray[np.intp]) -> dict[str, float] | None:
-    """Per GPS-denied robot: RMS over its GPS-less samples of :func:`crlb_series`, leaving
-    out the samples whose anchors do not determine the position (dead reckoning)."""
-    if result.scenario.range_sensor.noise_std <= 0:
-        return None
-    bound = crlb_series(result)
+def posterior_crlb_series(result: SimulationResult) -> NDArray[np.float64]:
+    """Per sample and robot, the posterior CRLB on position RMSE (bounds.posterior_crlb_rmse), m.
+
+    The bound of an estimator that uses all of a GPS-denied robot's readings so far and its
+    odometry (``sensors.odometry`` noise, heading known) — filters included. Between two
+    recorded samples the robot gets one snapshot per step (the information of the later
+    sample's geometry, anchors as in :func:`crlb_series`) and the odometry noise of those
+    steps (the earlier sample's heading); exact for ``record_dt = dt``, a close approximation
+    when the geometry changes little within ``record_dt``. A GPS fix resets the bound to the
+    GPS noise; the deployment point is known (0 at t = 0 for a robot without GPS).
+
+    Returns
+    -------
+    array (T, N), m. NaN where the robot has GPS, and everywhere when σ = 0 or the run
+    recorded no (N, N) range series (cell-list runs of large swarms).
+    """
+    sc = result.scenario
+    q = result.q_true
+    t_n, n, _ = q.shape
+    out = np.full((t_n, n), np.nan)
+    sigma = sc.range_sensor.noise_std
+    ids = np.flatnonzero((~result.gps).any(axis=0))
+    if sigma <= 0 or result.range_measured.shape[-1] != n or ids.size == 0:
+        return out
+    steps = np.diff(np.round(result.t / sc.dt), prepend=-1.0)  # steps since the last sample
+    anchors = np.isfinite(result.range_measured[:, ids]) & result.gps[:, None, :]
+    info = range_fisher_information(q[:, None], q[:, ids], anchors, sigma) * steps[:, None, None]
+    odo = sc.odometry
+    theta_before = np.vstack([result.theta[:1, ids], result.theta[:-1, ids]])
+    per_step = ekf_predict_covariance(
+        np.zeros((theta_before.size, 3)), theta_before.ravel(), sc.dt, sc.unicycle.offset,
+        odo.v_noise_std, odo.omega_noise_std, 0.0,
+    ).reshape(t_n, ids.size, 3)  # fmt: skip
+    process = per_step * steps[:, None, None]
+    gps_cov = isotropic_covariance(sc.gps.noise_std, ids.size)
+    bound = posterior_crlb_rmse(info, process, result.gps[:, ids], gps_cov)
+    out[:, ids] = np.where(result.gps[:, ids], np.nan, bound)
+    return out
+
+
+def _rms_per_robot(bound: NDArray[np.float64], ids: NDArray[np.intp]) -> dict[str, float]:
+    """Per robot id: RMS over its samples of a bound series, leaving out the samples where it
+    is not finite (no GPS-less sample, or anchors that do not determine the position)."""
     out = {}
     for i in ids:
         b = bound[:, i]
@@ -188,11 +226,14 @@ def compute_metrics(result: SimulationResult) -> dict[str, Any]:
 
     range_measured_rmse = range_filtered_rmse = None
     crlb: dict[str, float] | None = None
+    pcrlb: dict[str, float] | None = None
     if result.range_measured.shape[-1] == n:  # cell-list runs record no (N, N) ranges
         true_ranges = pair_distances(q)
         range_measured_rmse = _rmse(result.range_measured - true_ranges)
         range_filtered_rmse = _rmse(result.range_filtered - true_ranges)
-        crlb = _crlb_per_robot(result, ids)
+        if sc.range_sensor.noise_std > 0:
+            crlb = _rms_per_robot(crlb_series(result), ids)
+            pcrlb = _rms_per_robot(posterior_crlb_series(result), ids)
 
     clearance = None
     if sc.obstacles.count:
@@ -213,6 +254,7 @@ def compute_metrics(result: SimulationResult) -> dict[str, Any]:
         "position_rmse_all_m": float(np.sqrt(np.mean(pooled**2))) if pooled.size else None,
         "max_position_error_m": max_err,
         "crlb_rmse_m": crlb,
+        "posterior_crlb_rmse_m": pcrlb,
         "range_rmse_measured_m": range_measured_rmse,
         "range_rmse_filtered_m": range_filtered_rmse,
         "min_interrobot_distance_m": min_dist,

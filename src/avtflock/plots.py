@@ -38,7 +38,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch
 from numpy.typing import NDArray
 
-from avtflock.metrics import crlb_series
+from avtflock.metrics import crlb_series, posterior_crlb_series
 from avtflock.results import MODE_DEAD_RECKONING, SimulationResult
 from avtflock.scenario import ESTIMATOR_KINDS
 
@@ -567,8 +567,10 @@ def plot_estimation_error(
     sample is a thin light line, its centred moving RMS over ``window`` seconds a bold line
     (a long run is otherwise a solid band). Samples in dead-reckoning mode (``mode == 2``: too
     few anchors or a degenerate geometry) are marked with crosses. Log y axis; the range
-    noise σ is a dotted reference line, and each robot's snapshot Cramér–Rao bound
-    (:func:`avtflock.metrics.crlb_series`) a dashed line in its colour.
+    noise σ is a dotted reference line, each robot's snapshot Cramér–Rao bound
+    (:func:`avtflock.metrics.crlb_series`) a dashed line in its colour, and its posterior
+    bound (:func:`avtflock.metrics.posterior_crlb_series`: any estimator using all readings
+    and odometry so far) a dotted one.
 
     Parameters
     ----------
@@ -582,7 +584,8 @@ def plot_estimation_error(
     Axes
         Per GPS-denied robot a line with gid ``"error"`` (every sample, NaN while it has GPS)
         and one with gid ``"error_rms"`` (moving RMS, legend "robot i"), its CRLB ``"crlb"``
-        (NaN where it has GPS or the bound is infinite; none without range series or noise);
+        (NaN where it has GPS or the bound is infinite; none without range series or noise)
+        and its posterior bound ``"posterior_crlb"``;
         dead-reckoning markers ``"dead_reckoning"``. Says "no GPS-denied robot" when every
         robot always has GPS.
     """
@@ -607,6 +610,8 @@ def plot_estimation_error(
     bound = crlb_series(result)[idx]
     bound = np.where(np.isfinite(bound), bound, np.nan)
     has_bound = bool(np.isfinite(bound).any())
+    posterior = posterior_crlb_series(result)[idx]
+    posterior = np.where(posterior > 0, posterior, np.nan)  # 0 (known start): off a log axis
     for i in denied:
         e = np.where(gps[:, i], np.nan, err[:, i])
         # A zero error (exact estimate) cannot be drawn on a log axis.
@@ -624,6 +629,9 @@ def plot_estimation_error(
         if has_bound:
             (bl,) = ax.plot(t, bound[:, i], color=colors[i], linestyle="--", linewidth=1.0)
             bl.set_gid("crlb")
+        if np.isfinite(posterior[:, i]).any():
+            (pl,) = ax.plot(t, posterior[:, i], color=colors[i], linestyle=":", linewidth=1.4)
+            pl.set_gid("posterior_crlb")
         if dr[:, i].any():
             sc = ax.scatter(
                 t[dr[:, i]],
@@ -889,6 +897,7 @@ def save_sweep_figures(
 
 COMPARE_FIGURE_FILES = ("error_vs_time.png", "rmse_vs_noise.png")
 _CRLB_STYLE = {"color": "black", "linestyle": "--", "linewidth": 1.2}
+_POSTERIOR_STYLE = {"color": "black", "linestyle": ":", "linewidth": 1.6}
 
 
 def estimator_color(kind: str) -> tuple[float, float, float, float]:
@@ -913,6 +922,7 @@ def plot_error_vs_time(
     crlb: NDArray[np.float64] | None = None,
     axes: Sequence[Axes] | None = None,
     window: float | None = None,
+    posterior: NDArray[np.float64] | None = None,
 ) -> list[Axes]:
     """Position error against time, one panel per GPS-denied robot, one line per estimator.
 
@@ -929,11 +939,13 @@ def plot_error_vs_time(
     axes : K Axes, optional — a new pyplot figure when omitted.
     window : float, s, optional — default duration/100, at least the sample spacing;
         0 draws every sample.
+    posterior : array (T, K), m, optional — the posterior Cramér–Rao bound, dotted black.
 
     Returns
     -------
     list of Axes
-        Lines with gid ``"error_vs_time"`` (label = estimator) and ``"crlb"``. Log y axis.
+        Lines with gid ``"error_vs_time"`` (label = estimator), ``"crlb"`` and
+        ``"posterior_crlb"``. Log y axis.
     """
     k = len(robot_ids)
     if axes is None:
@@ -968,6 +980,14 @@ def plot_error_vs_time(
                 t[idx], smooth(np.asarray(crlb, float)[:, j]), label="CRLB", **_CRLB_STYLE
             )
             bl.set_gid("crlb")
+        if posterior is not None and np.isfinite(posterior[:, j]).any():
+            (pl,) = ax.plot(
+                t[idx],
+                smooth(np.asarray(posterior, float)[:, j]),
+                label="posterior CRLB",
+                **_POSTERIOR_STYLE,
+            )
+            pl.set_gid("posterior_crlb")
         ax.set_yscale("log")
         ax.set_title(f"robot {robot}", fontsize=10)
         ax.set_ylabel(r"$\|\hat q_i - q_i\|$ [m]")
@@ -991,6 +1011,7 @@ def plot_rmse_vs_noise(
     robot_ids: Sequence[int],
     crlb: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None,
     axes: Sequence[Axes] | None = None,
+    posterior: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None,
 ) -> list[Axes]:
     """Position RMSE against the range noise σ, one panel per robot, one line per estimator.
 
@@ -1003,12 +1024,13 @@ def plot_rmse_vs_noise(
     robot_ids : K ints — the paper's 1-based ids of the columns (panel titles).
     crlb : (mean, ci95) arrays (L, K), optional — the Cramér–Rao bound, dashed black.
     axes : K Axes, optional — a new pyplot figure when omitted.
+    posterior : (mean, ci95) arrays (L, K), optional — the posterior bound, dotted black.
 
     Returns
     -------
     list of Axes
-        Error bars (containers labelled with the estimator, "CRLB") whose data lines have
-        gid ``"rmse_vs_noise"`` and ``"crlb"``;
+        Error bars (containers labelled with the estimator, "CRLB", "posterior CRLB") whose
+        data lines have gid ``"rmse_vs_noise"``, ``"crlb"`` and ``"posterior_crlb"``;
         log-log axes (a bound proportional to σ is a straight line).
     """
     k = len(robot_ids)
@@ -1020,7 +1042,7 @@ def plot_rmse_vs_noise(
     x = np.asarray(sigma, dtype=float)
     curves = dict(rmse)
     # Sideways shift by a few percent of a log decade, so that error bars stay apart.
-    names = [*curves, "CRLB"]
+    names = [*curves, "CRLB", "posterior CRLB"]
     shift = {name: 1.0 + 0.015 * (i - (len(names) - 1) / 2) for i, name in enumerate(names)}
 
     def draw(ax: Axes, xs, mean, ci, gid: str, label: str, **style: object) -> list[float]:
@@ -1047,6 +1069,12 @@ def plot_rmse_vs_noise(
         if crlb is not None:
             m, c = np.asarray(crlb[0], float)[:, j], np.asarray(crlb[1], float)[:, j]
             shown += draw(ax, x * shift["CRLB"], m, c, "crlb", "CRLB", **_CRLB_STYLE)
+        if posterior is not None:
+            m, c = np.asarray(posterior[0], float)[:, j], np.asarray(posterior[1], float)[:, j]
+            shown += draw(
+                ax, x * shift["posterior CRLB"], m, c, "posterior_crlb", "posterior CRLB",
+                **_POSTERIOR_STYLE,
+            )  # fmt: skip
         ax.set_xscale("log")
         ax.set_yscale("log")
         if shown:
@@ -1097,13 +1125,14 @@ def save_error_vs_time(
     robot_ids: Sequence[int],
     crlb: NDArray[np.float64] | None = None,
     title: str = "",
+    posterior: NDArray[np.float64] | None = None,
 ) -> Path:
     """Write :func:`plot_error_vs_time` as a PNG (Agg canvas, no pyplot figure left)."""
     return _save_panels(
         path,
         len(robot_ids),
         (6.0, 2.6),
-        lambda axes: plot_error_vs_time(t, errors, robot_ids, crlb, axes=axes),
+        lambda axes: plot_error_vs_time(t, errors, robot_ids, crlb, axes=axes, posterior=posterior),
         title,
         sharex=True,
     )
@@ -1116,12 +1145,15 @@ def save_rmse_vs_noise(
     robot_ids: Sequence[int],
     crlb: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None,
     title: str = "",
+    posterior: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None,
 ) -> Path:
     """Write :func:`plot_rmse_vs_noise` as a PNG (Agg canvas, no pyplot figure left)."""
     return _save_panels(
         path,
         len(robot_ids),
         (5.5, 3.2),
-        lambda axes: plot_rmse_vs_noise(sigma, rmse, robot_ids, crlb, axes=axes),
+        lambda axes: plot_rmse_vs_noise(
+            sigma, rmse, robot_ids, crlb, axes=axes, posterior=posterior
+        ),
         title,
     )

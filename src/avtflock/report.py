@@ -63,6 +63,12 @@ METRIC_MEANINGS: dict[str, tuple[str, str]] = {
         "estimator that uses one snapshot of ranges (filters that use history or odometry, "
         "like AVT or the EKF, can go below).",
     ),
+    "posterior_crlb_rmse_m": (
+        "posterior Cramér–Rao bound [m]",
+        "Per robot, the RMS over its GPS-less samples of the posterior Cramér–Rao bound: the "
+        "limit of any estimator that uses all the robot's range readings so far and its "
+        "odometry (filters included; the EKF can reach it).",
+    ),
     "range_rmse_measured_m": (
         "range RMSE, measured [m]",
         "Root mean square error of the raw range readings against the true distances.",
