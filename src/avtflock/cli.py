@@ -9,8 +9,9 @@ from __future__ import annotations
 import sys
 import time
 import warnings
+from collections.abc import Callable
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any, TypeVar
 
 import typer
 from rich.console import Console
@@ -29,6 +30,12 @@ from avtflock.config import (
 from avtflock.results import RunDirectoryError
 from avtflock.scenario import ESTIMATOR_KINDS
 
+if TYPE_CHECKING:  # the sweep machinery is imported when a command needs it
+    from avtflock.compare import CompareResult
+    from avtflock.sweep import SweepProgressBar
+
+T = TypeVar("T")
+
 app = typer.Typer(
     add_completion=False,
     no_args_is_help=False,
@@ -42,6 +49,34 @@ out = Console(highlight=False)
 def _fail(message: str) -> None:
     err.print(f"[bold red]error:[/] {message}", soft_wrap=True)
     raise typer.Exit(code=2)
+
+
+def _run_runs(bar: SweepProgressBar, kept_in: Path, work: Callable[[], T]) -> T:
+    """Run a sweep-like job under its progress bar and turn its failures into exit codes:
+    bad input 2 (one line), a failed run 1, Ctrl-C 130 — saying where finished runs are kept."""
+    from rich.markup import escape
+
+    from avtflock.sweep import SweepError, SweepInterrupted, SweepRunError
+
+    try:
+        return work()
+    except SweepError as exc:
+        bar.close()
+        _fail(escape(str(exc)))
+    except SweepInterrupted as exc:
+        bar.close()
+        err.print(
+            f"[bold yellow]interrupted:[/] {exc.done} of {exc.total} runs done, kept in "
+            f"{escape(str(kept_in))}; rerun the same command to resume",
+            soft_wrap=True,
+        )
+        raise typer.Exit(code=130) from None
+    except SweepRunError as exc:
+        bar.close()
+        err.print(f"[bold red]error:[/] {escape(str(exc))}; finished runs are kept", soft_wrap=True)
+        raise typer.Exit(code=1) from None
+    finally:
+        bar.close()
 
 
 def _parse_sets(sets: list[str] | None) -> dict[str, Any]:
@@ -230,9 +265,7 @@ def sweep(
 
     from avtflock.sweep import (
         SweepError,
-        SweepInterrupted,
         SweepProgressBar,
-        SweepRunError,
         load_sweep,
         run_sweep,
     )
@@ -251,27 +284,13 @@ def sweep(
     points, seeds = len(plan.points), len(plan.seeds)
     label = f"{points} point{'s' * (points > 1)} × {seeds} seed{'s' * (seeds > 1)}{where}"
     bar = SweepProgressBar(console=err, description=label)
-    try:
-        result = run_sweep(
+    result = _run_runs(
+        bar,
+        out_dir / "runs",
+        lambda: run_sweep(
             plan, out_dir, workers=workers, scheduler=scheduler, dask_local=dask_local, progress=bar
-        )
-    except SweepError as exc:
-        bar.close()
-        _fail(escape(str(exc)))
-    except SweepInterrupted as exc:
-        bar.close()
-        err.print(
-            f"[bold yellow]interrupted:[/] {exc.done} of {exc.total} runs done, kept in "
-            f"{escape(str(out_dir / 'runs'))}; rerun the same command to resume",
-            soft_wrap=True,
-        )
-        raise typer.Exit(code=130) from None
-    except SweepRunError as exc:
-        bar.close()
-        err.print(f"[bold red]error:[/] {escape(str(exc))}; finished runs are kept", soft_wrap=True)
-        raise typer.Exit(code=1) from None
-    finally:
-        bar.close()
+        ),
+    )
     files = [p.name for p in result.files]
     if plots:
         from avtflock.plots import save_sweep_figures
@@ -484,7 +503,7 @@ def compare(
     from rich.markup import escape
 
     from avtflock.compare import load_compare, run_compare, table_cells
-    from avtflock.sweep import SweepError, SweepInterrupted, SweepProgressBar, SweepRunError
+    from avtflock.sweep import SweepError, SweepProgressBar
 
     if workers is not None and workers < 1:
         _fail(f"--workers: need at least 1 (got {workers})")
@@ -514,27 +533,13 @@ def compare(
         f"{len(plan.noise_levels)} σ × {len(plan.noise_seeds)} seeds"
     )
     bar = SweepProgressBar(console=err, description=label)
-    try:
+
+    def compare() -> CompareResult:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ScenarioWarning)  # already shown
-            result = run_compare(plan, out_dir=out_dir, workers=workers, progress=bar)
-    except SweepError as exc:
-        bar.close()
-        _fail(escape(str(exc)))
-    except SweepInterrupted as exc:
-        bar.close()
-        err.print(
-            f"[bold yellow]interrupted:[/] {exc.done} of {exc.total} runs done, kept in "
-            f"{escape(str(out_dir))}; rerun the same command to resume",
-            soft_wrap=True,
-        )
-        raise typer.Exit(code=130) from None
-    except SweepRunError as exc:
-        bar.close()
-        err.print(f"[bold red]error:[/] {escape(str(exc))}; finished runs are kept", soft_wrap=True)
-        raise typer.Exit(code=1) from None
-    finally:
-        bar.close()
+            return run_compare(plan, out_dir=out_dir, workers=workers, progress=bar)
+
+    result = _run_runs(bar, out_dir, compare)
     header, rows = table_cells(result)
     # One column per estimator: fits a terminal better than one column per metric.
     table = Table(title=f"{Path(scenario).stem}: {len(plan.seeds)} seeds, mean ± 95 % CI")
