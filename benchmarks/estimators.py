@@ -42,8 +42,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     warnings.simplefilter("ignore", avtflock.ScenarioWarning)
     rows = [
-        "| estimator | paper steps/s | paper µs/step | swarm 1 000 steps/s "
-        "| swarm µs/robot-step |",
+        "| estimator | paper steps/s | paper µs/step | swarm 1 000 steps/s | swarm µs/robot-step |",
         "|---|---|---|---|---|",
     ]
     for kind in args.kinds.split(","):

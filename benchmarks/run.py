@@ -8,9 +8,9 @@ stopped by an address-space limit instead of the machine's OOM killer:
 
 1. the engine worker loads the scenario, warms up (numba compilation or cache load, first-call
    imports) with a short run of the same case, times a 1-step run (the fixed cost of a call:
-   initial placement, GPS events, end-of-run metrics), then times one ``simulate()`` call of
-   n steps. steps/s = (n − 1) / (wall(n) − wall(1)), the stepping loop; the whole call is
-   reported too;
+   initial placement, GPS events, the fixed part of the end-of-run metrics), then times one
+   ``simulate()`` call of n steps. steps/s = (n − 1) / (wall(n) − wall(1)), the stepping loop
+   plus the metrics work that grows with the run length; the whole call is reported too;
 2. the baseline worker runs :func:`baseline.run_baseline` (dense (N, N) NumPy, see
    ``benchmarks/baseline.py``) for a few warm-up steps, then for as many steps as fit in the
    baseline budget. It is skipped ("—") where its (N, N) arrays would not fit in
@@ -497,8 +497,9 @@ def _markdown(cases: list[Case], args: argparse.Namespace, started: str) -> str:
         "*steps/s*: (n − 1) / (wall(n) − wall(1)) for `simulate()` calls of n steps and of 1 "
         "step of the same case, after a warm-up call (numba compilation excluded): the "
         "stepping loop without the fixed cost of a call (initial placement, GPS events, "
-        "end-of-run metrics); *wall s*: the whole n-step `simulate()` call, fixed cost "
-        "included. *µs per robot-step*: "
+        "the fixed part of the end-of-run metrics; the part that grows with the run, e.g. "
+        "the Cramér–Rao bounds, stays in); *wall s*: the whole n-step `simulate()` call, "
+        "fixed cost included. *µs per robot-step*: "
         "1e6 / (steps/s × N). *peak RSS*: VmHWM of the fresh worker process that ran the "
         "warm-up and the timed run (includes ≈ "
         f"{_fmt(_median([c.engine.get('rss_after_import_mb') for c in cases]))} MB of "

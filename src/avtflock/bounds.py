@@ -17,8 +17,9 @@ E[(q̂ − q)(q̂ − q)ᵀ] ≥ P_k with the recursion
     P_k⁻ = P_{k−1} + Q_k,   P_k = (I + P_k⁻ J_k)⁻¹ P_k⁻,   Q_k = Δt² G Σ_u Gᵀ,
 
 (the information form J_k = (P_k⁻)⁻¹ + J_snapshot, written so that P = 0 — a known start —
-and a singular J are allowed). It bounds every estimator here, filters included; the EKF
-attains it when its linearisation is good.
+and a singular J are allowed). It bounds every estimator that uses those ranges and that
+odometry, filters included (not the cooperative one, which also ranges to robots whose
+position is unknown); the EKF attains it when its linearisation is good.
 
 References
 ----------

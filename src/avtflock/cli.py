@@ -39,7 +39,8 @@ T = TypeVar("T")
 app = typer.Typer(
     add_completion=False,
     no_args_is_help=False,
-    help="Flocking of unicycle robots when some have no GPS (AVT + multilateration).",
+    help="Flocking of unicycle robots when some have no GPS: range-only localisation (AVT, "
+    "moving filters, Kalman filters, EKF) and the paper's PI flocking.",
     pretty_exceptions_enable=False,
 )
 err = Console(stderr=True, highlight=False)
@@ -477,7 +478,7 @@ def compare(
         ),
     ] = None,
     noise_levels: Annotated[
-        str, typer.Option(help="Range-noise σ values [m] of the RMSE-vs-noise sweep.")
+        str, typer.Option(help="Range-noise σ values in m of the RMSE-vs-noise sweep.")
     ] = "0.02,0.05,0.1",
     noise_seeds: Annotated[
         int | None, typer.Option(help="Seeds per point of the noise sweep (default: --seeds).")

@@ -10,13 +10,14 @@ in-process reruns for the time series::
     OUT/
       estimators/       sweep: estimator.kind × seeds (runs/, runs.csv, aggregate.csv, ...)
       noise/            sweep: sensors.range.noise_std × estimator.kind × noise seeds
-      timeseries/<id>.npz  position error and CRLB of the GPS-denied robots of the first
-                        ``timeseries_seeds`` seeds of each estimator (id = the sweep run's id)
+      timeseries/<id>.npz  position error, CRLB and posterior CRLB of the GPS-denied robots
+                        of the first ``timeseries_seeds`` seeds of each estimator (id = the
+                        sweep run's id)
       compare.md        the tables below, with their definitions
       compare.csv       one row per estimator: mean and 95 % interval of each main metric
-      rmse_vs_noise.csv one row per (σ, estimator): position RMSE and CRLB per robot
-      error_vs_time.png position error vs time per estimator, with the CRLB
-      rmse_vs_noise.png position RMSE vs range noise σ per estimator, with the CRLB
+      rmse_vs_noise.csv one row per (σ, estimator): position RMSE and both bounds per robot
+      error_vs_time.png position error vs time per estimator, with the CRLB and posterior CRLB
+      rmse_vs_noise.png position RMSE vs range noise σ per estimator, with both bounds
 
 Statistics over seeds (``compare.csv``): for every metric the mean and the Student-t 95 %
 interval of the mean (``<metric>_mean``, ``_lo``, ``_hi``; no interval with one seed);
@@ -211,7 +212,7 @@ def load_compare(
     sets = dict(overrides or {})
     if ESTIMATOR_KEY in sets:
         raise CompareError(
-            f"overrides: {ESTIMATOR_KEY} is what compare varies; choose with estimators "
+            f"overrides: {ESTIMATOR_KEY} is what compare varies; choose them with --estimators "
             f"(allowed: {', '.join(ESTIMATOR_KINDS)})"
         )
     main = {"scenario": source, "seeds": seed_list, "set": sets, "grid": {ESTIMATOR_KEY: kinds}}
@@ -780,8 +781,9 @@ one after the other in one process with the engine compiled.
   max err: the largest such error; pooled RMSE: over every GPS-denied robot and sample.
 - CRLB robot i: RMS over the same samples of the snapshot Cramér–Rao bound for the GPS robots
   it measured and the range noise σ (estimators that use past readings or odometry can go
-  below it). Posterior CRLB: the bound of any estimator that uses all the robot's readings so
-  far and its odometry — filters included.
+  below it). Posterior CRLB: the bound of any estimator that uses all the robot's ranges to
+  GPS robots so far and its odometry — filters included (cooperative also ranges to GPS-denied
+  robots, which the bound does not count).
 - min distance: closest two robots after the settle time; min clearance: closest approach to
   an obstacle surface (negative: inside); goal error: the flock's barycentre at the end
   against the final reference point.

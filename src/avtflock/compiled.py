@@ -1,7 +1,8 @@
 """The engine's per-step pipeline compiled with numba: the fast path of :func:`avtflock.simulate`.
 
 This module is a second implementation of the same equations as the reference NumPy kernels
-(geometry, AVT, sensing, multilateration, flocking, unicycle), fused into one loop over a chunk
+(geometry, AVT, range filters, EKF, sensing, multilateration and its Gauss–Newton / Huber
+refinement, flocking, unicycle), fused into one loop over a chunk
 of time steps so that small swarms are not dominated by per-step Python overhead. It is kept
 equal to the reference path by tests (``tests/test_compiled.py``): same noise draws, same
 results to floating-point tolerance. Each block names the equation it computes.

@@ -3,8 +3,9 @@
 Every step, for all robots at once:
 
 1. GPS robots read a (noisy) GPS fix of their offset point.
-2. GPS-denied robots measure ranges to the GPS robots within sensor range (the
-   ``cooperative`` estimator: to every robot in range).
+2. GPS-denied robots measure ranges to the (at most ``max_anchors`` nearest) GPS robots
+   within sensor range (the ``cooperative`` estimator: GPS robots first, then the nearest
+   GPS-denied ones).
 3. Range-level estimators (``raw``, ``avt``, ``mean``, ``median``, ``kf``) filter each range
    channel; with ≥ 3 usable anchors and a well-conditioned geometry the robot multilaterates
    (eq. (18)-(20), optionally refined by Gauss–Newton / Huber), otherwise it dead-reckons.

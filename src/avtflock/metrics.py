@@ -112,8 +112,9 @@ def crlb_series(result: SimulationResult) -> NDArray[np.float64]:
 def posterior_crlb_series(result: SimulationResult) -> NDArray[np.float64]:
     """Per sample and robot, the posterior CRLB on position RMSE (bounds.posterior_crlb_rmse), m.
 
-    The bound of an estimator that uses all of a GPS-denied robot's readings so far and its
-    odometry (``sensors.odometry`` noise, heading known) — filters included. Between two
+    The bound of an estimator that uses all of a GPS-denied robot's ranges to GPS robots so
+    far and its odometry (``sensors.odometry`` noise, heading known) — filters included; the
+    cooperative estimator's ranges to GPS-denied robots are not counted. Between two
     recorded samples the robot gets one snapshot per step (the information of the later
     sample's geometry, anchors as in :func:`crlb_series`) and the odometry noise of those
     steps (the earlier sample's heading); exact for ``record_dt = dt``, a close approximation

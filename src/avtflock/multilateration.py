@@ -13,6 +13,9 @@ other in the tests:
 * :func:`multilaterate_batch` -- all robots at once (the engine's hot path), with a validity
   mask and an ``ok`` flag instead of exceptions.
 
+:func:`refine_positions` then optionally refines the linear solution by Gauss–Newton (plain or
+Huber loss, :func:`range_residual_cost`) on the range residuals themselves.
+
 References
 ----------
 Paper §4.3, eq. (18)-(20), with the sign correction of NOTES.md item 3 (the seed text prints the

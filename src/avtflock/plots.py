@@ -567,7 +567,7 @@ def plot_estimation_error(
     sample is a thin light line, its centred moving RMS over ``window`` seconds a bold line
     (a long run is otherwise a solid band). Samples in dead-reckoning mode (``mode == 2``: too
     few anchors or a degenerate geometry) are marked with crosses. Log y axis; the range
-    noise σ is a dotted reference line, each robot's snapshot Cramér–Rao bound
+    noise σ is a dash-dotted reference line, each robot's snapshot Cramér–Rao bound
     (:func:`avtflock.metrics.crlb_series`) a dashed line in its colour, and its posterior
     bound (:func:`avtflock.metrics.posterior_crlb_series`: any estimator using all readings
     and odometry so far) a dotted one.
@@ -648,7 +648,7 @@ def plot_estimation_error(
     sigma = result.scenario.range_sensor.noise_std
     if sigma > 0:
         ax.axhline(
-            sigma, color="0.4", linestyle=":", linewidth=1.2, label=f"range noise σ = {sigma:g} m"
+            sigma, color="0.4", linestyle="-.", linewidth=1.0, label=f"range noise σ = {sigma:g} m"
         ).set_gid("sigma")
     _mark_times(ax, result, colors, label=False)
     handles, _ = ax.get_legend_handles_labels()
@@ -660,6 +660,17 @@ def plot_estimation_error(
     if has_bound:
         handles.append(
             Line2D([], [], color="0.3", linestyle="--", linewidth=1.0, label="Cramér–Rao bound")
+        )
+    if np.isfinite(posterior).any():
+        handles.append(
+            Line2D(
+                [],
+                [],
+                color="0.3",
+                linestyle=":",
+                linewidth=1.4,
+                label="posterior Cramér–Rao bound",
+            )
         )
     ax.set_yscale("log")
     ax.set_xlim(result.t[0], result.t[-1])

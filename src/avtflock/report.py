@@ -66,8 +66,9 @@ METRIC_MEANINGS: dict[str, tuple[str, str]] = {
     "posterior_crlb_rmse_m": (
         "posterior Cramér–Rao bound [m]",
         "Per robot, the RMS over its GPS-less samples of the posterior Cramér–Rao bound: the "
-        "limit of any estimator that uses all the robot's range readings so far and its "
-        "odometry (filters included; the EKF can reach it).",
+        "limit of any estimator that uses all the robot's ranges to GPS robots so far and "
+        "its odometry (filters included; the EKF can reach it; the cooperative estimator's "
+        "ranges to GPS-denied robots are not counted).",
     ),
     "range_rmse_measured_m": (
         "range RMSE, measured [m]",
@@ -75,7 +76,8 @@ METRIC_MEANINGS: dict[str, tuple[str, str]] = {
     ),
     "range_rmse_filtered_m": (
         "range RMSE, filtered [m]",
-        "The same for the ranges after the estimator (the AVT value, or the raw reading).",
+        "The same for the ranges after the estimator: the range filter's output (the raw "
+        "reading for raw); for ekf and cooperative the ranges its estimate implies.",
     ),
     "min_interrobot_distance_m": (
         "min inter-robot distance after settling [m]",
@@ -108,7 +110,8 @@ METRIC_MEANINGS: dict[str, tuple[str, str]] = {
     "dead_reckoning_fraction": (
         "dead-reckoning fraction",
         "Fraction of the GPS-denied samples in which a robot had too few usable anchors (or "
-        "a degenerate geometry) and dead-reckoned instead of multilaterating.",
+        "a degenerate geometry) and dead-reckoned instead of multilaterating; for ekf and "
+        "cooperative: samples without any range.",
     ),
     "wall_time_s": (
         "simulation wall time [s]",
@@ -167,8 +170,8 @@ FIGURE_CAPTIONS = {
     "interrobot_distances.png": "Distances between robots against the desired spacing d "
     "(paper Fig. 7; Fig. 9 for a raw run).",
     "estimation_error.png": (
-        "Position error ‖q̂ − q‖ of each robot while it has no GPS, with its Cramér–Rao bound "
-        "(dashed)."
+        "Position error ‖q̂ − q‖ of each robot while it has no GPS, with its snapshot "
+        "Cramér–Rao bound (dashed) and posterior bound (dotted)."
     ),
 }
 

@@ -19,12 +19,16 @@ t                       (T,) float      sample times, s
 q_true                  (T, N, 2)       true offset-point positions q_l (eq. (14)), m
 theta                   (T, N)          true headings, rad
 q_belief                (T, N, 2)       what each robot believes and broadcasts: its GPS fix,
-                                        its multilateration estimate, or its dead-reckoned
-                                        position, m
+                                        its estimate (multilateration or EKF), or its
+                                        dead-reckoned position, m
 gps                     (T, N) bool     GPS available
-mode                    (T, N) int8     0 GPS, 1 multilateration, 2 dead reckoning
-range_measured          (T, N, N)       range robot i measured to GPS robot j, m (NaN: none)
-range_filtered          (T, N, N)       range after the estimator (AVT value or raw), m (NaN)
+mode                    (T, N) int8     0 GPS, 1 estimate (multilateration, or an EKF
+                                        update with >= 1 range), 2 dead reckoning
+range_measured          (T, N, N)       range robot i measured to robot j (a GPS robot;
+                                        cooperative: any robot), m (NaN: none)
+range_filtered          (T, N, N)       range after the estimator (the range filter's
+                                        output; raw: the reading; ekf, cooperative: the
+                                        range its estimate implies), m (NaN: none)
 command                 (T, N, 2)       offset-point velocity command u_p (eq. (21)), m/s
 inputs                  (T, N, 2)       applied [v, ω] after saturation, m/s and rad/s
 q_ref                   (T, 2)          reference q_d, m
