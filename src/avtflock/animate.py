@@ -27,8 +27,6 @@ Seed paper §5 (the experiment the default ``paper`` scenario reproduces).
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -45,7 +43,7 @@ from matplotlib.textpath import TextPath
 from matplotlib.transforms import IdentityTransform
 from numpy.typing import NDArray
 
-from avtflock.results import SimulationResult
+from avtflock.results import SimulationResult, atomic_path
 
 FORMATS: tuple[str, ...] = ("mp4", "gif")
 DEFAULT_FPS = 20.0
@@ -728,19 +726,12 @@ def animate(
     start = time.perf_counter()
     scene = _Scene(result, frames, fps, DPI[kind] if dpi is None else float(dpi))
     out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(dir=out.parent, prefix=f".{out.stem}.", suffix=f".{kind}")
-    os.close(fd)
-    tmp = Path(tmp_name)
     try:
-        if kind == "mp4":
-            _write_mp4(scene, tmp, fps, progress)
-        else:
-            _write_gif(scene, tmp, fps, progress)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, out)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+        with atomic_path(out, suffix=f".{kind}") as tmp:  # the writers go by the extension
+            if kind == "mp4":
+                _write_mp4(scene, tmp, fps, progress)
+            else:
+                _write_gif(scene, tmp, fps, progress)
     finally:
         scene.close()
     return AnimationInfo(

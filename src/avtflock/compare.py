@@ -31,8 +31,6 @@ process and share the cores, so they are not used).
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 import tomllib
 import warnings
 from collections.abc import Mapping, Sequence
@@ -46,6 +44,7 @@ from numpy.typing import NDArray
 from avtflock.config import ScenarioWarning, build_scenario, builtin_scenarios, validate_config
 from avtflock.engine import simulate
 from avtflock.metrics import crlb_series, posterior_crlb_series
+from avtflock.results import atomic_file
 from avtflock.scenario import ESTIMATOR_KINDS
 from avtflock.sweep import (
     ProgressCallback,
@@ -355,14 +354,8 @@ def _by_point(agg: Sequence[Mapping[str, Any]]) -> list[list[Mapping[str, Any]]]
 
 
 def _atomic_npz(path: Path, arrays: Mapping[str, NDArray[Any]]) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez_compressed(fh, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_file(path) as fh:
+        np.savez_compressed(fh, **arrays)
 
 
 def _read_timeseries(path: Path) -> dict[str, NDArray[Any]] | None:

@@ -429,10 +429,7 @@ def _run_chunk_numpy(scenario, state, k0, k1, key, q_refs, v_refs, k_rec, row, r
 
         if position_level:
             belief, ok = _ekf_beliefs(scenario, state, avail, fix, measured, valid)
-            # the ranges the estimate implies, for the record (and the CRLB's anchor set)
-            anchor_pos = np.where(avail[:, None], fix, state.predicted)
-            implied = np.linalg.norm(belief[:, None, :] - anchor_pos[None, :, :], axis=2)
-            filtered = np.where(valid, implied, np.nan)
+            filtered = None  # the ranges the estimate implies: computed when recorded
         else:
             if est.kind == "raw":
                 usable, filtered = valid, measured
@@ -480,6 +477,10 @@ def _run_chunk_numpy(scenario, state, k0, k1, key, q_refs, v_refs, k_rec, row, r
                 avail, MODE_GPS, np.where(ok, MODE_MULTILATERATION, MODE_DEAD_RECKONING)
             )
             rec["range_measured"][row] = measured
+            if filtered is None:  # ekf: the range from the estimate to each anchor it read
+                anchor_pos = np.where(avail[:, None], fix, state.predicted)
+                implied = np.linalg.norm(belief[:, None, :] - anchor_pos[None, :, :], axis=2)
+                filtered = np.where(valid, implied, np.nan)
             rec["range_filtered"][row] = filtered
             rec["command"][row] = command
             rec["inputs"][row] = inputs

@@ -40,8 +40,6 @@ from __future__ import annotations
 import csv
 import json
 import math
-import os
-import tempfile
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
@@ -54,6 +52,7 @@ from avtflock.results import (
     MODE_GPS,
     MODE_MULTILATERATION,
     SimulationResult,
+    atomic_file,
 )
 
 CSV_FILES = ("poses.csv", "beliefs.csv", "ranges.csv", "commands.csv", "reference.csv")
@@ -75,17 +74,10 @@ class ExportError(ValueError):
 
 def _write_rows(path: Path, header: Sequence[str], columns: Sequence[Iterable[Any]]) -> Path:
     """Write columns (equal-length iterables of Python scalars) via a temporary file."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    try:
-        with os.fdopen(fd, "w", newline="") as fh:
-            writer = csv.writer(fh, lineterminator="\n")
-            writer.writerow(header)
-            writer.writerows(zip(*columns, strict=True))
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_file(path, "w", newline="") as fh:
+        writer = csv.writer(fh, lineterminator="\n")
+        writer.writerow(header)
+        writer.writerows(zip(*columns, strict=True))
     return path
 
 
@@ -471,95 +463,88 @@ def export_mcap(result: SimulationResult, path: str | Path) -> Path:
     meas, filt = result.range_measured, result.range_filtered
     has = np.isfinite(meas) | np.isfinite(filt)
 
-    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            w = Writer(fh, compression=CompressionType.ZSTD)
-            w.start(profile="", library=f"avtflock {_version()}")
-            schema_ids = {
-                name: w.register_schema(name, "jsonschema", json.dumps(schema).encode())
-                for name, schema in SCHEMAS.items()
-            }
-            channel: dict[str, int] = {}
-            for topic in topics:
-                kind = topic.rsplit("/", 1)[1]
-                schema = {
-                    "ranges": "avtflock.Ranges",
-                    "gps": "avtflock.GpsState",
-                    "scene": "foxglove.SceneUpdate",
-                }.get(kind, "foxglove.PoseInFrame")
-                channel[topic] = w.register_channel(topic, "json", schema_ids[schema])
-            seq = dict.fromkeys(topics, 0)
+    with atomic_file(out) as fh:
+        w = Writer(fh, compression=CompressionType.ZSTD)
+        w.start(profile="", library=f"avtflock {_version()}")
+        schema_ids = {
+            name: w.register_schema(name, "jsonschema", json.dumps(schema).encode())
+            for name, schema in SCHEMAS.items()
+        }
+        channel: dict[str, int] = {}
+        for topic in topics:
+            kind = topic.rsplit("/", 1)[1]
+            schema = {
+                "ranges": "avtflock.Ranges",
+                "gps": "avtflock.GpsState",
+                "scene": "foxglove.SceneUpdate",
+            }.get(kind, "foxglove.PoseInFrame")
+            channel[topic] = w.register_channel(topic, "json", schema_ids[schema])
+        seq = dict.fromkeys(topics, 0)
 
-            def put(topic: str, ns: int, data: bytes) -> None:
-                w.add_message(
-                    channel[topic], log_time=ns, data=data, publish_time=ns, sequence=seq[topic]
-                )
-                seq[topic] += 1
+        def put(topic: str, ns: int, data: bytes) -> None:
+            w.add_message(
+                channel[topic], log_time=ns, data=data, publish_time=ns, sequence=seq[topic]
+            )
+            seq[topic] += 1
 
-            if n_t:
-                put("/scene", times[0], _scene_msg(result, times[0]))
-            for k in range(n_t):
-                ns = times[k]
-                put("/reference", ns, _pose_msg(ns, ref[k][0], ref[k][1], 0.0))
-                for i in range(n):
-                    rid = i + 1
-                    put(f"/robot_{rid}/pose", ns, _pose_msg(ns, *q[k][i], theta[k][i]))
-                    put(
-                        f"/robot_{rid}/gps",
-                        ns,
-                        json.dumps(
-                            {
-                                "timestamp": _stamp(ns),
-                                "robot": rid,
-                                "available": gps[k][i],
-                                "mode": MODE_NAMES.get(mode[k][i], str(mode[k][i])),
-                            },
-                            separators=(",", ":"),
-                        ).encode(),
-                    )
-                    if not gps[k][i]:
-                        put(f"/robot_{rid}/estimate", ns, _pose_msg(ns, *belief[k][i], theta[k][i]))
-                    anchors = np.flatnonzero(has[k, i])
-                    if anchors.size:
-                        readings = [
-                            {
-                                "anchor": int(j) + 1,
-                                "measured": _finite(float(meas[k, i, j])),
-                                "filtered": _finite(float(filt[k, i, j])),
-                            }
-                            for j in anchors
-                        ]
-                        msg = {"timestamp": _stamp(ns), "robot": rid, "readings": readings}
-                        put(f"/robot_{rid}/ranges", ns, json.dumps(msg).encode())
-            w.add_metadata(
-                "avtflock",
-                {
-                    "scenario": sc.name,
-                    "seed": str(result.seed),
-                    "estimator": sc.estimator.kind,
-                    "controller": sc.flocking.controller,
-                    "n_robots": str(n),
-                    "frame_id": FRAME_ID,
-                    "robot_ids": "1-based (paper ids)",
-                },
-            )
-            w.add_metadata(
-                "metrics",
-                {k: json.dumps(v) for k, v in result.metrics.items()},
-            )
-            if sc.source:
-                w.add_attachment(
-                    create_time=0,
-                    log_time=times[0] if times else 0,
-                    name="scenario.toml",
-                    media_type="application/toml",
-                    data=sc.source.encode(),
+        if n_t:
+            put("/scene", times[0], _scene_msg(result, times[0]))
+        for k in range(n_t):
+            ns = times[k]
+            put("/reference", ns, _pose_msg(ns, ref[k][0], ref[k][1], 0.0))
+            for i in range(n):
+                rid = i + 1
+                put(f"/robot_{rid}/pose", ns, _pose_msg(ns, *q[k][i], theta[k][i]))
+                put(
+                    f"/robot_{rid}/gps",
+                    ns,
+                    json.dumps(
+                        {
+                            "timestamp": _stamp(ns),
+                            "robot": rid,
+                            "available": gps[k][i],
+                            "mode": MODE_NAMES.get(mode[k][i], str(mode[k][i])),
+                        },
+                        separators=(",", ":"),
+                    ).encode(),
                 )
-            w.finish()
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+                if not gps[k][i]:
+                    put(f"/robot_{rid}/estimate", ns, _pose_msg(ns, *belief[k][i], theta[k][i]))
+                anchors = np.flatnonzero(has[k, i])
+                if anchors.size:
+                    readings = [
+                        {
+                            "anchor": int(j) + 1,
+                            "measured": _finite(float(meas[k, i, j])),
+                            "filtered": _finite(float(filt[k, i, j])),
+                        }
+                        for j in anchors
+                    ]
+                    msg = {"timestamp": _stamp(ns), "robot": rid, "readings": readings}
+                    put(f"/robot_{rid}/ranges", ns, json.dumps(msg).encode())
+        w.add_metadata(
+            "avtflock",
+            {
+                "scenario": sc.name,
+                "seed": str(result.seed),
+                "estimator": sc.estimator.kind,
+                "controller": sc.flocking.controller,
+                "n_robots": str(n),
+                "frame_id": FRAME_ID,
+                "robot_ids": "1-based (paper ids)",
+            },
+        )
+        w.add_metadata(
+            "metrics",
+            {k: json.dumps(v) for k, v in result.metrics.items()},
+        )
+        if sc.source:
+            w.add_attachment(
+                create_time=0,
+                log_time=times[0] if times else 0,
+                name="scenario.toml",
+                media_type="application/toml",
+                data=sc.source.encode(),
+            )
+        w.finish()
     return out

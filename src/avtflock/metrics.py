@@ -97,16 +97,25 @@ def crlb_series(result: SimulationResult) -> NDArray[np.float64]:
     recorded no (N, N) range series (cell-list runs of large swarms).
     """
     q = result.q_true
-    t, n, _ = q.shape
-    out = np.full((t, n), np.nan)
+    out = np.full(q.shape[:2], np.nan)
+    ids, anchors = _bound_anchors(result)
     sigma = result.scenario.range_sensor.noise_std
-    if sigma <= 0 or result.range_measured.shape[-1] != n:
-        return out
-    for i in np.flatnonzero((~result.gps).any(axis=0)):  # one robot at a time: (T', N, 2)
+    for k, i in enumerate(ids):  # one robot at a time: (T', N, 2)
         rows = ~result.gps[:, i]
-        anchors = np.isfinite(result.range_measured[rows, i]) & result.gps[rows]
-        out[rows, i] = range_crlb_rmse(q[rows], q[rows, i], anchors, sigma)
+        out[rows, i] = range_crlb_rmse(q[rows], q[rows, i], anchors[rows, k], sigma)
     return out
+
+
+def _bound_anchors(result: SimulationResult) -> tuple[NDArray[np.intp], NDArray[np.bool_]]:
+    """The robots the bounds apply to (without GPS at some sample; none when σ = 0 or no
+    (N, N) range series was recorded) and their anchors (T, K, N): the GPS robots each one
+    measured a range to at that sample."""
+    n = result.q_true.shape[1]
+    ids = np.flatnonzero((~result.gps).any(axis=0))
+    if result.scenario.range_sensor.noise_std <= 0 or result.range_measured.shape[-1] != n:
+        ids = ids[:0]
+    anchors = np.isfinite(result.range_measured[:, ids]) & result.gps[:, None, :]
+    return ids, anchors
 
 
 def posterior_crlb_series(result: SimulationResult) -> NDArray[np.float64]:
@@ -130,13 +139,12 @@ def posterior_crlb_series(result: SimulationResult) -> NDArray[np.float64]:
     q = result.q_true
     t_n, n, _ = q.shape
     out = np.full((t_n, n), np.nan)
-    sigma = sc.range_sensor.noise_std
-    ids = np.flatnonzero((~result.gps).any(axis=0))
-    if sigma <= 0 or result.range_measured.shape[-1] != n or ids.size == 0:
+    ids, anchors = _bound_anchors(result)
+    if ids.size == 0:
         return out
     steps = np.diff(np.round(result.t / sc.dt), prepend=-1.0)  # steps since the last sample
-    anchors = np.isfinite(result.range_measured[:, ids]) & result.gps[:, None, :]
-    info = range_fisher_information(q[:, None], q[:, ids], anchors, sigma) * steps[:, None, None]
+    info = range_fisher_information(q[:, None], q[:, ids], anchors, sc.range_sensor.noise_std)
+    info *= steps[:, None, None]
     odo = sc.odometry
     theta_before = np.vstack([result.theta[:1, ids], result.theta[:-1, ids]])
     per_step = ekf_predict_covariance(

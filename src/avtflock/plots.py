@@ -25,8 +25,6 @@ ranges), Fig. 7 (inter-robot distances); Fig. 8 and 9 are Fig. 4 and 7 of a run 
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
@@ -39,7 +37,7 @@ from matplotlib.patches import Circle, Patch
 from numpy.typing import NDArray
 
 from avtflock.metrics import crlb_series, posterior_crlb_series
-from avtflock.results import MODE_DEAD_RECKONING, SimulationResult
+from avtflock.results import MODE_DEAD_RECKONING, SimulationResult, atomic_file
 from avtflock.scenario import ESTIMATOR_KINDS
 
 MAX_POINTS = 4000
@@ -696,14 +694,8 @@ def _agg_figure(figsize: tuple[float, float]) -> Figure:
 
 def _save(fig: Figure, path: Path) -> None:
     """Write a PNG via a temporary file and rename (no half-written figure after a crash)."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".png")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fig.savefig(fh, format="png", dpi=DPI)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_file(path) as fh:
+        fig.savefig(fh, format="png", dpi=DPI)
 
 
 def _range_figure(result: SimulationResult) -> Figure:

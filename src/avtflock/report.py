@@ -16,7 +16,6 @@ from __future__ import annotations
 import base64
 import html
 import math
-import os
 import tempfile
 from collections.abc import Mapping, Sequence
 from datetime import UTC, datetime
@@ -34,7 +33,7 @@ from avtflock.animate import (
     run_events,
 )
 from avtflock.plots import FIGURE_FILES, save_figures
-from avtflock.results import SimulationResult
+from avtflock.results import SimulationResult, atomic_file
 
 REPORT_FILE = "report.html"
 MAX_FRAMES = 300
@@ -846,13 +845,6 @@ def write_report(
     out = Path(path) if path is not None else rd / REPORT_FILE
     out.parent.mkdir(parents=True, exist_ok=True)
     text = build_report(result, rd, figures=figures)
-    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_file(out, "w", encoding="utf-8") as fh:
+        fh.write(text)
     return out

@@ -40,9 +40,11 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -103,32 +105,47 @@ class SimulationResult:
         return {k: getattr(self, k) for k in SERIES_KEYS}
 
 
-def _atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write via a temporary file and rename, so a crash never leaves a half-written file."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+@contextmanager
+def atomic_path(path: Path, suffix: str = "") -> Iterator[Path]:
+    """A temporary path next to ``path`` to write to; renamed onto ``path`` when the block
+    ends without an error (readable by all: 0644), removed otherwise — so a crash never leaves
+    a half-written file. ``suffix``: for writers that go by the file extension."""
+    fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix)
+    os.close(fd)
+    tmp = Path(name)
     try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.chmod(tmp, 0o644)  # mkstemp creates 0600; run files are meant to be shared
+        yield tmp
+        os.chmod(tmp, 0o644)  # mkstemp creates 0600; output files are meant to be shared
         os.replace(tmp, path)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
         raise
+
+
+@contextmanager
+def atomic_file(path: Path, mode: str = "wb", **open_args: Any) -> Iterator[IO[Any]]:
+    """An open file whose content replaces ``path`` only once it is complete (atomic_path)."""
+    with atomic_path(path) as tmp, open(tmp, mode, **open_args) as fh:
+        yield fh
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` through :func:`atomic_file`."""
+    with atomic_file(path) as fh:
+        fh.write(data)
 
 
 def save_run(result: SimulationResult, out_dir: str | Path) -> Path:
     """Write ``metrics.json``, ``scenario.toml`` and ``timeseries.npz`` into ``out_dir``."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    tmp = out / ".timeseries.npz.partial"
-    with open(tmp, "wb") as fh:  # a file object, so numpy does not append ".npz"
+    with atomic_file(out / "timeseries.npz") as fh:  # a file object: numpy adds no ".npz"
         np.savez_compressed(
             fh, format=np.array(FORMAT), format_version=np.array(FORMAT_VERSION), **result.series()
         )
-    os.replace(tmp, out / "timeseries.npz")
     if result.scenario.source:
-        _atomic_write_bytes(out / "scenario.toml", result.scenario.source.encode())
-    _atomic_write_bytes(
+        atomic_write_bytes(out / "scenario.toml", result.scenario.source.encode())
+    atomic_write_bytes(
         out / "metrics.json", (json.dumps(result.metrics, indent=2, allow_nan=True) + "\n").encode()
     )
     return out

@@ -73,7 +73,6 @@ import math
 import multiprocessing
 import os
 import signal
-import tempfile
 import threading
 import time
 import tomllib
@@ -112,6 +111,7 @@ from avtflock.config import (
     validate_config,
 )
 from avtflock.engine import InitialPlacementError, simulate
+from avtflock.results import atomic_path, atomic_write_bytes
 
 RECORD_FORMAT = "avtflock-sweep-run"
 RECORD_FORMAT_VERSION = 1
@@ -550,18 +550,6 @@ def _exit_when_orphaned(parent: int) -> None:
             os._exit(1)
 
 
-def _atomic_write(path: Path, data: bytes) -> None:
-    """Write via a temporary file in the same directory and rename (never half a file)."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def _record(plan: SweepPlan, run: SweepRun, metrics: Mapping[str, Any]) -> dict[str, Any]:
     return {
         "format": RECORD_FORMAT,
@@ -868,7 +856,7 @@ def write_csv(rows: Sequence[Mapping[str, Any]], path: str | Path) -> Path:
     writer.writerow(cols)
     for row in rows:
         writer.writerow([_cell(row.get(c)) for c in cols])
-    _atomic_write(path, buf.getvalue().encode())
+    atomic_write_bytes(path, buf.getvalue().encode())
     return path
 
 
@@ -892,14 +880,8 @@ def write_parquet(rows: Sequence[Mapping[str, Any]], path: str | Path) -> Path |
             arrays[col] = pa.array(values)
         except (pa.ArrowInvalid, pa.ArrowTypeError, TypeError, ValueError):
             arrays[col] = pa.array([None if v is None else _cell(v) for v in values])
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
+    with atomic_path(path) as tmp:
         pq.write_table(pa.table(arrays), tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
     return path
 
 
@@ -1019,7 +1001,7 @@ def run_sweep(
     runs_dir = out / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
     if plan.source_text:
-        _atomic_write(out / "sweep.toml", plan.source_text.encode())
+        atomic_write_bytes(out / "sweep.toml", plan.source_text.encode())
 
     records: dict[str, dict[str, Any]] = {}
     pending: list[SweepRun] = []
@@ -1034,7 +1016,7 @@ def run_sweep(
     def on_done(run: SweepRun, metrics: dict[str, Any]) -> None:
         rec = _record(plan, run, metrics)
         data = json.dumps(rec, indent=1, allow_nan=True) + "\n"
-        _atomic_write(runs_dir / f"{run.run_id}.json", data.encode())
+        atomic_write_bytes(runs_dir / f"{run.run_id}.json", data.encode())
         records[run.run_id] = rec
         if progress is not None:
             progress(len(records), plan.total)
