@@ -7,10 +7,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from typer.testing import CliRunner
+from helpers import invoke, one_error_line
 
 from avtflock import animate as anim
-from avtflock.cli import app
 from avtflock.config import load_scenario
 from avtflock.engine import simulate
 from avtflock.results import save_run
@@ -52,17 +51,8 @@ def result(run_dir):
     return load_run(run_dir)
 
 
-def _cli(*args: str):
-    res = CliRunner().invoke(app, list(args))
-    return res
-
-
-def _one_error_line(res) -> str:
-    assert res.exit_code == 2, (res.exit_code, res.output)
-    lines = [ln for ln in res.stderr.strip().splitlines() if ln.strip()]
-    assert len(lines) == 1, res.stderr
-    assert "Traceback" not in res.output + res.stderr
-    return lines[0]
+_cli = invoke
+_one_error_line = one_error_line
 
 
 def _mp4_frames(path: Path) -> int:

@@ -97,7 +97,9 @@ def test_posterior_bound_steady_state_hand_computed():
     assert bound[2000, 0] == 0.0
 
 
-def test_every_estimator_is_above_the_posterior_bound_and_the_ekf_is_close_to_it():
+def test_every_estimator_is_above_the_posterior_bound_and_the_ekf_is_close_to_it(
+    paper_metrics,
+):
     """The posterior CRLB bounds every estimator (it uses all readings and the odometry);
     the EKF, which uses exactly that information, is within 1.5× of it (paper, seed 0)."""
     from avtflock.scenario import ESTIMATOR_KINDS
@@ -105,7 +107,7 @@ def test_every_estimator_is_above_the_posterior_bound_and_the_ekf_is_close_to_it
     for kind in ESTIMATOR_KINDS:
         if kind == "cooperative":  # also ranges to GPS-denied robots: more information
             continue
-        m = avtflock.simulate(avtflock.load_scenario("paper", {"estimator.kind": kind})).metrics
+        m = paper_metrics(kind)
         for robot, rmse in m["position_rmse_m"].items():
             bound = m["posterior_crlb_rmse_m"][robot]
             assert rmse > 0.95 * bound, (kind, robot)

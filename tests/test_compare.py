@@ -4,13 +4,12 @@ from __future__ import annotations
 
 import csv
 import math
-import os
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import run_cli
 
 from avtflock.bounds import range_crlb_rmse
 from avtflock.compare import (
@@ -29,7 +28,6 @@ from avtflock.results import SimulationResult
 from avtflock.scenario import Scenario
 from avtflock.sensing import GPSSchedule, RangeSensorParams
 
-SRC = Path(__file__).resolve().parents[1] / "src"
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 # A short paper run: robot 6 never has GPS, robot 3 loses it at 10 s.
 SHORT = {
@@ -259,15 +257,7 @@ def test_wilson_interval():
 
 
 def _cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    env = {**os.environ, "PYTHONPATH": str(SRC), "COLUMNS": "200"}
-    return subprocess.run(
-        [sys.executable, "-m", "avtflock.cli", "compare", *args],
-        capture_output=True,
-        text=True,
-        env=env,
-        cwd=cwd,
-        timeout=300,
-    )
+    return run_cli("compare", *args, cwd=cwd)
 
 
 @pytest.mark.parametrize(

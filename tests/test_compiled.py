@@ -113,6 +113,11 @@ def test_numba_equals_numpy(config):
     ref = avtflock.simulate(sc, seed=5, backend="numpy")
     fast = avtflock.simulate(sc, seed=5, backend="numba")
     assert fast.metrics["backend"] == "numba" and ref.metrics["backend"] == "numpy"
+    _assert_equal_runs(ref, fast)
+
+
+def _assert_equal_runs(ref, fast) -> None:
+    """Every recorded series equal: integers and flags exactly, floats to 1e-9."""
     for key, a in ref.series().items():
         b = fast.series()[key]
         if a.dtype.kind in "bi":
@@ -233,10 +238,6 @@ def test_filter_state_carries_across_chunks_and_gps_regained(monkeypatch, kind):
     ref = avtflock.simulate(sc, seed=3, backend="numpy")
     fast = avtflock.simulate(sc, seed=3, backend="numba")
     assert ref.gps[:, 5].any() and not ref.gps[0, 5] and not ref.gps[-1, 2]
-    for key, a in ref.series().items():
-        b = fast.series()[key]
+    for key, b in fast.series().items():
         np.testing.assert_array_equal(b, whole.series()[key], err_msg=key)
-        if a.dtype.kind in "bi":
-            np.testing.assert_array_equal(a, b, err_msg=key)
-        else:
-            np.testing.assert_allclose(a, b, rtol=0, atol=1e-9, equal_nan=True, err_msg=key)
+    _assert_equal_runs(ref, fast)

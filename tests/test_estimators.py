@@ -3,11 +3,9 @@ bad parameters rejected at load with one line naming the key."""
 
 from __future__ import annotations
 
-import subprocess
-import sys
-
 import numpy as np
 import pytest
+from helpers import run_cli
 
 import avtflock
 from avtflock.config import ScenarioError
@@ -41,11 +39,10 @@ def test_every_estimator_gets_the_same_noise_draws():
 
 
 @pytest.mark.parametrize("kind", ESTIMATOR_KINDS)
-def test_each_estimator_keeps_the_paper_flock(kind):
+def test_each_estimator_keeps_the_paper_flock(kind, paper_metrics):
     """Full paper scenario, seed 0: every estimator keeps robots 3 and 6 within 0.1 m RMS
-    (raw: 0.12 m bound, it is the noisy baseline) and the flock collision-free."""
-    sc = avtflock.load_scenario("paper", {"estimator.kind": kind})
-    m = avtflock.simulate(sc, seed=0).metrics
+    (raw: 0.2 m, it is the noisy baseline) and the flock collision-free."""
+    m = paper_metrics(kind)
     bound = 0.2 if kind == "raw" else 0.1
     assert max(m["position_rmse_m"].values()) < bound
     assert m["min_interrobot_distance_m"] > 0.15
@@ -53,13 +50,12 @@ def test_each_estimator_keeps_the_paper_flock(kind):
     assert m["estimator"] == kind
 
 
-def test_filters_beat_raw_and_ekf_beats_range_filters():
+def test_filters_beat_raw_and_ekf_beats_range_filters(paper_metrics):
     """Seed 0 of the paper: every filter is below raw; the EKF, which also uses the robot's
     odometry, is below every range-level filter (the numbers are in README)."""
     rmse = {}
     for kind in ESTIMATOR_KINDS:
-        m = avtflock.simulate(avtflock.load_scenario("paper", {"estimator.kind": kind})).metrics
-        rmse[kind] = m["position_rmse_m"]["3"]
+        rmse[kind] = paper_metrics(kind)["position_rmse_m"]["3"]
     for kind in ("avt", "mean", "median", "kf", "ekf", "cooperative"):
         assert rmse[kind] < 0.6 * rmse["raw"], kind
     for kind in ("avt", "mean", "median", "kf"):
@@ -113,11 +109,8 @@ def test_bad_estimator_parameters_fail_at_load_with_one_line(overrides, key):
 
 
 def test_cli_rejects_unknown_estimator_in_one_line(tmp_path):
-    proc = subprocess.run(
-        [sys.executable, "-m", "avtflock.cli", "run", "paper", "--estimator", "kalman",
-         "--out", str(tmp_path / "r")],
-        capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
+    proc = run_cli("run", "paper", "--estimator", "kalman", "--out", str(tmp_path / "r"),
+                   timeout=120)  # fmt: skip
     assert proc.returncode == 2
     lines = [ln for ln in proc.stderr.strip().splitlines() if ln.strip()]
     assert len(lines) == 1 and "estimator.kind" in lines[0], proc.stderr

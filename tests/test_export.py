@@ -10,10 +10,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from typer.testing import CliRunner
+from helpers import invoke, one_error_line
 
 from avtflock import export
-from avtflock.cli import app
 from avtflock.config import load_scenario
 from avtflock.engine import simulate
 from avtflock.results import SERIES_KEYS, save_run
@@ -218,16 +217,8 @@ def test_mcap_of_a_run_without_gps_denied_robot(result_all_gps, tmp_path):
 # --- CLI -----------------------------------------------------------------------------------
 
 
-def _cli(*args: str):
-    return CliRunner().invoke(app, list(args))
-
-
-def _one_error_line(res) -> str:
-    assert res.exit_code == 2, (res.exit_code, res.output)
-    lines = [ln for ln in res.stderr.strip().splitlines() if ln.strip()]
-    assert len(lines) == 1, res.stderr
-    assert "Traceback" not in res.output
-    return lines[0]
+_cli = invoke
+_one_error_line = one_error_line
 
 
 def test_cli_export_csv_and_mcap(run_dir, tmp_path):

@@ -13,10 +13,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from typer.testing import CliRunner
+from helpers import invoke, one_error_line
 
 from avtflock import report
-from avtflock.cli import app
 from avtflock.config import load_scenario
 from avtflock.engine import simulate
 from avtflock.plots import FIGURE_FILES, save_figures
@@ -79,16 +78,8 @@ def plain_run_dir(tmp_path_factory) -> Path:
     return d
 
 
-def _cli(*args: str):
-    return CliRunner().invoke(app, list(args))
-
-
-def _one_error_line(res) -> str:
-    assert res.exit_code == 2, (res.exit_code, res.output)
-    lines = [ln for ln in res.stderr.strip().splitlines() if ln.strip()]
-    assert len(lines) == 1, res.stderr
-    assert "Traceback" not in res.output
-    return lines[0]
+_cli = invoke
+_one_error_line = one_error_line
 
 
 # --- building blocks -----------------------------------------------------------------------

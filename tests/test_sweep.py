@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 
 import pytest
+from helpers import SRC, run_cli
 
 from avtflock import sweep as sw
 from avtflock.sweep import (
@@ -30,8 +31,6 @@ from avtflock.sweep import (
     run_hash,
     run_sweep,
 )
-
-SRC = Path(__file__).resolve().parents[1] / "src"
 
 TINY = """\
 scenario = "paper"
@@ -51,15 +50,7 @@ KEYS = ("sensors.range.noise_std", "robots.count")
 
 
 def _cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
-    env = {**os.environ, "PYTHONPATH": str(SRC), "COLUMNS": "200"}
-    return subprocess.run(
-        [sys.executable, "-m", "avtflock.cli", *args],
-        capture_output=True,
-        text=True,
-        env=env,
-        cwd=cwd,
-        timeout=240,
-    )
+    return run_cli(*args, cwd=cwd, timeout=240)
 
 
 def _table(path: Path, drop: tuple[str, ...] = ("wall_time_s",)) -> list[dict[str, str]]:
