@@ -7,17 +7,23 @@ BIN    := $(VENV)/bin
 
 .PHONY: run test bench lint clean
 
+# pip -qq: errors only (a failed install still says why and stops make).
+PIP := $(BIN)/python -m pip install -qq
+
 $(BIN)/python:
+	@echo "Creating $(VENV) (first time only) ..."
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(PIP) --upgrade pip
 
 $(VENV)/.installed: pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -e .
-	touch $@
+	@echo "Installing avtflock and its dependencies into $(VENV) (a few minutes the first time) ..."
+	$(PIP) -e .
+	@touch $@
 
 $(VENV)/.installed-test: pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -e ".[test]"
-	touch $@ $(VENV)/.installed
+	@echo "Installing avtflock with its test extras into $(VENV) (a few minutes the first time) ..."
+	$(PIP) -e ".[test]"
+	@touch $@ $(VENV)/.installed
 
 run: $(VENV)/.installed
 	$(BIN)/avtflock run
@@ -29,7 +35,7 @@ bench: $(VENV)/.installed  # benchmarks/run.py: tables into benchmarks/results.m
 	$(BIN)/python benchmarks/run.py
 
 lint: $(VENV)/.installed-test
-	$(BIN)/python -m pip install --quiet ruff
+	$(PIP) ruff
 	$(BIN)/ruff check src tests && $(BIN)/ruff format --check src tests
 
 clean:

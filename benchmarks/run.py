@@ -16,9 +16,16 @@ stopped by an address-space limit instead of the machine's OOM killer:
    baseline budget. It is skipped ("—") where its (N, N) arrays would not fit in
    ``--baseline-max-gb``.
 
-The table is printed as Markdown and written to ``benchmarks/results.md`` (raw numbers in
-``benchmarks/results.json``). ``--quick`` runs tiny step counts and writes nothing unless
-``--out`` is given (used by the smoke test).
+3. the end-to-end case (``e2e``) runs the README's large-swarm command as a user would,
+   ``avtflock run swarm --set robots.count=N --set simulation.duration=D --out TMP`` with
+   figures and report (N = 10 000 for 20 s, and 100 000 for 1 s), in a fresh process: its
+   wall time, CPU time and peak RSS (``ru_maxrss`` of that child, from ``os.wait4``) and
+   the size of its ``report.html``.
+
+The tables are printed as Markdown and written to ``benchmarks/results.md`` (raw numbers in
+``benchmarks/results.json``). ``--cases e2e`` alone replaces only the end-to-end section of
+those files. ``--quick`` runs tiny step counts (and a 100-robot, 1 s end-to-end run) and writes
+nothing unless ``--out`` is given (used by the smoke test).
 """
 
 from __future__ import annotations
@@ -28,9 +35,12 @@ import json
 import math
 import os
 import platform
+import re
 import resource
+import shutil
 import subprocess
 import sys
+import tempfile
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -50,7 +60,14 @@ TARGETS = {
     "swarm_100k_steps_per_s": 10.0,
     "swarm_100k_peak_mb": 2_000.0,
     "robot_step_growth": 3.0,
+    "e2e_10k_wall_s": 60.0,
+    "e2e_10k_peak_mb": 1_500.0,
+    "e2e_10k_report_mb": 10.0,
 }
+E2E_RUNS = ((10_000, 20.0), (100_000, 1.0))
+"""(robots, duration s) of the end-to-end runs; the first one has the issue-9 targets."""
+E2E_QUICK = ((100, 1.0),)
+E2E_BEGIN, E2E_END = "<!-- e2e -->", "<!-- /e2e -->"
 
 
 # ------------------------------------------------------------------------------- worker side
@@ -213,6 +230,139 @@ def _worker(spec_json: str) -> None:
     except Exception as exc:  # reported in the table's notes, never hidden
         out = {"ok": False, "error": f"{type(exc).__name__}: {exc}".splitlines()[0][:300]}
     print(RESULT_PREFIX + json.dumps(out), flush=True)
+
+
+# ------------------------------------------------------------------------------- end to end
+
+
+def e2e_command(n: int, duration: float, out_dir: Path) -> list[str]:
+    """The README's large-swarm command (figures and report) as an argv for this Python."""
+    return [
+        sys.executable,
+        "-c",
+        "import sys; from avtflock.cli import main; sys.argv[0] = 'avtflock'; main()",
+        "run",
+        "swarm",
+        "--set",
+        f"robots.count={n}",
+        "--set",
+        f"simulation.duration={duration:g}",
+        "--out",
+        str(out_dir),
+    ]
+
+
+def run_e2e(n: int, duration: float, mem_limit_gb: float, timeout_s: float) -> dict[str, Any]:
+    """Run :func:`e2e_command` in a fresh process: wall, CPU, peak RSS, file sizes."""
+    import avtflock
+
+    src = str(Path(avtflock.__file__).resolve().parents[1])
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([src, os.environ.get("PYTHONPATH", "")])}
+    limit = int(mem_limit_gb * 1e9)
+
+    def limit_memory() -> None:  # runs in the child before exec
+        resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+
+    tmp = Path(tempfile.mkdtemp(prefix="avtflock-e2e-"))
+    run_dir = tmp / "run"
+    cmd = e2e_command(n, duration, run_dir)
+    load0 = os.getloadavg()[0]
+    try:
+        with open(tmp / "stdout", "wb") as so, open(tmp / "stderr", "wb") as se:
+            t0 = time.perf_counter()
+            proc = subprocess.Popen(
+                cmd, stdout=so, stderr=se, env=env, cwd=tmp, preexec_fn=limit_memory
+            )
+            deadline = t0 + timeout_s
+            while True:  # os.wait4: the rusage of this child alone
+                pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
+                if pid:
+                    break
+                if time.perf_counter() > deadline:
+                    proc.kill()  # our own child, by its handle
+                    os.wait4(proc.pid, 0)
+                    proc.returncode = -9
+                    return {"ok": False, "n": n, "error": f"timeout after {timeout_s:.0f} s"}
+                time.sleep(0.05)
+            wall = time.perf_counter() - t0
+        proc.returncode = os.waitstatus_to_exitcode(status)
+        out = {
+            "ok": proc.returncode == 0,
+            "n": n,
+            "duration_s": duration,
+            "command": "avtflock " + " ".join(cmd[3:-2]),
+            "exit_code": proc.returncode,
+            "wall_s": wall,
+            "cpu_s": usage.ru_utime + usage.ru_stime,
+            "peak_rss_mb": usage.ru_maxrss / 1e3,  # kB on Linux
+            "load": (load0, os.getloadavg()[0]),
+        }
+        report = run_dir / "report.html"
+        if report.is_file():
+            out["report_mb"] = report.stat().st_size / 1e6
+        if run_dir.is_dir():
+            out["files"] = {p.name: p.stat().st_size for p in sorted(run_dir.iterdir())}
+        if proc.returncode != 0:
+            tail = (tmp / "stderr").read_text(errors="replace").strip().splitlines()
+            out["error"] = f"exit {proc.returncode}: " + (tail[-1][:300] if tail else "no output")
+        return out
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _e2e_markdown(rows: list[dict[str, Any]], started: str) -> str:
+    lines = [
+        E2E_BEGIN,
+        "End to end, `avtflock run swarm` with figures and report (issue 9), each in a fresh "
+        f"process (measured {started}):",
+        "",
+        "| command | N | wall s | CPU s | peak RSS MB | report.html MB | exit |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        cmd = f"`{r['command']}`" if r.get("command") else "—"
+        if r.get("wall_s") is None:
+            lines.append(f"| {cmd} | {_fmt(r['n'], 6)} | — | — | — | — | {r.get('error')} |")
+            continue
+        lines.append(
+            f"| {cmd} | {_fmt(r['n'], 6)} | {_fmt(r['wall_s'])} | {_fmt(r['cpu_s'])} | "
+            f"{_fmt(r['peak_rss_mb'], 4)} | {_fmt(r.get('report_mb'))} | {r['exit_code']} |"
+        )
+    loads = ", ".join(f"{r['load'][0]:.2f}→{r['load'][1]:.2f}" for r in rows if r.get("load"))
+    lines += [
+        "",
+        "*wall s*: from start to exit of the process (imports, numba cache load, simulation, "
+        "metrics, run files, five figures, report); *CPU s*: its user + system time (both "
+        "cores count); *peak RSS*: its `ru_maxrss`, MB = 10⁶ bytes. 1-minute load average "
+        f"before→after: {loads or '—'}.",
+        "",
+    ]
+    first = next((r for r in rows if r["n"] == E2E_RUNS[0][0]), None)
+    if first is None or not first.get("ok"):
+        lines.append(
+            "- 10 000 robots for 20 s under 60 s, 1.5 GB, report under 10 MB: not measured"
+        )
+    else:
+        ok = (
+            first["wall_s"] < TARGETS["e2e_10k_wall_s"]
+            and first["peak_rss_mb"] < TARGETS["e2e_10k_peak_mb"]
+            and first.get("report_mb", math.inf) < TARGETS["e2e_10k_report_mb"]
+        )
+        lines.append(
+            f"- 10 000 robots for 20 s under 60 s, 1.5 GB, report under 10 MB: "
+            f"{'**met**' if ok else '**not met**'} — {_fmt(first['wall_s'])} s, "
+            f"{_fmt(first['peak_rss_mb'], 4)} MB, {_fmt(first.get('report_mb'))} MB"
+        )
+    return "\n".join(lines) + "\n" + E2E_END + "\n"
+
+
+def _splice_e2e(path: Path, section: str) -> str:
+    """``path``'s text with its end-to-end section replaced by ``section`` (or appended)."""
+    old = path.read_text() if path.is_file() else ""
+    pattern = re.compile(re.escape(E2E_BEGIN) + ".*?" + re.escape(E2E_END) + "\n?", re.S)
+    if pattern.search(old):
+        return pattern.sub(lambda _: section, old, count=1)
+    return old.rstrip("\n") + ("\n\n" if old.strip() else "") + section
 
 
 # ------------------------------------------------------------------------------- parent side
@@ -611,9 +761,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="tiny step counts (smoke test)")
     ap.add_argument(
         "--cases",
-        default="paper,swarm",
+        default="paper,swarm,e2e",
         type=lambda s: [x.strip() for x in s.split(",") if x.strip()],
-        help="comma-separated subset of paper,swarm (default both)",
+        help="comma-separated subset of paper,swarm,e2e (default all; e2e alone updates only "
+        "the end-to-end section of the results)",
     )
     ap.add_argument(
         "--sizes",
@@ -649,9 +800,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.worker:
         _worker(args.worker)
         return 0
-    unknown = set(args.cases) - {"paper", "swarm"}
+    unknown = set(args.cases) - {"paper", "swarm", "e2e"}
     if unknown:
-        ap.error(f"--cases: unknown {sorted(unknown)} (use paper, swarm)")
+        ap.error(f"--cases: unknown {sorted(unknown)} (use paper, swarm, e2e)")
     if args.mem_limit_gb is None:
         avail = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_AVPHYS_PAGES") / 1e9
         args.mem_limit_gb = max(2.0, min(12.0, 0.6 * avail))
@@ -682,15 +833,43 @@ def main(argv: list[str] | None = None) -> int:
             print(f"[bench]   {_brief(case.baseline)}", file=sys.stderr, flush=True)
         case.load = (load0, os.getloadavg()[0])
 
-    text = _markdown(cases, args, started)
+    e2e_rows = []
+    if "e2e" in args.cases:
+        for n, duration in E2E_QUICK if args.quick else E2E_RUNS:
+            print(f"[bench] e2e N={n}, {duration:g} s …", file=sys.stderr, flush=True)
+            row = run_e2e(n, duration, args.mem_limit_gb, timeout)
+            e2e_rows.append(row)
+            brief = (
+                f"wall {_fmt(row['wall_s'])} s, peak {_fmt(row['peak_rss_mb'], 4)} MB, "
+                f"report {_fmt(row.get('report_mb'))} MB"
+                if row.get("ok")
+                else f"failed: {row.get('error')}"
+            )
+            print(f"[bench]   {brief}", file=sys.stderr, flush=True)
+    e2e_text = _e2e_markdown(e2e_rows, started) if e2e_rows else ""
+    e2e_raw = {"started": started, "machine": _machine(), "runs": e2e_rows}
+    only_e2e = set(args.cases) == {"e2e"}
+    if only_e2e:
+        text = e2e_text
+    else:
+        text = _markdown(cases, args, started) + ("\n" + e2e_text if e2e_text else "")
     print(text)
     if args.out or not (args.no_write or args.quick):
         out = args.out or HERE / "results.md"
+        out.parent.mkdir(parents=True, exist_ok=True)
+        if only_e2e:  # the other sections as they were
+            out.write_text(_splice_e2e(out, e2e_text))
+            js = out.with_suffix(".json")
+            raw = json.loads(js.read_text()) if js.is_file() else {}
+            raw["e2e"] = e2e_raw
+            js.write_text(json.dumps(raw, indent=1, default=str) + "\n")
+            return 0
         out.write_text(text)
         raw = {
             "started": started,
             "machine": _machine(),
             "args": {k: str(v) for k, v in vars(args).items() if k != "worker"},
+            "e2e": e2e_raw if e2e_rows else None,
             "cases": [
                 {
                     "label": c.label,

@@ -234,3 +234,80 @@ def test_cli_missing_or_other_version_run_dir(run_dir, tmp_path):
     assert "no such run directory" in _one_error_line(_cli("animate", str(tmp_path / "nope")))
     old = _other_version(run_dir, tmp_path / "old")
     assert "format version 99" in _one_error_line(_cli("animate", str(old)))
+
+
+# --- large swarms --------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def swarm_result():
+    """300 robots (above DETAIL_MAX_ROBOTS) for 4 s, recorded every 0.1 s."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # robots start inside the obstacles, etc.
+        sc = load_scenario(
+            "swarm",
+            {
+                "robots.count": 300,
+                "simulation.duration": 4.0,
+                "simulation.record_dt": 0.1,
+                "simulation.settle_time": 1.0,
+            },
+        )
+    return simulate(sc, seed=2)
+
+
+@pytest.mark.parametrize("n_robots", [70, 300])
+def test_links_of_a_cell_list_swarm_are_every_close_pair(swarm_result, n_robots):
+    # 70 robots: k-d tree links, full detail; 300: dots, no links drawn
+    import dataclasses
+
+    res = swarm_result
+    keep = slice(0, n_robots)
+    small = dataclasses.replace(
+        res,
+        scenario=dataclasses.replace(res.scenario, n_robots=n_robots),
+        **{
+            k: getattr(res, k)[:, keep]
+            for k in ("q_true", "theta", "q_belief", "gps", "mode", "command", "inputs")
+        },
+        range_measured=res.range_measured[:, keep],
+        range_filtered=res.range_filtered[:, keep],
+    )
+    scene = anim._Scene(small, np.arange(3), 20.0, 40.0)
+    try:
+        scene.draw(1)
+        q = small.q_true[1]
+        d = np.linalg.norm(q[:, None] - q[None], axis=-1)
+        n_links = int(np.triu(d < res.scenario.flocking.r, 1).sum())
+        links = scene.views[0]["links"].get_segments()
+        assert len(links) == (n_links if n_robots <= anim.DETAIL_MAX_ROBOTS else 0)
+        assert len(scene.views[0]["robots"].get_offsets()) == n_robots
+        assert len(scene.trails.get_segments()) == min(n_robots, anim.DETAIL_MAX_ROBOTS)
+    finally:
+        scene.close()
+
+
+def test_large_swarm_frames_are_dots_and_fast(swarm_result):
+    import time
+
+    frames = anim.frame_indices(swarm_result.t, 20, 20)
+    scene = anim._Scene(swarm_result, frames, 20.0, 50.0)
+    try:
+        assert not scene.detail
+        scene.draw(0)
+        start = time.perf_counter()
+        for f in range(1, frames.size):
+            scene.draw(f)
+        per_frame = (time.perf_counter() - start) / max(1, frames.size - 1)
+        for view in scene.views:
+            assert len(view["robots"].get_paths()) == 1  # one dot shape for every robot
+            assert len(view["robots"].get_offsets()) == swarm_result.n_robots
+            assert len(view["links"].get_segments()) == 0
+        labels = [t.get_text() for t in scene.fig.legends[0].get_texts()]
+        assert not any(t.startswith("neighbours") for t in labels)
+        assert "last 40 s (200 of 300 robots)" in labels
+        assert per_frame < 2.0  # ≈ 0.1 s on an idle machine
+    finally:
+        scene.close()

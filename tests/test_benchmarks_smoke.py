@@ -6,6 +6,7 @@ Nothing here is timed; the benchmarks themselves run with `make bench`.
 from __future__ import annotations
 
 import importlib.util
+import json
 import os
 import re
 import subprocess
@@ -110,3 +111,38 @@ def test_run_quick_prints_a_numeric_table(tmp_path):
         assert number.match(cell), (cell, rows[0])
     assert out.read_text().startswith("| case | N |")
     assert out.with_suffix(".json").exists()
+
+
+def test_run_quick_end_to_end_records_wall_rss_and_report_size(tmp_path):
+    # `--cases e2e` alone: one fresh `avtflock run swarm` (100 robots, 1 s, figures and
+    # report); its section is spliced into an existing results file, the rest kept.
+    out = tmp_path / "results.md"
+    out.write_text("| case | N |\n|---|---|\n| paper | 6 |\n")
+    out.with_suffix(".json").write_text('{"cases": [1]}\n')
+    src = str(Path(avtflock.__file__).resolve().parents[1])
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([src, os.environ.get("PYTHONPATH", "")])}
+    proc = subprocess.run(
+        [sys.executable, str(BENCH / "run.py"), "--quick", "--cases", "e2e", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=ROOT,
+        env=env,
+    )
+    assert proc.returncode == 0, proc.stderr
+    rows = [ln for ln in proc.stdout.splitlines() if ln.startswith("| `avtflock run swarm")]
+    assert len(rows) == 1, proc.stdout
+    cells = [c.strip() for c in rows[0].strip("|").split("|")]
+    # command | N | wall s | CPU s | peak RSS MB | report.html MB | exit
+    assert cells[0] == "`avtflock run swarm --set robots.count=100 --set simulation.duration=1`"
+    assert cells[1] == "100" and cells[-1] == "0"
+    for cell in cells[2:6]:
+        assert float(cell.replace(" ", "")) > 0, rows[0]
+    text = out.read_text()
+    assert text.startswith("| case | N |\n|---|---|\n| paper | 6 |\n")  # kept
+    assert text.count("<!-- e2e -->") == 1 and rows[0] in text
+    raw = json.loads(out.with_suffix(".json").read_text())
+    assert raw["cases"] == [1]
+    (run,) = raw["e2e"]["runs"]
+    assert run["ok"] and run["exit_code"] == 0 and run["peak_rss_mb"] > 50
+    assert run["report_mb"] > 4 and "report.html" in run["files"]

@@ -97,3 +97,13 @@ def test_run_help_lists_every_estimator():
     p = avtflock("run", "--help")
     assert p.returncode == 0
     assert ", ".join(ESTIMATOR_KINDS) in " ".join(p.stdout.replace("│", " ").split())
+
+
+def test_headline_table_summarises_a_swarm_of_per_robot_values():
+    from avtflock.cli import MAX_LISTED_ROBOTS, _fmt
+
+    few = {"3": 0.1, "6": 0.25}
+    assert _fmt(few) == "robot 3: 0.1, robot 6: 0.25"
+    many = {str(i): i / 1000 for i in range(1, 1001)}
+    assert len(many) > MAX_LISTED_ROBOTS
+    assert _fmt(many) == "1 000 robots, median 0.501, max 1 (each in metrics.json)"

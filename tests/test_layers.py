@@ -12,6 +12,8 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "avtflock"
 # Lower number = lower layer. A module may import only modules of strictly lower layers.
 # Leaves (layer 1) must not import each other: they sit side by side over geometry.
 LAYERS = {
+    "errors": 0,
+    "_jit": 0,
     "geometry": 0,
     "avt": 1,
     "sensing": 1,
@@ -26,6 +28,7 @@ LAYERS = {
     "flocking": 2,
     "compiled": 2,
     "scenario": 3,
+    "staging": 3,
     "results": 4,
     "metrics": 5,
     "engine": 6,
@@ -93,7 +96,9 @@ def test_matplotlib_only_in_plots_and_parsing_only_in_cli(path: Path):
 
 def test_kernels_do_no_io():
     for stem, layer in LAYERS.items():
-        if layer > 2:
+        # _jit reads the package's own source files to name cache entries: compile-time
+        # plumbing under the kernels, not a kernel.
+        if layer > 2 or stem == "_jit":
             continue
         text = (SRC / f"{stem}.py").read_text()
         for bad in ("open(", "print(", "np.random.seed", "import os", "pathlib"):

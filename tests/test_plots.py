@@ -487,3 +487,136 @@ def test_save_figures_long_run_is_fast(result: SimulationResult, tmp_path: Path)
     assert elapsed < 10.0  # budget 5 s on an idle machine; slack for loaded CI
     ax = plots.plot_interrobot_distances(big)
     assert all(ln.get_xdata().size <= plots.MAX_POINTS + 1 for ln in _by_gid(ax, "pair"))
+
+
+# --- large swarms ----------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def swarm_result() -> SimulationResult:
+    """300 robots (cell lists), 2 s recorded every step; 45 never have GPS, ~38 lose it."""
+    import warnings
+
+    from avtflock.config import load_scenario
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # robots start inside the obstacles, etc.
+        sc = load_scenario(
+            "swarm",
+            {
+                "robots.count": 300,
+                "simulation.duration": 2.0,
+                "simulation.record_dt": 0.02,
+                "simulation.settle_time": 1.0,
+                "sensors.gps.denied_fraction": 0.15,
+                "sensors.gps.loss_fraction": 0.15,
+                "sensors.gps.loss_window": [0.2, 1.8],
+            },
+        )
+    return simulate(sc, seed=4)
+
+
+def _legend_texts(ax) -> list[str]:
+    legend = ax.get_legend()
+    return [] if legend is None else [t.get_text() for t in legend.get_texts()]
+
+
+def test_large_swarm_figures_have_no_per_robot_legend(swarm_result: SimulationResult) -> None:
+    res = swarm_result
+    assert res.n_robots > plots.MAX_DRAWN_ROBOTS
+    assert len(plots.gps_loss_times(res)) > plots.MAX_LEGEND_ROBOTS
+    assert plots.denied_robots(res).size > plots.MAX_LEGEND_ROBOTS
+    axes = [
+        plots.plot_trajectories(res),
+        *plots.plot_positions_vs_time(res),
+        plots.plot_interrobot_distances(res),
+        plots.plot_estimation_error(res),
+    ]
+    for ax in axes:
+        texts = _legend_texts(ax)
+        assert len(texts) <= 10, texts
+        assert not any(t.startswith("robot ") for t in texts), texts
+        # GPS losses: one light collection, one legend entry at most
+        assert len(_by_gid(ax, "gps_loss")) <= 1
+    traj, pos_x = axes[0], axes[1]
+    assert "paths of 200 of 300 robots (evenly spaced ids)" in _legend_texts(traj)
+    assert "200 of 300 robots (evenly spaced ids)" in _legend_texts(pos_x)
+    assert "GPS losses (" in " ".join(_legend_texts(pos_x))
+    # one collection of the robots drawn, every robot's start and end
+    (paths,) = _by_gid(traj, "trajectory")
+    assert len(paths.get_segments()) == plots.MAX_DRAWN_ROBOTS
+    np.testing.assert_allclose(paths.get_segments()[0], res.q_true[:, 0])
+    np.testing.assert_allclose(paths.get_segments()[-1], res.q_true[:, -1])
+    assert _by_gid(traj, "start")[0].get_xdata().size == res.n_robots
+    (curves,) = _by_gid(pos_x, "trajectory")
+    assert len(curves.get_segments()) == plots.MAX_DRAWN_ROBOTS
+    # estimation error: statistics over the robots without GPS, no per-robot line
+    err = axes[-1]
+    assert _by_gid(err, "error") == [] and _by_gid(err, "error_rms") == []
+    (median,) = _by_gid(err, "error_median")
+    e = np.where(res.gps, np.nan, res.position_error)
+    e = np.where(e > 0, e, np.nan)
+    k = res.t.size // 2
+    assert median.get_ydata()[k] == pytest.approx(np.nanmedian(e[k]))
+    assert len(_by_gid(err, "error_band")) == 1
+
+
+def test_few_robots_keep_their_legend(result: SimulationResult) -> None:
+    # the paper's figures (6 robots) are unchanged: one legend entry per robot
+    assert sum(t.startswith("robot ") for t in _legend_texts(plots.plot_trajectories(result))) == N
+    ax_x, _ = plots.plot_positions_vs_time(result)
+    assert [t for t in _legend_texts(ax_x) if t.startswith("robot ")][:N] == [
+        f"robot {i + 1}" for i in range(N)
+    ]
+    assert "robot 3 loses GPS (t = 10 s)" in _legend_texts(ax_x)
+
+
+def test_shown_robots_and_colors() -> None:
+    np.testing.assert_array_equal(plots.shown_robots(5), np.arange(5))
+    ids = plots.shown_robots(10_000, 200)
+    assert ids.size == 200 and ids[0] == 0 and ids[-1] == 9_999 and np.all(np.diff(ids) > 0)
+    np.testing.assert_array_equal(plots.shown_robots(np.array([3, 8, 9]), 2), [3, 9])
+    assert plots.count_text(100_000) == "100 000"
+    colors = plots.robot_colors(100_000)  # vectorised: fast for huge swarms
+    assert len(colors) == 100_000 and len(colors[0]) == 4
+
+
+def test_save_figures_of_a_large_swarm_is_fast(
+    swarm_result: SimulationResult, tmp_path: Path
+) -> None:
+    calls: list[tuple[int, int]] = []
+    start = time.perf_counter()
+    paths = plots.save_figures(swarm_result, tmp_path, progress=lambda k, n: calls.append((k, n)))
+    elapsed = time.perf_counter() - start
+    _check_pngs(paths, tmp_path)
+    assert calls == [(k, 5) for k in range(1, 6)]  # one tick per figure
+    assert elapsed < 30.0  # ≈ 5 s on an idle machine; slack for a loaded one
+
+
+def test_compare_figure_title_is_not_clipped(monkeypatch, tmp_path: Path) -> None:
+    title = (
+        "paper: position error of GPS-denied robots, mean over seeds 0–2 (of 20 seeds); "
+        "CRLB dashed, posterior CRLB dotted (means over the same runs)"
+    )
+    seen = []
+    save = plots._save
+
+    def spy(fig, path):
+        save(fig, path)  # draws: the layout and the wrapped title are final
+        renderer = fig.canvas.get_renderer()
+        seen.append((fig._suptitle.get_window_extent(renderer), fig.bbox, fig._suptitle))
+
+    monkeypatch.setattr(plots, "_save", spy)
+    t = np.arange(100.0)
+    for ids in ([6], [3, 6]):  # one panel: narrower than the title
+        errors = {"avt": np.ones((100, len(ids))), "raw": 2 * np.ones((100, len(ids)))}
+        plots.save_error_vs_time(tmp_path / "e.png", t, errors, ids, None, title)
+    mean = np.array([[0.01], [0.02]])
+    plots.save_rmse_vs_noise(tmp_path / "r.png", [0.02, 0.05], {"avt": (mean, mean)}, [6],
+                             title=title)  # fmt: skip
+    assert len(seen) == 3
+    for box, fig_box, text in seen:
+        assert fig_box.x0 <= box.x0 and box.x1 <= fig_box.x1, (box, fig_box)
+        assert fig_box.y0 <= box.y0 and box.y1 <= fig_box.y1, (box, fig_box)
+        assert text.get_text().replace("\n", " ") == title  # wrapped, not cut
+    assert "\n" in seen[0][2].get_text()

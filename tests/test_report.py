@@ -319,3 +319,124 @@ def test_browser_page_without_gps_denied_robot_or_obstacles(browser, plain_run_d
         assert errors == [] and blocked == []
     finally:
         page.close()
+
+
+# --- large swarms ----------------------------------------------------------------------------
+
+
+def _embedded(page: str, call: str):
+    """The first JSON argument after ``call`` + the plot's id in the page's script."""
+    import json
+
+    at = page.index(call)
+    at = page.index(report.PLOT_DIV_ID, at) + len(report.PLOT_DIV_ID) + 1  # past the quote
+    at = page.index(",", at) + 1
+    while page[at].isspace():
+        at += 1
+    value, _ = json.JSONDecoder().raw_decode(page, at)
+    return value
+
+
+@pytest.fixture(scope="module")
+def swarm_report(tmp_path_factory):
+    """300 robots (cell lists) recorded at every step for 2 s: 101 samples; its report page
+    (no figures) and the progress calls made while writing it."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # robots start inside the obstacles, etc.
+        sc = load_scenario(
+            "swarm",
+            {
+                "robots.count": 300,
+                "simulation.duration": 2.0,
+                "simulation.record_dt": 0.02,
+                "simulation.settle_time": 1.0,
+                "sensors.gps.loss_window": [0.2, 1.8],
+                "sensors.gps.loss_fraction": 0.2,
+            },
+        )
+    result = simulate(sc, seed=5)
+    out = tmp_path_factory.mktemp("swarmrep")
+    calls: list[tuple[int, int]] = []
+    path = report.write_report(
+        result, out, figures=False, progress=lambda k, n: calls.append((k, n))
+    )
+    return result, path, calls
+
+
+def test_large_swarm_report_is_decimated_and_says_so(swarm_report):
+    result, path, _ = swarm_report
+    page = path.read_text()
+    assert result.n_robots == 300 and result.t.size == 101
+    frames = _embedded(page, "Plotly.addFrames(")
+    n_frames = report.MAX_VIEW_POINTS // report.MAX_VIEW_ROBOTS  # 75 < 101 samples
+    assert len(frames) == n_frames
+    shown = [len(fr["data"][2]["x"]) for fr in frames]
+    assert shown == [report.MAX_VIEW_ROBOTS] * n_frames
+    assert sum(shown) <= report.MAX_VIEW_POINTS
+    robots, idx = report.view_sampling(result)
+    np.testing.assert_allclose(frames[-1]["data"][2]["x"], result.q_true[-1, robots, 0], atol=1e-4)
+    assert len(frames[0]["data"][2]["hovertext"]) == report.MAX_VIEW_ROBOTS
+    data = _embedded(page, "Plotly.newPlot(")
+    (paths,) = [tr for tr in data if tr.get("name", "").startswith("true paths")]
+    assert sum(v is None for v in paths["x"]) == report.MAX_VIEW_ROBOTS  # one gap per robot
+    assert len(paths["x"]) <= report.MAX_PATH_POINTS + report.MAX_VIEW_ROBOTS
+    note = re.search(r"<p id='view-note'><b>([^<]*)</b>", page).group(1)
+    assert note.startswith(
+        "Showing 200 of 300 robots (about every 2nd id) at 75 of 101 recorded samples "
+        "(evenly spaced samples), to keep this page small (and no neighbour links);"
+    )
+    assert all(fr["data"][0]["x"] == [] for fr in frames)  # links of a subset would mislead
+    assert path.stat().st_size < 7e6  # plotly.js alone is ≈ 4.6 MB
+
+
+def test_write_report_calls_progress(swarm_report, plain_run_dir, tmp_path):
+    _, _, calls = swarm_report
+    total = report.MAX_VIEW_POINTS // report.MAX_VIEW_ROBOTS  # one tick per frame
+    assert calls == [(k, total) for k in range(1, total + 1)]
+    # figures missing from the run directory are drawn first: five more ticks
+    seen: list[tuple[int, int]] = []
+    result = load_run(plain_run_dir)
+    report.write_report(
+        result, plain_run_dir, tmp_path / "r.html", progress=lambda *a: seen.append(a)
+    )
+    n_frames = report.view_sampling(result)[1].size
+    assert seen == [(k, 5 + n_frames) for k in range(1, 6 + n_frames)]
+
+
+def test_small_runs_show_everything(run_dir):
+    result = load_run(run_dir)  # 6 robots, 121 samples
+    robots, frames = report.view_sampling(result)
+    assert robots.size == result.n_robots and frames.size == result.t.size
+    assert report.view_note(result, robots, frames) == ""
+    assert "view-note" not in (run_dir / "report.html").read_text()
+    _, fewer = report.view_sampling(result, max_frames=50)  # a long run's slider
+    assert report.view_note(result, robots, fewer) == (
+        "Showing all 6 robots at 50 of 121 recorded samples (about every 2nd sample), to keep "
+        "this page small; every robot and sample is in timeseries.npz (avtflock export writes "
+        "them as CSV)."
+    )
+
+
+def test_long_lists_are_summarised():
+    per_robot = {str(i): 0.01 * i for i in range(1, 41)}
+    text = report.format_value(per_robot)
+    assert text.startswith("robot 1: 0.01, robot 2: 0.02")
+    assert "robot 30: 0.3, … (40 robots in all; median 0.205, max 0.4;" in text
+    assert "robot 31" not in text
+    assert report._ids(range(40)).endswith("29, 30, … (40 robots)")
+    assert report._ids([]) == "none"
+
+
+def test_browser_large_swarm_page(browser, swarm_report):
+    _, path, _ = swarm_report
+    page, errors, blocked = _open(browser, path)
+    try:
+        assert len(page.evaluate(_ROBOTS_X)) == report.MAX_VIEW_ROBOTS
+        assert len(page.evaluate(_ROBOT_MARKERS)) == report.MAX_VIEW_ROBOTS
+        assert "Showing 200 of 300 robots" in page.locator("#view-note").inner_text()
+        page.wait_for_timeout(200)
+        assert errors == [] and blocked == []
+    finally:
+        page.close()

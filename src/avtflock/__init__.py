@@ -23,6 +23,7 @@ from avtflock.engine import simulate
 from avtflock.multilateration import DegenerateGeometryError, multilaterate, multilaterate_batch
 from avtflock.results import RunDirectoryError, SimulationResult, load_series, save_run
 from avtflock.scenario import Scenario
+from avtflock.staging import OutputDirectoryError, RunDirectoryBusyError, run_directory
 
 __version__ = "0.1.0"
 
@@ -32,6 +33,8 @@ __all__ = [
     "AdaptiveValueTracker",
     "DegenerateGeometryError",
     "Feedback",
+    "OutputDirectoryError",
+    "RunDirectoryBusyError",
     "RunDirectoryError",
     "Scenario",
     "ScenarioError",
@@ -43,6 +46,7 @@ __all__ = [
     "load_series",
     "multilaterate",
     "multilaterate_batch",
+    "run_directory",
     "save_run",
     "simulate",
 ]

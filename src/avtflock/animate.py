@@ -9,7 +9,9 @@ with the colour of their GPS state (GPS / never had GPS / GPS lost); the estimat
 by a thin line; neighbours (true distance < ``flocking.r``) are joined by grey links; the
 current reference ``q_ref`` is a black cross. A clock, a timeline and the list of events
 (GPS losses and regains, reference switches) complete the frame; an event is announced in a
-banner when it happens.
+banner when it happens. Above ``DETAIL_MAX_ROBOTS`` robots, where arrowheads and links would
+merge into a solid area, robots are small dots in their GPS-state colour, links are left out
+and trails are drawn for that many evenly spaced robots (the legend says so).
 
 Frames are the samples nearest to ``t0 + k · speed / fps`` (see :func:`frame_indices`): a
 video of ``(t_end − t0) · fps / speed + 1`` frames played at ``fps`` runs ``speed`` times
@@ -34,6 +36,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection, PathCollection
+from matplotlib.colors import to_rgba_array
 from matplotlib.figure import Figure
 from matplotlib.font_manager import FontProperties
 from matplotlib.lines import Line2D
@@ -43,6 +46,7 @@ from matplotlib.textpath import TextPath
 from matplotlib.transforms import IdentityTransform
 from numpy.typing import NDArray
 
+from avtflock.errors import InputError
 from avtflock.results import SimulationResult, atomic_path
 
 FORMATS: tuple[str, ...] = ("mp4", "gif")
@@ -64,6 +68,14 @@ BANNER_VIDEO_S = 2.5
 """Seconds of video an event banner stays up."""
 LABEL_MAX_ROBOTS = 30
 """Robot ids are written next to the robots up to this many robots."""
+DENSE_LINKS_MAX_ROBOTS = 64
+"""Up to this many robots the neighbour links are found among all pairs, above it with a
+k-d tree (the same links)."""
+DETAIL_MAX_ROBOTS = 200
+"""Up to this many robots: arrowheads, neighbour links and every robot's trail. Above it
+(where arrowheads and links overlap into a solid area, and cost seconds per frame) robots are
+dots in the colour of their GPS state, with no links, and the trails of
+``DETAIL_MAX_ROBOTS`` evenly spaced robots."""
 
 _GOAL, _BANNER, _BANNER_BG, _PROGRESS = "#ffd700", "#b2182b", "#fff4f0", "#b5d1e7"
 _KEY_COLORS = (_GOAL, _BANNER, _BANNER_BG, _PROGRESS)
@@ -71,7 +83,7 @@ _ARROW = np.array([[1.0, 0.0], [-0.7, 0.62], [-0.35, 0.0], [-0.7, -0.62], [1.0, 
 _ARROW_CODES = [MplPath.MOVETO, MplPath.LINETO, MplPath.LINETO, MplPath.LINETO, MplPath.CLOSEPOLY]
 
 
-class AnimationError(ValueError):
+class AnimationError(InputError):
     """Invalid animation options (frame rate, speed, format)."""
 
 
@@ -274,12 +286,17 @@ class _Scene:
         self.states = gps_states(result.gps)
         self.events = run_events(result)
         self.r = float(sc.flocking.r)
-        self.iu = np.triu_indices(n, 1)
+        self.iu = np.triu_indices(n if n <= DENSE_LINKS_MAX_ROBOTS else 0, 1)
         self.ref_path = reference_path(result)
         t = result.t
         self.t0 = float(t[0])
         self.t_end = float(t[-1])
         self.labels = n <= LABEL_MAX_ROBOTS
+        self.detail = n <= DETAIL_MAX_ROBOTS
+        # robots whose trail is drawn (all of them, or evenly spaced ids)
+        self.trail_ids = np.unique(np.linspace(0, n - 1, min(n, DETAIL_MAX_ROBOTS)).round())
+        self.trail_ids = self.trail_ids.astype(np.intp)
+        self.state_rgba = to_rgba_array(STATE_COLORS)
         self.dt_rec = float(np.median(np.diff(t))) if t.size > 1 else 1.0
         self.trail_samples = max(2, int(round(TRAIL_S / self.dt_rec)))
         self.trail_stride = max(1, self.trail_samples // 200)
@@ -408,8 +425,8 @@ class _Scene:
             Line2D(
                 [],
                 [],
-                marker=MplPath(_ARROW, _ARROW_CODES),
-                markersize=13,
+                marker=MplPath(_ARROW, _ARROW_CODES) if self.detail else "o",
+                markersize=13 if self.detail else 6,
                 ls="none",
                 markerfacecolor=c,
                 markeredgecolor="k",
@@ -432,8 +449,14 @@ class _Scene:
                     label="its estimate (no GPS)",
                 )
             )
+        if self.detail:
+            handles.append(
+                Line2D([], [], color="0.55", lw=1.2, label=f"neighbours (< r = {self.r:g} m)")
+            )
+        trail_label = f"last {TRAIL_S:g} s"
+        if self.trail_ids.size < self.n:
+            trail_label += f" ({self.trail_ids.size} of {self.n:,} robots)".replace(",", " ")
         handles += [
-            Line2D([], [], color="0.55", lw=1.2, label=f"neighbours (< r = {self.r:g} m)"),
             Line2D(
                 [], [], color="k", marker="P", markersize=9, ls="none", label="reference $q_d$ now"
             ),
@@ -448,7 +471,7 @@ class _Scene:
                 ls="none",
                 label="final goal",
             ),
-            Line2D([], [], color="0.55", lw=1.0, alpha=0.7, label=f"last {TRAIL_S:g} s"),
+            Line2D([], [], color="0.55", lw=1.0, alpha=0.7, label=trail_label),
         ]
         if obs.circle_radii.size:
             handles.append(Patch(facecolor="0.75", edgecolor="0.25", label="obstacle"))
@@ -495,6 +518,9 @@ class _Scene:
         self.zoom_box = Rectangle((0, 0), 0, 0, fill=False, edgecolor="0.2", lw=0.8, ls=":")
         ov.add_patch(self.zoom_box)
         self.views = []
+        # Dots (large swarms): radius ≈ 0.3 spacing in the overview, 0.6 to 4 points.
+        span_m = float(np.ptp(ov.get_xlim()))
+        dot = float(np.clip(0.3 * sc.flocking.d * side * 72.0 / span_m, 0.6, 4.0))
         for ax, size, link_lw in ((ov, 28.0, 0.8), (zv, 120.0, 1.3)):
             links = LineCollection([], colors="0.55", linewidths=link_lw, zorder=3)
             ax.add_collection(links, autolim=False)
@@ -503,14 +529,19 @@ class _Scene:
             belief = ax.scatter(
                 [], [], s=size * 0.9, facecolors="none", edgecolors="k", linewidths=1.6, zorder=6
             )
+            if self.detail:
+                shapes, sizes, edge = [MplPath(_ARROW, _ARROW_CODES)] * self.n, [size], 0.8
+            else:  # one small octagon for every robot, no outline: fast to draw
+                scale = 2.25 if ax is zv else 1.0
+                shapes, sizes, edge = [MplPath.unit_regular_polygon(8)], [dot * dot * scale], 0.0
             robots = PathCollection(
-                [MplPath(_ARROW, _ARROW_CODES)] * self.n,
-                sizes=[size],
+                shapes,
+                sizes=sizes,
                 offsets=np.zeros((self.n, 2)),
                 offset_transform=ax.transData,
                 transform=IdentityTransform(),  # arrow vertices in points, scaled by sizes
                 edgecolors="k",
-                linewidths=0.8,
+                linewidths=edge,
                 zorder=5,
             )
             ax.add_collection(robots, autolim=False)
@@ -577,6 +608,18 @@ class _Scene:
 
     # -- one frame --
 
+    def _links(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Segments (L, 2, 2) between robots closer than ``r``."""
+        if self.n <= DENSE_LINKS_MAX_ROBOTS:
+            d = np.linalg.norm(q[self.iu[0]] - q[self.iu[1]], axis=-1)
+            near = d < self.r
+            return np.stack([q[self.iu[0][near]], q[self.iu[1][near]]], axis=1)
+        from scipy.spatial import cKDTree
+
+        pairs = cKDTree(q).query_pairs(self.r, output_type="ndarray")
+        pairs = pairs[np.linalg.norm(q[pairs[:, 0]] - q[pairs[:, 1]], axis=-1) < self.r]
+        return np.stack([q[pairs[:, 0]], q[pairs[:, 1]]], axis=1)
+
     def update(self, f: int) -> None:
         """Set every moving artist to frame number ``f``."""
         res = self.result
@@ -586,32 +629,35 @@ class _Scene:
         b = res.q_belief[k]
         state = self.states[k]
         theta = res.theta[k]
-        c, s = np.cos(theta), np.sin(theta)
-        paths = [
-            MplPath(_ARROW @ np.array([[ci, si], [-si, ci]]), _ARROW_CODES)
-            for ci, si in zip(c, s, strict=True)
-        ]
-        colors = [STATE_COLORS[st] for st in state]
+        if self.detail:
+            c, s = np.cos(theta), np.sin(theta)
+            paths = [
+                MplPath(_ARROW @ np.array([[ci, si], [-si, ci]]), _ARROW_CODES)
+                for ci, si in zip(c, s, strict=True)
+            ]
+        colors = self.state_rgba[state]  # (N, 4): no colour parsing per robot and frame
         denied = np.flatnonzero(state != STATE_GPS)
-        d = np.linalg.norm(q[self.iu[0]] - q[self.iu[1]], axis=-1)
-        near = d < self.r
-        links = np.stack([q[self.iu[0][near]], q[self.iu[1][near]]], axis=1)
+        links = self._links(q) if self.detail else None
         errs = np.stack([q[denied], b[denied]], axis=1)
         ref = res.q_ref[k]
         for v in self.views:
-            v["robots"].set_paths(paths)
+            if self.detail:
+                v["robots"].set_paths(paths)
+                v["links"].set_segments(links)
             v["robots"].set_offsets(q)
             v["robots"].set_facecolors(colors)
-            v["links"].set_segments(links)
             v["errs"].set_segments(errs)
             v["belief"].set_offsets(b[denied] if denied.size else np.zeros((0, 2)))
-            v["belief"].set_edgecolors([colors[i] for i in denied] or "k")
+            v["belief"].set_edgecolors(colors[denied] if denied.size else "k")
             v["ref"].set_data([ref[0]], [ref[1]])
 
         lo = max(0, k - self.trail_samples)
         # every trail_stride-th recent sample, ending exactly at the robot
-        trail = np.concatenate([res.q_true[lo : k + 1 : self.trail_stride], q[None]], axis=0)
-        self.trails.set_segments([trail[:, i] for i in range(self.n)])
+        ids = self.trail_ids
+        trail = np.concatenate(
+            [res.q_true[lo : k + 1 : self.trail_stride, ids], q[None, ids]], axis=0
+        )
+        self.trails.set_segments(list(trail.transpose(1, 0, 2)))
 
         cen, half = self.centre[f], float(self.half[f])
         self.zv.set_xlim(cen[0] - half, cen[0] + half)

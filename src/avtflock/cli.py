@@ -6,6 +6,8 @@ code 2 and one line on stderr naming the key and what is allowed.
 
 from __future__ import annotations
 
+import contextlib
+import os
 import sys
 import time
 import warnings
@@ -27,6 +29,7 @@ from avtflock.config import (
     parse_value,
     to_toml,
 )
+from avtflock.errors import InputError
 from avtflock.results import RunDirectoryError
 from avtflock.scenario import ESTIMATOR_KINDS
 
@@ -35,6 +38,14 @@ if TYPE_CHECKING:  # the sweep machinery is imported when a command needs it
     from avtflock.sweep import SweepProgressBar
 
 T = TypeVar("T")
+
+# Above 64 robots the compiled engine runs on every core through OpenMP (numba's "omp"
+# layer), whose threads by default spin while they wait at the end of each parallel loop. On
+# a machine whose cores are busy with other work that spinning made a 10 000-robot run three
+# times slower (85 s instead of 28 s): waiting threads sleep instead. Results do not depend
+# on it; OMP_WAIT_POLICY=active in the environment keeps the spinning. Set before the engine
+# first runs in parallel (OpenMP reads it when it starts), and inherited by worker processes.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 app = typer.Typer(
     add_completion=False,
@@ -66,6 +77,7 @@ def _run_runs(bar: SweepProgressBar, kept_in: Path, work: Callable[[], T]) -> T:
         _fail(escape(str(exc)))
     except SweepInterrupted as exc:
         bar.close()
+        _STATE["interrupt_reported"] = True
         err.print(
             f"[bold yellow]interrupted:[/] {exc.done} of {exc.total} runs done, kept in "
             f"{escape(str(kept_in))}; rerun the same command to resume",
@@ -105,6 +117,31 @@ def _load(scenario: str, sets: list[str] | None, extra: dict[str, Any] | None = 
     return cfg
 
 
+#: Rough cost of the compiled step on one core: a fixed part plus a part per robot (s);
+#: ``make bench`` measures 1.5 µs per robot-step at 6 robots, ≈ 1 µs from 1 000 robots up.
+_STEP_COST_S = (4e-6, 1.0e-6)
+_LONG_RUN_S = 600.0
+
+
+def _warn_if_long(sc: Any) -> None:
+    """Say before it starts that a run will take long, and which keys shorten it (after
+    refusing one that cannot fit in memory)."""
+    from avtflock.engine import DENSE_MAX_ROBOTS, check_memory
+
+    check_memory(sc, cells=sc.n_robots > DENSE_MAX_ROBOTS)
+    seconds = sc.n_steps * (_STEP_COST_S[0] + _STEP_COST_S[1] * sc.n_robots)
+    if seconds < _LONG_RUN_S:
+        return
+    hours = seconds / 3600.0
+    took = f"{hours:.1f} h" if hours >= 1 else f"{seconds / 60:.0f} min"
+    err.print(
+        f"[yellow]warning:[/] {sc.n_steps:,} steps of {sc.n_robots:,} robots: roughly {took} "
+        f"on one core (simulation.duration / simulation.dt; raise simulation.dt = {sc.dt:g} s "
+        "or shorten simulation.duration to make it faster)",
+        soft_wrap=True,
+    )
+
+
 class _LazyProgress:
     """A progress bar that appears only once a run has taken more than a second."""
 
@@ -114,10 +151,24 @@ class _LazyProgress:
         self.bar: Progress | None = None
         self.task = None
 
+    #: When stderr is not a terminal (logs, CI, a pipe): a plain line this often, in s.
+    LOG_EVERY_S = 60.0
+
     def __call__(self, step: int, total: int) -> None:
         if self.bar is None:
-            # No bar for short runs, nor when stderr is not a terminal (logs, CI).
-            if not err.is_terminal or time.perf_counter() - self.start < 1.0:
+            elapsed = time.perf_counter() - self.start
+            if not err.is_terminal:  # no bar in logs; a line a minute on long work
+                if elapsed >= getattr(self, "next_line", self.LOG_EVERY_S) and total:
+                    self.next_line = elapsed + self.LOG_EVERY_S
+                    left = elapsed * (total - step) / max(step, 1)
+                    err.print(
+                        f"{self.label}: {100 * step / total:.0f} % ({step:,} of {total:,}), "
+                        f"{elapsed / 60:.1f} min so far, about {left / 60:.1f} min left",
+                        soft_wrap=True,
+                        highlight=False,
+                    )
+                return
+            if elapsed < 1.0:  # no bar for short work
                 return
             self.bar = Progress(
                 TextColumn("{task.description}"),
@@ -136,11 +187,27 @@ class _LazyProgress:
         if self.bar is not None:
             self.bar.stop()
 
+    def __enter__(self) -> _LazyProgress:
+        self.start = time.perf_counter()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+#: Per-robot values listed in the terminal table; more are summarised (all in metrics.json).
+MAX_LISTED_ROBOTS = 6
+
 
 def _fmt(value: Any) -> str:
     if value is None:
         return "—"
     if isinstance(value, dict):
+        if len(value) > MAX_LISTED_ROBOTS:  # a swarm: its spread, not a page of numbers
+            nums = sorted(v for v in value.values() if isinstance(v, int | float))
+            spread = f", median {_fmt(nums[len(nums) // 2])}, max {_fmt(nums[-1])}" if nums else ""
+            count = f"{len(value):,}".replace(",", " ")
+            return f"{count} robots{spread} (each in metrics.json)"
         return ", ".join(f"robot {k}: {_fmt(v)}" for k, v in value.items()) or "—"
     if isinstance(value, float):
         return f"{value:.4g}"
@@ -167,8 +234,15 @@ def run(
         typer.Argument(help="Built-in scenario name (see `avtflock scenarios`) or a TOML file."),
     ] = "paper",
     out_dir: Annotated[
-        Path | None,
-        typer.Option("--out", help="Run directory (default: results/<scenario>[-<estimator>])."),
+        str | None,
+        typer.Option(
+            "--out",
+            metavar="DIR",
+            help="Run directory, replaced as a whole; must be absent, empty or an earlier run "
+            "(default: results/<name>[-<estimator>][-<hash of the --set values>], numbered "
+            "-2, -3, … rather than replace a different run).",
+            show_default=False,
+        ),
     ] = None,
     seed: Annotated[int, typer.Option(help="Seed of every random draw.", min=0)] = 0,
     estimator: Annotated[
@@ -181,36 +255,88 @@ def run(
     ] = None,
     plots: Annotated[bool, typer.Option("--plots/--no-plots", help="Write the figures.")] = True,
 ) -> None:
-    """Run one simulation; write metrics.json, timeseries.npz, scenario.toml and figures."""
+    """Run one simulation; write metrics.json, timeseries.npz, scenario.toml, figures and
+    report.html into a run directory.
+
+    The run directory is written all or nothing: built in a hidden temporary directory next to
+    it and swapped in at the end, so Ctrl-C or an error leaves the previous one as it was, and
+    it then holds only what this run wrote. One run at a time writes a directory (another one
+    exits with 2). Default directory: results/NAME, NAME the built-in scenario or the TOML
+    file's name without .toml (a run directory's scenario.toml: that directory's name), plus
+    -ESTIMATOR with --estimator and -HASH (8 hex digits of the --set values) with --set. If
+    that directory holds a different run (another scenario.toml or seed), NAME-2, NAME-3, …
+    is used instead, the first that is free or holds this very run (which is replaced).
+    """
+    from rich.markup import escape
+
     from avtflock.engine import InitialPlacementError, simulate
-    from avtflock.results import save_run
+    from avtflock.results import write_run_files
+    from avtflock.staging import OutputDirectoryError, RunDirectoryWriter
 
     extra = {"estimator.kind": estimator} if estimator is not None else {}
     cfg = _load(scenario, sets, extra)
     sc = build_scenario(cfg)
+    _warn_if_long(sc)
     if out_dir is None:
-        out_dir = Path("results") / (cfg.name + (f"-{estimator}" if estimator else ""))
-    progress = _LazyProgress(f"{cfg.name} ({cfg.estimator.kind}, seed {seed})")
-    try:
-        result = simulate(sc, seed=seed, progress=progress)
-    except InitialPlacementError as exc:
-        progress.close()
-        _fail(str(exc))
-    finally:
-        progress.close()
-    save_run(result, out_dir)
-    files = ["metrics.json", "timeseries.npz", "scenario.toml"]
-    if plots:
-        from avtflock.plots import save_figures
+        name = _default_run_name(scenario, cfg.name, estimator, _parse_sets(sets))
+        writer = RunDirectoryWriter(Path("results") / name, numbered=(sc.source, seed))
+    else:
+        writer = RunDirectoryWriter(out_dir)
+    with contextlib.ExitStack() as stack:
+        try:  # the directory is checked, locked and staged before anything is simulated
+            stage = stack.enter_context(writer).path
+        except OutputDirectoryError as exc:
+            _fail(escape(f"--out {exc}" if out_dir is not None else str(exc)))
+        progress = _LazyProgress(f"{cfg.name} ({cfg.estimator.kind}, seed {seed})")
+        try:
+            result = simulate(sc, seed=seed, progress=progress)
+        except InitialPlacementError as exc:
+            progress.close()
+            _fail(str(exc))
+        finally:
+            progress.close()
+        write_run_files(result, stage)
+        files = ["metrics.json", "timeseries.npz", "scenario.toml"]
+        if plots:
+            from avtflock.plots import save_figures
 
-        files += [p.name for p in save_figures(result, out_dir)]
-    files.append(_write_report(result, out_dir, figures=plots))
+            with _LazyProgress("figures") as bar:  # one phase label at a time
+                files += [p.name for p in save_figures(result, stage, progress=bar)]
+        with _LazyProgress("report") as bar:
+            files.append(_write_report(result, stage, figures=plots, progress=bar))
+    # Only here, the run directory has been swapped in.
     m = result.metrics
     table = Table(title=f"{cfg.name} — estimator {m['estimator']}, seed {seed}", show_header=False)
     for key, label in HEADLINE:
         table.add_row(label, _fmt(m.get(key)))
     out.print(table)
-    out.print(f"Results in [bold]{out_dir}[/]: {', '.join(files)}")
+    out.print(
+        f"Results in [bold]{escape(str(writer.target))}[/]: {', '.join(files)}", soft_wrap=True
+    )
+
+
+def _default_run_name(
+    scenario: str, name: str, estimator: str | None, overrides: dict[str, Any]
+) -> str:
+    """The default run directory name of `run` (its docstring): the built-in name or the
+    file's stem, ``-<estimator>``, ``-<8 hex digits of the sorted --set values>``."""
+    import hashlib
+    import json
+    import re
+
+    if scenario in builtin_scenarios():
+        base = scenario
+    else:
+        path = Path(scenario)
+        base = path.resolve().parent.name if path.name == "scenario.toml" else path.stem
+        # Whatever the file is called, the directory name stays one safe path component.
+        base = re.sub(r"[^A-Za-z0-9._-]+", "-", base).lstrip("._-")[:80] or name
+    if estimator:
+        base += f"-{estimator}"
+    if overrides:
+        text = json.dumps(overrides, sort_keys=True, default=str, ensure_ascii=True)
+        base += "-" + hashlib.sha256(text.encode()).hexdigest()[:8]
+    return base
 
 
 @app.command()
@@ -232,6 +358,20 @@ def show(
     sys.stdout.write(to_toml(cfg))
 
 
+def _kept_dir(out_dir: str | None, default: Path) -> Path:
+    """The ``--out`` of `sweep` / `compare` (kept and resumed, never replaced), checked before
+    any run: not empty, not a file, not under a file."""
+    from rich.markup import escape
+
+    from avtflock.staging import OutputDirectoryError, check_directory_path
+
+    try:
+        check_directory_path(default if out_dir is None else out_dir)
+    except OutputDirectoryError as exc:
+        _fail(escape(str(exc) if out_dir is None else f"--out {exc}"))
+    return default if out_dir is None else Path(out_dir)
+
+
 @app.command()
 def sweep(
     sweep_file: Annotated[
@@ -239,9 +379,11 @@ def sweep(
         typer.Argument(help="Sweep file (TOML): scenario, seeds, set and grid tables, metrics."),
     ],
     out_dir: Annotated[
-        Path | None,
+        str | None,
         typer.Option(
-            "--out", help="Sweep directory (default: results/<file stem>); finished runs are kept."
+            "--out",
+            metavar="DIR",
+            help="Sweep directory (default: results/<file stem>); finished runs are kept.",
         ),
     ] = None,
     workers: Annotated[
@@ -271,8 +413,7 @@ def sweep(
         run_sweep,
     )
 
-    if out_dir is None:
-        out_dir = Path("results") / sweep_file.stem
+    out_path = _kept_dir(out_dir, Path("results") / sweep_file.stem)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", ScenarioWarning)
         try:
@@ -287,9 +428,14 @@ def sweep(
     bar = SweepProgressBar(console=err, description=label)
     result = _run_runs(
         bar,
-        out_dir / "runs",
+        out_path / "runs",
         lambda: run_sweep(
-            plan, out_dir, workers=workers, scheduler=scheduler, dask_local=dask_local, progress=bar
+            plan,
+            out_path,
+            workers=workers,
+            scheduler=scheduler,
+            dask_local=dask_local,
+            progress=bar,
         ),
     )
     files = [p.name for p in result.files]
@@ -301,7 +447,7 @@ def sweep(
     out.print(
         f"{runs}: {result.n_run} new, {result.n_skipped} already done ({result.wall_time_s:.1f} s)"
     )
-    out.print(f"Results in [bold]{out_dir}[/]: {', '.join(files)}", soft_wrap=True)
+    out.print(f"Results in [bold]{out_path}[/]: {', '.join(files)}", soft_wrap=True)
 
 
 def _run_dir_result(run_dir: Path):
@@ -316,11 +462,16 @@ def _run_dir_result(run_dir: Path):
         _fail(escape(str(exc)))
 
 
-def _write_report(result: Any, out_dir: Path, figures: bool = True) -> str:
+def _write_report(
+    result: Any,
+    out_dir: Path,
+    figures: bool = True,
+    progress: Callable[[int, int], None] | None = None,
+) -> str:
     """Write ``report.html`` of a run into ``out_dir``; returns the file name (for `run`)."""
     from avtflock.report import write_report
 
-    return write_report(result, out_dir, figures=figures).name
+    return write_report(result, out_dir, figures=figures, progress=progress).name
 
 
 @app.command()
@@ -385,7 +536,8 @@ def report(
 
     result = _run_dir_result(run_dir)
     try:
-        path = write_report(result, run_dir, out_file)
+        with _LazyProgress("report") as bar:
+            path = write_report(result, run_dir, out_file, progress=bar)
     except OSError as exc:
         _fail(escape(f"{out_file or run_dir}: {exc.strerror or exc}"))
     out.print(f"Wrote [bold]{escape(str(path))}[/] ({path.stat().st_size / 1e6:.1f} MB)")
@@ -472,9 +624,11 @@ def compare(
         int, typer.Option(help="Seeds 0..N-1, the same for every estimator (same noise).")
     ] = 20,
     out_dir: Annotated[
-        Path | None,
+        str | None,
         typer.Option(
-            "--out", help="Output directory (default: results/compare-<scenario>); resumable."
+            "--out",
+            metavar="DIR",
+            help="Output directory (default: results/compare-<scenario>); resumable.",
         ),
     ] = None,
     noise_levels: Annotated[
@@ -527,8 +681,7 @@ def compare(
             _fail(escape(_option_names(str(exc))))
     for message in dict.fromkeys(str(w.message) for w in caught):
         err.print(f"[yellow]warning:[/] {escape(message)}", soft_wrap=True)
-    if out_dir is None:
-        out_dir = Path("results") / f"compare-{Path(scenario).stem}"
+    out_path = _kept_dir(out_dir, Path("results") / f"compare-{Path(scenario).stem}")
     label = (
         f"{len(plan.estimators)} estimators × {len(plan.seeds)} seeds, then "
         f"{len(plan.noise_levels)} σ × {len(plan.noise_seeds)} seeds"
@@ -538,9 +691,9 @@ def compare(
     def compare() -> CompareResult:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ScenarioWarning)  # already shown
-            return run_compare(plan, out_dir=out_dir, workers=workers, progress=bar)
+            return run_compare(plan, out_dir=out_path, workers=workers, progress=bar)
 
-    result = _run_runs(bar, out_dir, compare)
+    result = _run_runs(bar, out_path, compare)
     header, rows = table_cells(result)
     # One column per estimator: fits a terminal better than one column per metric.
     table = Table(title=f"{Path(scenario).stem}: {len(plan.seeds)} seeds, mean ± 95 % CI")
@@ -555,7 +708,7 @@ def compare(
         "already done"
     )
     out.print(
-        f"Results in [bold]{escape(str(out_dir))}[/]: {', '.join(p.name for p in result.files)}",
+        f"Results in [bold]{escape(str(out_path))}[/]: {', '.join(p.name for p in result.files)}",
         soft_wrap=True,
     )
 
@@ -563,32 +716,107 @@ def compare(
 # ---- further commands (animate, report, export, sweep, ...) are added above this line ----
 
 
-def main() -> None:
-    """Entry point of the ``avtflock`` console script.
+_STATE = {"interrupt_reported": False}
 
-    Usage errors (an unknown option, ``--seed -1``) are reported in one line with exit code 2,
-    like bad scenario values, instead of click's multi-line box.
+
+def _say_interrupted() -> None:
+    err.print("[bold yellow]interrupted[/] (Ctrl-C); no half-written output was kept")
+
+
+def _log_internal_error(exc: BaseException) -> Path | None:
+    """Write the traceback of an unexpected exception to a log file; its path (None if even
+    that fails). ``AVTFLOCK_LOG_DIR`` chooses the directory (default: the temp directory)."""
+    import os
+    import tempfile
+    import traceback
+
+    folder = Path(os.environ.get("AVTFLOCK_LOG_DIR") or Path(tempfile.gettempdir()) / "avtflock")
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        path = folder / f"internal-error-{stamp}-{os.getpid()}.log"
+        text = "".join(traceback.format_exception(exc))
+        path.write_text(f"avtflock {' '.join(sys.argv[1:])}\n\n{text}")
+        return path
+    except OSError:
+        return None
+
+
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split())
+
+
+def _error_boundary(exc: BaseException) -> int:
+    """The exit code of an exception that left a command, after saying it in one line.
+
+    Expected failures (bad input, unreadable or unwritable paths, a full disk, memory) exit
+    with 2; Ctrl-C with 130; anything else is an internal error: one line saying where the
+    traceback was logged, exit 1. ``AVTFLOCK_DEBUG=1`` re-raises instead (for developers).
+    """
+    import errno
+    import os
+
+    from rich.markup import escape
+
+    def say(kind: str, message: str) -> None:
+        err.print(f"[bold red]{kind}:[/] {escape(_one_line(message))}", soft_wrap=True)
+
+    if isinstance(exc, typer.Abort) and isinstance(exc.__context__, EOFError | KeyboardInterrupt):
+        exc = exc.__context__  # click turns both into Abort; an EOFError is not a Ctrl-C
+    if isinstance(exc, KeyboardInterrupt | typer.Abort):
+        _say_interrupted()
+        return 130
+    if os.environ.get("AVTFLOCK_DEBUG"):
+        raise exc
+    if isinstance(exc, InputError):
+        say("error", str(exc))
+        return 2
+    if isinstance(exc, MemoryError):
+        say(
+            "error",
+            "out of memory; shorten simulation.duration, raise simulation.record_dt or use "
+            "fewer robots (robots.count)",
+        )
+        return 2
+    if isinstance(exc, OSError):
+        where = exc.filename if exc.filename is not None else "output"
+        reason = exc.strerror or str(exc)
+        if exc.errno == errno.ENOSPC:
+            reason = "no space left on the device"
+        say("error", f"{where}: {reason}")
+        return 2
+    if getattr(exc, "exit_code", None) == 2 and hasattr(exc, "format_message"):
+        # click's UsageError family (vendored by typer): exit code 2 and format_message().
+        ctx = getattr(exc, "ctx", None)
+        where = f"avtflock {ctx.info_name}: " if ctx is not None and ctx.info_name else ""
+        say("error", f"{where}{exc.format_message()} (see --help)")
+        return 2
+    log = _log_internal_error(exc)
+    kept = f"; the traceback is in {log}" if log else ""
+    say(
+        "internal error",
+        f"{type(exc).__name__}: {exc}{kept} (a bug in avtflock: please report it with that file)",
+    )
+    return 1
+
+
+def main() -> None:
+    """Entry point of the ``avtflock`` console script: every command runs inside one error
+    boundary (:func:`_error_boundary`), so no failure prints a bare traceback.
+
+    Exit codes: 0 done, 1 a run failed or an internal error, 2 bad input (one line naming
+    the key, file or option), 130 interrupted.
     """
     try:
         code = app(standalone_mode=False)
-    except (ScenarioError, RunDirectoryError) as exc:
-        err.print(f"[bold red]error:[/] {exc}", soft_wrap=True)
-        sys.exit(2)
     except typer.Exit as exc:
         sys.exit(exc.exit_code)
-    except typer.Abort:
-        err.print("aborted")
-        sys.exit(130)
-    except Exception as exc:
-        # click's UsageError family (vendored by typer): exit code 2 and format_message().
-        if getattr(exc, "exit_code", None) == 2 and hasattr(exc, "format_message"):
-            ctx = getattr(exc, "ctx", None)
-            where = f"avtflock {ctx.info_name}: " if ctx is not None and ctx.info_name else ""
-            err.print(
-                f"[bold red]error:[/] {where}{exc.format_message()} (see --help)", soft_wrap=True
-            )
-            sys.exit(2)
-        raise
+    except BaseException as exc:  # noqa: BLE001 — this is the boundary
+        if isinstance(exc, SystemExit):
+            raise
+        sys.exit(_error_boundary(exc))
+    if code == 130 and not _STATE["interrupt_reported"]:  # typer turns Ctrl-C into Exit(130)
+        _say_interrupted()
     if isinstance(code, int) and code:
         sys.exit(code)
 

@@ -33,6 +33,8 @@ from __future__ import annotations
 import math
 import tomllib
 import warnings
+import zipfile
+import zlib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -149,6 +151,8 @@ def _scenario_source(scenario: str | Path) -> str:
     if name in builtin_scenarios():
         return name
     path = Path(name).expanduser()
+    if path.is_dir():
+        raise CompareError(f"scenario: {name!r} is a directory, not a scenario file")
     if not path.is_file():
         known = ", ".join(builtin_scenarios())
         raise CompareError(f"scenario: {name!r} is neither a built-in ({known}) nor a file")
@@ -367,8 +371,8 @@ def _read_timeseries(path: Path) -> dict[str, NDArray[Any]] | None:
                 return None
             keys = ("t", "ids", "error", "crlb", "posterior_crlb", "cost_per_step_us")
             return {k: data[k] for k in keys}
-    except (OSError, KeyError, ValueError):
-        return None
+    except (OSError, KeyError, ValueError, TypeError, EOFError, zipfile.BadZipFile, zlib.error):
+        return None  # missing, truncated or corrupt: rerun it
 
 
 def run_timeseries(run: SweepRun) -> dict[str, NDArray[Any]]:

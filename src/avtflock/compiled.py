@@ -19,11 +19,11 @@ Seed paper eq. (1)-(22) and Algorithm 1; Olfati-Saber (2006); NOTES.md.
 from __future__ import annotations
 
 import math
-import types
 
 import numpy as np
-from numba import njit, prange
+from numba import prange
 
+from avtflock._jit import kernel
 from avtflock.ekf import MIN_ANCHOR_DISTANCE
 from avtflock.multilateration import MAX_STEP_HALVINGS, SMALL_STEP
 
@@ -111,7 +111,7 @@ _MIX_2 = np.uint64(0x94D049BB133111EB)
 STREAM_RANGE_NOISE, STREAM_DROPOUT, STREAM_GPS_X, STREAM_GPS_Y, STREAM_ODOMETRY = 0, 2, 3, 5, 7
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _mix64(z: np.uint64) -> np.uint64:
     """SplitMix64 finaliser (noise._mix)."""
     z = z ^ (z >> np.uint64(30))
@@ -121,7 +121,7 @@ def _mix64(z: np.uint64) -> np.uint64:
     return z ^ (z >> np.uint64(31))
 
 
-@njit(cache=True)
+@kernel
 def counter_uniform(key: np.uint64, stream: int, step: int, i: int, j: int) -> float:
     """Uniform in [0, 1) for (key, stream, step, i, j): noise.counter_uniform."""
     h = _mix64(key ^ (np.uint64(stream) * _GOLDEN))
@@ -131,7 +131,7 @@ def counter_uniform(key: np.uint64, stream: int, step: int, i: int, j: int) -> f
     return float(h >> np.uint64(11)) / 9007199254740992.0
 
 
-@njit(cache=True)
+@kernel
 def counter_normal(key: np.uint64, stream: int, step: int, i: int, j: int) -> float:
     """Standard normal (Box–Muller on streams ``stream``, ``stream + 1``): noise.counter_normal."""
     u1 = counter_uniform(key, stream, step, i, j)
@@ -139,7 +139,7 @@ def counter_normal(key: np.uint64, stream: int, step: int, i: int, j: int) -> fl
     return math.sqrt(-2.0 * math.log1p(-u1)) * math.cos(2.0 * math.pi * u2)
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _bump(z: float, h: float) -> float:
     """ρ_h(z), eq. (5)."""
     if z < 0.0:
@@ -149,19 +149,19 @@ def _bump(z: float, h: float) -> float:
     return 0.5 * (1.0 + math.cos(math.pi * x))
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _sigma_1(z: float) -> float:
     """σ₁(z) = z/√(1+z²)."""
     return z / math.sqrt(1.0 + z * z)
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _sigma_norm_sq(sq: float, eps: float) -> float:
     """‖z‖_σ from ‖z‖² (§3.2), in the cancellation-free form of geometry.sigma_norm."""
     return sq / (math.sqrt(1.0 + eps * sq) + 1.0)
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _phi_alpha(z: float, fp: np.ndarray) -> float:
     """φ_α(z) = ρ_h(z/r_α) φ(z − d_α), Olfati-Saber (2006) eq. (15)-(16)."""
     a, b = fp[F_A], fp[F_B]
@@ -170,13 +170,13 @@ def _phi_alpha(z: float, fp: np.ndarray) -> float:
     return _bump(z / fp[F_R_ALPHA], fp[F_H]) * phi
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _phi_beta(z: float, fp: np.ndarray) -> float:
     """φ_β(z) = ρ_h(z/d_β)(σ₁(z − d_β) − 1), eq. (11) list."""
     return _bump(z / fp[F_D_BETA], fp[F_H]) * (_sigma_1(z - fp[F_D_BETA]) - 1.0)
 
 
-@njit(cache=True)
+@kernel
 def _obstacle_own_row(
     q: np.ndarray,
     i: int,
@@ -230,7 +230,7 @@ def _obstacle_own_row(
     return gx, gy
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _ml_row(
     anchors: np.ndarray, ranges: np.ndarray, ref: int, j: int
 ) -> tuple[float, float, float]:
@@ -241,7 +241,7 @@ def _ml_row(
     return -2.0 * sx, -2.0 * sy, y
 
 
-@njit(cache=True)
+@kernel
 def _multilaterate_row(
     anchors: np.ndarray, ranges: np.ndarray, usable: np.ndarray, max_cond: float
 ) -> tuple[bool, float, float]:
@@ -308,13 +308,13 @@ def _multilaterate_row(
     return True, bx + anchors[ref, 0], by + anchors[ref, 1]
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _rhs(x: float, y: float, th: float, v: float, w: float) -> tuple[float, float, float]:
     """Unicycle kinematics, eq. (13)."""
     return v * math.cos(th), v * math.sin(th), w
 
 
-@njit(cache=True)
+@kernel
 def _integrate_row(pose: np.ndarray, inputs: np.ndarray, i: int, dt: float, rk4: bool) -> None:
     """One fixed step of eq. (13) for robot i with inputs held (Euler or RK4), in place."""
     if True:
@@ -335,7 +335,7 @@ def _integrate_row(pose: np.ndarray, inputs: np.ndarray, i: int, dt: float, rk4:
         pose[i, 2] = th + (dt / 6.0) * (k1t + 2.0 * k2t + 2.0 * k3t + k4t)
 
 
-@njit(cache=True)
+@kernel
 def _select_nearest(
     cand_j: np.ndarray,
     cand_d: np.ndarray,
@@ -362,7 +362,7 @@ def _select_nearest(
         selected[a] = rank < max_anchors
 
 
-@njit(cache=True)
+@kernel
 def _avt_channel_step(
     value: np.ndarray,
     delta: np.ndarray,
@@ -411,7 +411,7 @@ def _avt_channel_step(
     last_seen[i, j] = t
 
 
-@njit(cache=True)
+@kernel
 def _channel_step(
     kind: int,
     value: np.ndarray,
@@ -484,7 +484,7 @@ def _channel_step(
     last_seen[i, j] = t
 
 
-@njit(cache=True)
+@kernel
 def _ring_median(buf: np.ndarray, i: int, j: int, w: int, m: int) -> float:
     """Median of the m filled ring slots of channel (i, j): rangefilters.moving_median, by
     selecting the (m−1)//2-th and m//2-th smallest (O(m²), small windows)."""
@@ -514,7 +514,7 @@ def _ring_median(buf: np.ndarray, i: int, j: int, w: int, m: int) -> float:
     return 0.5 * (lo + hi)
 
 
-@njit(cache=True)
+@kernel
 def _residual_cost(
     anchors: np.ndarray, ranges: np.ndarray, m: int, x: float, y: float, huber: bool, s: float
 ) -> float:
@@ -531,7 +531,7 @@ def _residual_cost(
     return total
 
 
-@njit(cache=True)
+@kernel
 def _refine_row(
     anchors: np.ndarray, ranges: np.ndarray, m: int, x: float, y: float, ep: np.ndarray
 ) -> tuple[float, float]:
@@ -584,7 +584,7 @@ def _refine_row(
     return x, y
 
 
-@njit(cache=True)
+@kernel
 def _ekf_update_row(
     mean: np.ndarray,
     cov: np.ndarray,
@@ -624,7 +624,7 @@ def _ekf_update_row(
     cov[i, 2] = pyy - ky * s * ky
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _sort_by_key(keys: np.ndarray, values: np.ndarray, start: int, count: int) -> None:
     """Insertion sort of keys[start:start+count] (with their values) by increasing key: small
     lists, and the order in which neighbours are summed must match the dense path."""
@@ -640,7 +640,7 @@ def _sort_by_key(keys: np.ndarray, values: np.ndarray, start: int, count: int) -
         values[b + 1] = v
 
 
-@njit(cache=True)
+@kernel
 def _cell_walk(
     pos: np.ndarray,
     px: float,
@@ -689,7 +689,7 @@ def _cell_walk(
     return count
 
 
-@njit(cache=True)
+@kernel
 def _channel(
     slot_anchor: np.ndarray, last_seen: np.ndarray, i: int, j: int, t: float, reset_after: float
 ) -> int:
@@ -1162,26 +1162,16 @@ def _run_chunk_impl(
     return row
 
 
-def _renamed(func, name: str):
-    """A copy of ``func`` under another name: numba's on-disk cache is keyed by the function's
-    qualified name, so the serial and parallel builds of one function need different names or
-    each would load the other's cached machine code."""
-    copy = types.FunctionType(func.__code__, func.__globals__, name, func.__defaults__)
-    copy.__qualname__ = name
-    copy.__doc__ = func.__doc__
-    return copy
-
-
-run_chunk = njit(cache=True)(_renamed(_run_chunk_impl, "run_chunk_serial"))
+# Two builds of one loop under different names: numba's cache is keyed by the name, so
+# each would otherwise load the other's machine code (avtflock._jit).
+run_chunk = kernel(_run_chunk_impl, name="run_chunk_serial")
 """Serial build of the step loop (``prange`` runs as ``range``): small swarms."""
-run_chunk_parallel = njit(cache=True, parallel=True)(
-    _renamed(_run_chunk_impl, "run_chunk_parallel")
-)
+run_chunk_parallel = kernel(_run_chunk_impl, name="run_chunk_parallel", parallel=True)
 """Multi-threaded build: the per-robot loops run on all cores (same numbers: no robot writes
 another's state, and each robot's sums keep their order)."""
 
 
-@njit(cache=True)
+@kernel
 def _olfati_saber_rest(
     belief: np.ndarray,
     velocity: np.ndarray,
@@ -1263,7 +1253,7 @@ def _olfati_saber_rest(
 # ---------------------------------------------------------------------------------------------
 
 
-@njit(cache=True)
+@kernel
 def build_cells(
     pos: np.ndarray, members: np.ndarray, radius: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float, float, int, int]:

@@ -8,7 +8,9 @@ override (``--set flocking.pi.kp_alpha=3``) to sweep key. Robot ids are the pape
 from __future__ import annotations
 
 import copy
+import json
 import math
+import re
 import tomllib
 import warnings
 from collections.abc import Mapping
@@ -18,8 +20,17 @@ from typing import Annotated, Any, Literal
 
 import numpy as np
 import tomli_w
-from pydantic import BaseModel, ConfigDict, Field, StrictInt, ValidationError, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    StrictInt,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
+from avtflock.errors import InputError
 from avtflock.flocking import FlockingParams, OlfatiSaberGains, PIGains
 from avtflock.obstacles import Obstacles
 from avtflock.reference import CircleSegment, PointSegment, Reference, WaypointSegment
@@ -43,7 +54,7 @@ Point = tuple[float, float]
 MAX_STEPS = 1e9
 
 
-class ScenarioError(ValueError):
+class ScenarioError(InputError):
     """A scenario file or override that is not valid; the message is one line naming the key."""
 
 
@@ -84,7 +95,7 @@ class InitialConfig(_Model):
 
 
 class RobotsConfig(_Model):
-    count: Annotated[int, Field(ge=1, le=1_000_000)] = 6
+    count: Annotated[StrictInt, Field(ge=1, le=1_000_000)] = 6
     offset: Annotated[float, Field(gt=0)] = 0.01
     omega_max: PosFloat = math.pi
     speed_max: PosFloatOrInf = math.inf
@@ -297,10 +308,25 @@ class EstimatorConfig(_Model):
         return self
 
 
+#: A scenario name: it names the default run directory, so no path separators, no leading dot.
+NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}")
+
+
 class ScenarioConfig(_Model):
     """The whole scenario file. Sections mirror the parameter dataclasses."""
 
     name: str
+
+    @field_validator("name")
+    @classmethod
+    def _name_is_a_file_name(cls, value: str) -> str:
+        if not NAME_PATTERN.fullmatch(value):
+            raise ValueError(
+                "must be 1 to 100 letters, digits, '.', '_' or '-', starting with a letter or "
+                "digit (it names the run directory)"
+            )
+        return value
+
     description: str = ""
     simulation: SimulationConfig = SimulationConfig()
     robots: RobotsConfig = RobotsConfig()
@@ -410,10 +436,36 @@ def apply_overrides(data: dict[str, Any], overrides: Mapping[str, Any]) -> dict[
                 raise ScenarioError(f"{key}: no list item {last} (0..{len(node) - 1})")
             node[int(last)] = value
         elif isinstance(node, dict):
-            node[last] = value
+            if isinstance(value, dict) and isinstance(node.get(last), dict) and _is_section(parts):
+                # --set 'simulation={duration=10}' sets duration and keeps the other keys
+                _merge(node[last], value, parts)
+            else:
+                node[last] = value
         else:
             raise ScenarioError(f"{'.'.join(parts[:-1])}: is a value, not a section")
     return out
+
+
+def _is_section(parts: list[str]) -> bool:
+    """Whether the dotted key names a section of the scenario (a table of keys such as
+    ``simulation``), not a parameter whose value is a table (``sensors.gps.lost_at``)."""
+    model: Any = ScenarioConfig
+    for part in parts:
+        field = getattr(model, "model_fields", {}).get(part)
+        if field is None:
+            return False
+        model = field.annotation
+    return isinstance(model, type) and issubclass(model, BaseModel)
+
+
+def _merge(into: dict[str, Any], table: Mapping[str, Any], parts: list[str]) -> None:
+    """Set each key of ``table`` in the section ``into``, merging its sub-sections instead of
+    replacing them (parameters whose values are tables are replaced)."""
+    for k, v in table.items():
+        if isinstance(v, dict) and isinstance(into.get(k), dict) and _is_section([*parts, k]):
+            _merge(into[k], v, [*parts, k])
+        else:
+            into[k] = copy.deepcopy(v)
 
 
 # ---------------------------------------------------------------- registry and loading
@@ -429,20 +481,71 @@ def builtin_scenarios() -> dict[str, str]:
     return out
 
 
+def read_text_file(
+    path: str | Path, error: type[InputError] = InputError, *, where: str | None = None
+) -> str:
+    """The text of a UTF-8 file, or ``error`` with one line naming the file and what is wrong
+    (a directory, unreadable, not UTF-8 text). ``where``: how to name the file (default: its
+    path as given)."""
+    name = where if where is not None else str(path)
+    p = Path(path)
+    if p.is_dir():
+        raise error(f"{name}: is a directory, not a file")
+    try:
+        data = p.read_bytes()
+    except OSError as exc:
+        raise error(f"{name}: cannot read ({exc.strerror or exc})") from None
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        byte = data[exc.start]
+        raise error(
+            f"{name}: not a UTF-8 text file (byte 0x{byte:02x} at position {exc.start})"
+        ) from None
+    if "\x00" in text:
+        raise error(f"{name}: not a text file (NUL byte at position {text.index(chr(0))})")
+    return text
+
+
+def parse_toml(text: str, error: type[InputError] = InputError, *, where: str) -> dict[str, Any]:
+    """``tomllib.loads(text)``, or ``error`` with one line: ``WHERE: not valid TOML (line L,
+    column C: what)``."""
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        msg = str(exc)
+        m = re.fullmatch(r"(.*) \(at line (\d+), column (\d+)\)", msg, flags=re.S)
+        if m:
+            msg = f"line {m[2]}, column {m[3]}: {m[1][:1].lower()}{m[1][1:]}"
+        elif msg.endswith(" (at end of document)"):
+            what = msg.removesuffix(" (at end of document)")
+            msg = f"at the end of the file: {what[:1].lower()}{what[1:]}"
+        raise error(f"{where}: not valid TOML ({msg})") from None
+    except RecursionError:
+        raise error(f"{where}: not valid TOML (nested too deeply)") from None
+
+
+def read_toml_file(
+    path: str | Path, error: type[InputError] = InputError, *, where: str | None = None
+) -> tuple[str, dict[str, Any]]:
+    """The text of a TOML file and its parsed content; ``error`` with one line otherwise."""
+    name = where if where is not None else str(path)
+    text = read_text_file(path, error, where=name)
+    return text, parse_toml(text, error, where=name)
+
+
 def _read_source(name_or_path: str | Path) -> dict[str, Any]:
     name = str(name_or_path)
     path = Path(name)
     if name in builtin_scenarios():
         text = resources.files("avtflock.scenarios").joinpath(f"{name}.toml").read_text()
-    elif path.is_file():
-        text = path.read_text()
-    else:
+        return parse_toml(text, ScenarioError, where=name)
+    if path.is_dir():
+        raise ScenarioError(f"scenario: {name!r} is a directory, not a scenario file")
+    if not path.is_file():
         known = ", ".join(builtin_scenarios())
         raise ScenarioError(f"scenario: {name!r} is neither a built-in ({known}) nor a file")
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{name}: invalid TOML: {exc}") from None
+    return read_toml_file(path, ScenarioError, where=name)[1]
 
 
 def validate_config(data: Mapping[str, Any]) -> ScenarioConfig:
@@ -455,8 +558,79 @@ def validate_config(data: Mapping[str, Any]) -> ScenarioConfig:
     return cfg
 
 
+def _warn(message: str) -> None:
+    warnings.warn(message, ScenarioWarning, stacklevel=4)
+
+
+def _inside_circle(
+    point: Point, circles: list[CircleObstacleConfig]
+) -> CircleObstacleConfig | None:
+    for c in circles:
+        if math.dist(point, c.center) < c.radius:
+            return c
+    return None
+
+
+def _start_area_obstacles(cfg: ScenarioConfig) -> list[int]:
+    """1-based ids of the circle obstacles that overlap the area robots start in."""
+    init = cfg.robots.initial
+    circles = cfg.obstacles.circles
+    if init.kind == "given":
+        return sorted(
+            {
+                i + 1
+                for p in init.positions
+                for i, c in enumerate(circles)
+                if math.dist(p, c.center) < c.radius
+            }
+        )
+    if init.kind == "random":
+        (x0, x1), (y0, y1) = init.x_range, init.y_range
+    else:  # lattice: the hexagon of robots.count sites around the centre, as a square
+        half = 0.5 * init.spacing * math.sqrt(cfg.robots.count) * 1.1
+        (x0, x1), (y0, y1) = (
+            (init.center[0] - half, init.center[0] + half),
+            (init.center[1] - half, init.center[1] + half),
+        )
+    out = []
+    for i, c in enumerate(circles):
+        nearest = (min(max(c.center[0], x0), x1), min(max(c.center[1], y0), y1))
+        if math.dist(nearest, c.center) < c.radius:
+            out.append(i + 1)
+    return out
+
+
 def _warn_doubtful(cfg: ScenarioConfig) -> None:
     sim = cfg.simulation
+    steps = sim.record_dt / sim.dt
+    if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
+        every = max(1, round(steps))
+        _warn(
+            f"simulation.record_dt = {sim.record_dt} s is not a multiple of simulation.dt = "
+            f"{sim.dt} s: samples are recorded every {every} steps ({every * sim.dt:g} s)"
+        )
+    gps = cfg.sensors.gps
+    repeated = sorted({i for i in gps.never if gps.never.count(i) > 1})
+    if repeated:
+        _warn(f"sensors.gps.never: robot ids listed twice: {repeated} (each robot counts once)")
+    hit = _start_area_obstacles(cfg)
+    if hit:
+        _warn(
+            f"obstacles.circles: obstacle{'s' * (len(hit) > 1)} {', '.join(map(str, hit))} "
+            f"(1-based) overlap{'s' * (len(hit) == 1)} the area robots start in "
+            "(robots.initial): robots may start inside an obstacle"
+        )
+    last = cfg.reference.segments[-1]
+    goal = last.position if isinstance(last, PointSegmentConfig) else None
+    if isinstance(last, WaypointSegmentConfig):
+        goal = last.points[-1]
+    inside = _inside_circle(goal, cfg.obstacles.circles) if goal is not None else None
+    if inside is not None:
+        _warn(
+            f"reference.segments: the final reference point {tuple(goal)} lies inside the "
+            f"obstacle at {tuple(inside.center)} (radius {inside.radius} m): the flock cannot "
+            "reach it"
+        )
     if sim.settle_time >= sim.duration:
         warnings.warn(
             f"simulation.settle_time = {sim.settle_time} s is not below simulation.duration = "
@@ -553,6 +727,37 @@ def load_config(
     if overrides:
         data = apply_overrides(data, overrides)
     return validate_config(data)
+
+
+def _leaves(data: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in data.items():
+        if isinstance(v, Mapping):
+            out.update(_leaves(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+def changed_keys(scenario: Scenario) -> dict[str, Any]:
+    """The keys in which a scenario differs from the built-in of the same name, as
+    ``{"dotted.key": value}`` (the ``--set`` overrides that would make it); empty when it is
+    not named after a built-in or its source is unknown. For figure titles and reports."""
+    if not scenario.source or scenario.name not in builtin_scenarios():
+        return {}
+    try:
+        mine = _leaves(tomllib.loads(scenario.source))
+        base = _leaves(config_to_dict(load_config(scenario.name)))
+    except (tomllib.TOMLDecodeError, ScenarioError):
+        return {}
+    return {k: v for k, v in mine.items() if k != "description" and base.get(k) != v}
+
+
+def describe_changes(changes: Mapping[str, Any], limit: int = 4) -> str:
+    """``key=value, …`` of at most ``limit`` changed keys (then "+k more")."""
+    items = [f"{k}={json.dumps(v, default=str)}" for k, v in changes.items()]
+    more = f" +{len(items) - limit} more" if len(items) > limit else ""
+    return ", ".join(items[:limit]) + more
 
 
 def load_scenario(name_or_path: str | Path, overrides: Mapping[str, Any] | None = None) -> Scenario:

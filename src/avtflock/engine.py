@@ -26,6 +26,8 @@ noise for the same seed.
 
 from __future__ import annotations
 
+import dataclasses
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -35,6 +37,7 @@ import numpy as np
 
 from avtflock.avt import NO_FEEDBACK, AVTParams, AVTState, avt_reset, avt_track
 from avtflock.ekf import ekf_predict_covariance, ekf_range_update, isotropic_covariance
+from avtflock.errors import InputError
 from avtflock.flocking import ControllerState, flocking_command
 from avtflock.metrics import compute_metrics
 from avtflock.multilateration import multilaterate_batch, refine_positions
@@ -69,12 +72,23 @@ from avtflock.unicycle import (
 ProgressCallback = Callable[[int, int], None]
 
 
-class InitialPlacementError(ValueError):
+class InitialPlacementError(InputError):
     """Random initial positions with the requested spacing do not fit in the box."""
 
 
+#: Random sequential addition of disks in the plane jams at a covered fraction of about 0.547
+#: (Feder 1980; Hinrichsen, Feder & Jøssang 1986): more robots than that cannot be placed.
+RSA_JAMMING_COVERAGE = 0.547
+
+
 def initial_poses(init: InitialConditions, n: int, rng: np.random.Generator) -> np.ndarray:
-    """Initial poses (N, 3): given, or uniform in the box with a minimum spacing (rejection)."""
+    """Initial poses (N, 3): given, or uniform in the box with a minimum spacing (rejection).
+
+    Random placement draws N candidates at a time and keeps each one at least ``min_spacing``
+    from those kept before it (up to 1000 rounds); a cell grid of side ``min_spacing`` finds
+    the robots near a candidate, so a round costs O(N). A count that random sequential
+    addition cannot reach (:func:`placement_capacity`) fails at once.
+    """
     if init.kind == "lattice":
         return _lattice_poses(init, n, rng)
     if init.kind == "given":
@@ -82,22 +96,63 @@ def initial_poses(init: InitialConditions, n: int, rng: np.random.Generator) -> 
         head = np.asarray(init.headings, dtype=float)
         head = np.zeros(n) if head.size == 0 else head.reshape(n)
         return np.column_stack([pos, head])
+    capacity = placement_capacity(init)
+    if n > capacity:
+        raise InitialPlacementError(_placement_message(init, n, capacity))
     lo = np.array([init.x_range[0], init.y_range[0]])
     hi = np.array([init.x_range[1], init.y_range[1]])
-    pos = np.empty((0, 2))
+    spacing = init.min_spacing
+    # Cells at least `spacing` wide (never so small that coordinates / cell overflow): every
+    # robot closer than `spacing` to a candidate is then in the 3×3 cells around it.
+    cell = max(spacing, 1e-9 * float(np.max(hi - lo)))
+    kept: list[np.ndarray] = []
+    grid: dict[tuple[int, int], list[np.ndarray]] = {}
     for _ in range(1000):
         cand = rng.uniform(lo, hi, size=(n, 2))
         for c in cand:
-            if pos.shape[0] == n:
+            if len(kept) == n:
                 break
-            if pos.shape[0] == 0 or np.min(np.linalg.norm(pos - c, axis=1)) >= init.min_spacing:
-                pos = np.vstack([pos, c])
-        if pos.shape[0] == n:
+            if spacing <= 0:
+                kept.append(c)
+                continue
+            cx, cy = int(np.floor(c[0] / cell)), int(np.floor(c[1] / cell))
+            near = [
+                p
+                for dx in (-1, 0, 1)
+                for dy in (-1, 0, 1)
+                for p in grid.get((cx + dx, cy + dy), ())
+            ]
+            # Robots outside the 3×3 cells are more than one cell side (>= spacing) away.
+            if not near or np.min(np.linalg.norm(np.array(near) - c, axis=1)) >= spacing:
+                kept.append(c)
+                grid.setdefault((cx, cy), []).append(c)
+        if len(kept) == n:
             head = rng.uniform(-np.pi, np.pi, size=n)
-            return np.column_stack([pos, head])
-    raise InitialPlacementError(
-        f"robots.initial: cannot place {n} robots {init.min_spacing} m apart in "
-        f"x {init.x_range} × y {init.y_range}; enlarge the box or lower min_spacing"
+            return np.column_stack([np.array(kept).reshape(n, 2), head])
+    raise InitialPlacementError(_placement_message(init, n, capacity))
+
+
+def placement_capacity(init: InitialConditions) -> float:
+    """About the most robots random placement can put ``min_spacing`` apart in the box:
+    disks of diameter ``min_spacing`` in the box grown by half a spacing on each side cover
+    at most the jamming fraction of random sequential addition (``RSA_JAMMING_COVERAGE``)."""
+    s = init.min_spacing
+    disk = math.pi * s * s / 4.0
+    if disk <= 0:  # no spacing (or one so small that its disk underflows)
+        return math.inf
+    width = init.x_range[1] - init.x_range[0] + s
+    height = init.y_range[1] - init.y_range[0] + s
+    return RSA_JAMMING_COVERAGE * width * height / disk
+
+
+def _placement_message(init: InitialConditions, n: int, capacity: float) -> str:
+    (x0, x1), (y0, y1) = init.x_range, init.y_range
+    area = (x1 - x0) * (y1 - y0)
+    return (
+        f"robots.initial: cannot place {n} robots {init.min_spacing} m apart at random in "
+        f"x [{x0:g}, {x1:g}] × y [{y0:g}, {y1:g}] m ({area:.3g} m²; random placement fits "
+        f"about {int(capacity)} at that spacing); enlarge robots.initial.x_range / y_range, "
+        'lower robots.initial.min_spacing or use robots.initial.kind = "lattice"'
     )
 
 
@@ -153,6 +208,7 @@ def simulate(
     progress: ProgressCallback | None = None,
     backend: Backend = "auto",
     neighbours: Neighbours = "auto",
+    metrics: bool = True,
 ) -> SimulationResult:
     """Run one simulation of ``scenario``.
 
@@ -175,6 +231,11 @@ def simulate(
         each robot's range channels in 2·max_anchors slots (O(N)); "auto" uses cells above
         ``DENSE_MAX_ROBOTS`` robots. The two agree to floating-point tolerance (tested). The
         NumPy reference is always dense. Cell runs record no (N, N) range series.
+    metrics : bool
+        Compute the end-of-run metrics (:func:`avtflock.metrics.compute_metrics`, which
+        include the Cramér–Rao bounds). False: ``.metrics`` holds only ``backend``,
+        ``neighbours`` and ``wall_time_s`` (for timing the stepping alone, or when only
+        the series are wanted).
 
     Returns
     -------
@@ -183,7 +244,6 @@ def simulate(
         the last at t = duration) and ``.metrics`` (the ``metrics.json`` content).
     """
     start_wall = time.perf_counter()
-    backend = _resolve_backend(backend)
     n = scenario.n_robots
     dt = scenario.dt
     n_steps = scenario.n_steps
@@ -192,7 +252,8 @@ def simulate(
     # Initial positions from a sequential generator; sensor noise from the counter-based one
     # (avtflock.noise), so each reading's noise depends only on (seed, step, robot, anchor).
     init_ss, events_ss = np.random.SeedSequence(seed).spawn(2)
-    pose = initial_poses(scenario.initial, n, np.random.default_rng(init_ss))
+    pose = initial_poses(scenario.initial, n, np.random.default_rng(init_ss))  # fails fast
+    backend = _resolve_backend(backend)
     schedule = resolve_gps_schedule(scenario, np.random.default_rng(events_ss))
     key = stream_key(seed)
 
@@ -202,6 +263,7 @@ def simulate(
     t_n = k_rec.size
     use_cells = _use_cells(neighbours, backend, n)
     n_range = 0 if use_cells else n  # no (N, N) range series for large swarms
+    check_memory(scenario, use_cells)
     rec = {
         "t": k_rec * dt,
         "q_true": np.empty((t_n, n, 2)),
@@ -235,18 +297,76 @@ def simulate(
 
     for arr in rec.values():
         arr.setflags(write=False)
-    result = SimulationResult(scenario=scenario, seed=seed, **rec)
-    metrics = compute_metrics(result)
-    metrics["backend"] = backend
-    metrics["neighbours"] = "cells" if use_cells else "dense"
-    metrics["wall_time_s"] = time.perf_counter() - start_wall
-    object.__setattr__(result, "wall_time_s", metrics["wall_time_s"])
-    result.metrics.update(metrics)
-    return result
+    series = SimulationResult(scenario=scenario, seed=seed, **rec)
+    values = compute_metrics(series) if metrics else {}
+    values["backend"] = backend
+    values["neighbours"] = "cells" if use_cells else "dense"
+    values["wall_time_s"] = time.perf_counter() - start_wall
+    # The result is built complete: the series with their metrics and wall time.
+    return dataclasses.replace(series, wall_time_s=values["wall_time_s"], metrics=values)
 
 
 CHUNK_STEPS = 1024
 DENSE_MAX_ROBOTS = 64
+
+
+class RunTooLargeError(InputError):
+    """A run whose recorded series would not fit in this machine's memory."""
+
+
+#: Bytes per robot and recorded sample besides the ranges: q_true, theta, q_belief, command,
+#: inputs (9 float64), gps and mode (2 bytes); with the end-of-run metrics' temporaries about
+#: twice that is in memory at once.
+_SAMPLE_BYTES_PER_ROBOT = 9 * 8 + 2
+_WORKING_FACTOR = 2.0
+
+
+def estimate_memory(scenario: Scenario, cells: bool) -> int:
+    """Bytes a run of ``scenario`` needs for its recorded series and their metrics (an upper
+    estimate; the step state itself is O(N) and small beside it). ``cells``: cell-list runs
+    record no (N, N) range series."""
+    n = scenario.n_robots
+    samples = scenario.n_steps // scenario.record_every + 2
+    per_sample = n * _SAMPLE_BYTES_PER_ROBOT + (0 if cells else 2 * 8 * n * n) + 16
+    return int(_WORKING_FACTOR * samples * per_sample)
+
+
+def available_memory() -> int | None:
+    """Bytes of memory available to a new allocation (Linux ``MemAvailable``), None if unknown."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        import os
+
+        return int(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def check_memory(scenario: Scenario, cells: bool, available: int | None = None) -> None:
+    """Refuse, before allocating anything, a run that needs more than 80 % of the available
+    memory: one line with the estimate and the keys that change it."""
+    need = estimate_memory(scenario, cells)
+    have = available_memory() if available is None else available
+    if have is None or need <= 0.8 * have:
+        return
+    gib = 2.0**30
+    samples = scenario.n_steps // scenario.record_every + 1
+    ranges = "" if cells else " and their (N, N) ranges"
+    record_dt = scenario.record_every * scenario.dt
+    raise RunTooLargeError(
+        f"simulation: this run needs about {need / gib:.3g} GiB for {samples} recorded samples "
+        f"of {scenario.n_robots} robots{ranges}, and {have / gib:.3g} GiB of memory is "
+        f"available; raise simulation.record_dt (now {record_dt:g} s), shorten "
+        f"simulation.duration (now {scenario.duration:g} s) or lower robots.count"
+    )
+
+
 Backend = Literal["auto", "numba", "numpy"]
 Neighbours = Literal["auto", "dense", "cells"]
 

@@ -47,6 +47,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from avtflock.errors import InputError
 from avtflock.results import (
     MODE_DEAD_RECKONING,
     MODE_GPS,
@@ -65,7 +66,7 @@ FRAME_ID = "world"
 MCAP_FILE = "run.mcap"
 
 
-class ExportError(ValueError):
+class ExportError(InputError):
     """An export that cannot be done or read back (one line)."""
 
 

@@ -113,7 +113,8 @@ def _bound_anchors(result: SimulationResult) -> tuple[NDArray[np.intp], NDArray[
     n = result.q_true.shape[1]
     ids = np.flatnonzero((~result.gps).any(axis=0))
     if result.scenario.range_sensor.noise_std <= 0 or result.range_measured.shape[-1] != n:
-        ids = ids[:0]
+        # No bound: cell-list runs record no (N, N) range series (shape (T, N, 0)).
+        return ids[:0], np.zeros((result.q_true.shape[0], 0, n), dtype=bool)
     anchors = np.isfinite(result.range_measured[:, ids]) & result.gps[:, None, :]
     return ids, anchors
 

@@ -10,6 +10,9 @@ leaves no figure open.
 Robot labels use the paper's 1-based ids ("robot 1" is index 0). Long runs are thinned to at
 most ``MAX_POINTS`` samples per curve (every k-th sample, the last one kept), which is
 invisible at print resolution and keeps a 20 000-sample run well under a second per figure.
+Large swarms are drawn at a bounded cost: above ``MAX_LEGEND_ROBOTS`` robots no per-robot
+legend, curves of at most ``MAX_DRAWN_ROBOTS`` evenly spaced robots (one LineCollection), and
+statistics over all robots where a curve per robot would not be readable.
 
 Artists carry a ``gid`` naming what they show (``"trajectory"``, ``"belief"``,
 ``"reference"``, ``"obstacle"``, ``"wall"``, ``"pair"``, ...), so callers and tests can find
@@ -36,12 +39,21 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch
 from numpy.typing import NDArray
 
+from avtflock.config import changed_keys, describe_changes
 from avtflock.metrics import crlb_series, posterior_crlb_series
 from avtflock.results import MODE_DEAD_RECKONING, SimulationResult, atomic_file
 from avtflock.scenario import ESTIMATOR_KINDS
 
 MAX_POINTS = 4000
 """Most samples drawn per curve; longer series are thinned by an integer stride."""
+
+MAX_LEGEND_ROBOTS = 30
+"""Above this many robots (or GPS losses, or GPS-denied robots in the error figure), figures
+have no per-robot legend entries: one entry for all of them, or statistics over them."""
+
+MAX_DRAWN_ROBOTS = 200
+"""Most robots whose curves a figure draws; larger swarms show evenly spaced robot ids (said
+in the legend) or statistics over all robots."""
 
 DPI = 120
 FIGURE_FILES = (
@@ -76,7 +88,27 @@ def robot_colors(n: int) -> list[tuple[float, float, float, float]]:
         cmap = colormaps["tab10"]
         return [cmap(i) for i in range(n)]
     cmap = colormaps["turbo"]
-    return [cmap(x) for x in np.linspace(0.05, 0.95, n)]
+    return [tuple(c) for c in cmap(np.linspace(0.05, 0.95, n)).tolist()]
+
+
+def shown_robots(
+    candidates: int | NDArray[np.intp], max_robots: int = MAX_DRAWN_ROBOTS
+) -> NDArray[np.intp]:
+    """At most ``max_robots`` evenly spaced robot indices: all of them when there are few.
+
+    ``candidates`` is a robot count N (indices 0 … N−1) or an array of indices to choose from
+    (first and last kept).
+    """
+    ids = np.arange(candidates) if np.ndim(candidates) == 0 else np.asarray(candidates, np.intp)
+    if ids.size <= max_robots:
+        return ids
+    pick = np.unique(np.linspace(0, ids.size - 1, max(1, max_robots)).round().astype(np.intp))
+    return ids[pick]
+
+
+def count_text(n: int) -> str:
+    """An integer with its groups of three digits apart, as in the README: ``10 000``."""
+    return f"{n:,}".replace(",", " ")
 
 
 def denied_robots(result: SimulationResult) -> NDArray[np.intp]:
@@ -112,6 +144,20 @@ def _reference_with_breaks(
     return t, q
 
 
+def _lines(
+    ax: Axes, curves: NDArray[np.float64], colors: Sequence[object], gid: str, **style: object
+) -> None:
+    """Curves (K, T, 2) as one LineCollection (NaN breaks a curve), limits updated."""
+    from matplotlib.collections import LineCollection
+
+    if len(curves) == 0:
+        return
+    coll = LineCollection(list(curves), colors=list(colors), **style)
+    coll.set_gid(gid)
+    ax.add_collection(coll, autolim=True)
+    ax.autoscale_view()
+
+
 def _new_axes(nrows: int, ncols: int, figsize: tuple[float, float], **kw: object) -> list[Axes]:
     """Axes of a new pyplot figure (so it shows in notebooks and with ``plt.show()``)."""
     import matplotlib.pyplot as plt
@@ -131,9 +177,31 @@ def _no_data(ax: Axes, text: str = NO_DENIED_TEXT) -> None:
 def _mark_times(
     ax: Axes, result: SimulationResult, colors: Sequence[object], *, label: bool
 ) -> list[Line2D]:
-    """Vertical lines at GPS losses (robot colour, dash-dot) and reference switches (grey)."""
+    """Vertical lines at GPS losses (robot colour, dash-dot) and reference switches (grey).
+
+    More than :data:`MAX_LEGEND_ROBOTS` losses are drawn as one light collection (gid
+    ``"gps_loss"``) with a single legend entry.
+    """
     lines = []
-    for i, t in gps_loss_times(result):
+    losses = gps_loss_times(result)
+    if len(losses) > MAX_LEGEND_ROBOTS:
+        times = np.unique([t for _, t in losses])
+        n_lost = len({i for i, _ in losses})
+        lab = f"GPS losses ({count_text(n_lost)} robots)" if label else None
+        coll = ax.vlines(
+            times,
+            0,
+            1,
+            transform=ax.get_xaxis_transform(),
+            colors="tab:red",
+            alpha=0.25,
+            linestyles="-.",
+            linewidth=0.8,
+            label=lab,
+        )
+        coll.set_gid("gps_loss")
+        losses = []
+    for i, t in losses:
         lab = f"robot {i + 1} loses GPS (t = {t:g} s)" if label else None
         ln = ax.axvline(t, color=colors[i], linestyle="-.", linewidth=1.2, label=lab)
         ln.set_gid("gps_loss")
@@ -158,6 +226,12 @@ def plot_trajectories(result: SimulationResult, ax: Axes | None = None) -> Axes:
     as filled patches, walls as thick grey lines), the reference ``q_ref`` dashed and the final
     goal (star). Equal aspect.
 
+    Above :data:`MAX_LEGEND_ROBOTS` robots there is no per-robot legend entry, the start and
+    end markers are small light grey dots and grey crosses under the paths (every robot: the
+    shape of the swarm, gid ``"start"``, ``"end"``), and paths and beliefs are drawn for at
+    most :data:`MAX_DRAWN_ROBOTS` robots (evenly spaced ids, :func:`shown_robots`; the legend
+    says how many).
+
     Parameters
     ----------
     result : SimulationResult
@@ -167,13 +241,16 @@ def plot_trajectories(result: SimulationResult, ax: Axes | None = None) -> Axes:
     Returns
     -------
     Axes
-        Lines have gid ``"trajectory"`` (N of them), ``"belief"`` (one per GPS-denied robot),
-        ``"reference"``, ``"wall"``; circle patches have gid ``"obstacle"``.
+        Lines have gid ``"trajectory"`` (one per robot; above :data:`MAX_LEGEND_ROBOTS` robots
+        one LineCollection of the robots drawn), ``"belief"`` (one per GPS-denied robot, or a
+        LineCollection), ``"reference"``, ``"wall"``; circle patches have gid ``"obstacle"``.
     """
     if ax is None:
         ax = _new_axes(1, 1, (7.0, 6.0))[0]
     n = result.n_robots
     colors = robot_colors(n)
+    many = n > MAX_LEGEND_ROBOTS
+    drawn = shown_robots(n)
     idx = _thin(result.t.size)
     q = result.q_true[idx]
     gps = result.gps[idx]
@@ -198,7 +275,14 @@ def plot_trajectories(result: SimulationResult, ax: Axes | None = None) -> Axes:
     ).set_gid("goal")
 
     denied = set(denied_robots(result).tolist())
-    for i in range(n):
+    if many:  # one collection each: hundreds of Line2D cost seconds to lay out and draw
+        seen = [i for i in drawn.tolist() if i in denied]
+        beliefs = np.where(gps[:, seen, None], np.nan, result.q_belief[idx][:, seen])
+        style = {"linestyle": ":", "linewidth": 0.8, "alpha": 0.6, "zorder": 2.5}
+        _lines(ax, beliefs.transpose(1, 0, 2), [colors[i] for i in seen], "belief", **style)
+        paths = q[:, drawn].transpose(1, 0, 2)
+        _lines(ax, paths, [colors[i] for i in drawn], "trajectory", linewidth=0.8, zorder=3)
+    for i in [] if many else drawn.tolist():
         (ln,) = ax.plot(q[:, i, 0], q[:, i, 1], color=colors[i], linewidth=1.4, zorder=3)
         ln.set_label(f"robot {i + 1}" + (" (GPS-denied)" if i in denied else ""))
         ln.set_gid("trajectory")
@@ -215,14 +299,27 @@ def plot_trajectories(result: SimulationResult, ax: Axes | None = None) -> Axes:
             )
             bl.set_gid("belief")
     start, end = result.q_true[0], result.q_true[-1]
-    ax.scatter(
-        start[:, 0], start[:, 1], c=colors, marker="o", s=36, edgecolor="black", zorder=5
-    ).set_gid("start")
-    ax.scatter(end[:, 0], end[:, 1], c=colors, marker="x", s=50, linewidths=2, zorder=5).set_gid(
-        "end"
-    )
+    if many:  # every robot, small, light, under the paths: the swarm's shape at start and end
+        (ln,) = ax.plot(*start.T, "o", color="0.8", markersize=1.5, mew=0, zorder=2)
+        ln.set_gid("start")
+        (ln,) = ax.plot(*end.T, "x", color="0.55", markersize=2.0, mew=0.5, zorder=2.2)
+        ln.set_gid("end")
+    else:
+        ax.scatter(
+            start[:, 0], start[:, 1], c=colors, marker="o", s=36, edgecolor="black", zorder=5
+        ).set_gid("start")
+        ax.scatter(
+            end[:, 0], end[:, 1], c=colors, marker="x", s=50, linewidths=2, zorder=5
+        ).set_gid("end")
 
     handles, _ = ax.get_legend_handles_labels()
+    if many:
+        which = (
+            f"{count_text(drawn.size)} of {count_text(n)} robots (evenly spaced ids)"
+            if drawn.size < n
+            else f"all {count_text(n)} robots"
+        )
+        handles.append(Line2D([], [], color="0.4", linewidth=0.8, label=f"paths of {which}"))
     extra: list[object] = [
         Line2D([], [], label="reference $q_d$", **_REF_STYLE),
         Line2D(
@@ -277,6 +374,8 @@ def plot_positions_vs_time(
 
     The reference q_d is dashed black; vertical dash-dot lines (robot colour) mark each GPS
     loss (``gps`` True → False) and grey dotted lines each reference segment start > 0.
+    Above :data:`MAX_LEGEND_ROBOTS` robots: no per-robot legend entry, at most
+    :data:`MAX_DRAWN_ROBOTS` robots drawn (evenly spaced ids, said in the legend).
 
     Parameters
     ----------
@@ -287,8 +386,9 @@ def plot_positions_vs_time(
     Returns
     -------
     list of Axes
-        ``[ax_x, ax_y]``; robot lines have gid ``"trajectory"``, the reference ``"reference"``,
-        the markers ``"gps_loss"`` and ``"segment_start"``.
+        ``[ax_x, ax_y]``; robot lines have gid ``"trajectory"`` (one LineCollection above
+        :data:`MAX_LEGEND_ROBOTS` robots), the reference ``"reference"``, the markers
+        ``"gps_loss"`` and ``"segment_start"``.
     """
     if axes is None:
         axes = _new_axes(2, 1, (8.0, 5.5), sharex=True)
@@ -297,15 +397,28 @@ def plot_positions_vs_time(
         raise ValueError(f"plot_positions_vs_time needs 2 axes, got {len(axes)}")
     n = result.n_robots
     colors = robot_colors(n)
+    many = n > MAX_LEGEND_ROBOTS
+    drawn = shown_robots(n)
     idx = _thin(result.t.size)
     t = result.t[idx]
     t_ref, q_ref = _reference_with_breaks(result, idx)
     for k, (ax, name) in enumerate(zip(axes, ("x", "y"), strict=True)):
-        for i in range(n):
+        if many:  # one collection: hundreds of Line2D cost seconds to lay out and draw
+            ys = result.q_true[idx][:, drawn, k].T  # (robots, T')
+            curves = np.stack([np.broadcast_to(t, ys.shape), ys], axis=-1)
+            _lines(ax, curves, [colors[i] for i in drawn], "trajectory", linewidth=0.6)
+        for i in [] if many else drawn.tolist():
             (ln,) = ax.plot(
                 t, result.q_true[idx, i, k], color=colors[i], linewidth=1.2, label=f"robot {i + 1}"
             )
             ln.set_gid("trajectory")
+        if many and k == 0:
+            which = (
+                f"{count_text(drawn.size)} of {count_text(n)} robots (evenly spaced ids)"
+                if drawn.size < n
+                else f"all {count_text(n)} robots"
+            )
+            ax.plot([], [], color="0.4", linewidth=0.6, label=which)
         (ln,) = ax.plot(t_ref, q_ref[:, k], label="reference $q_d$", **_REF_STYLE)
         ln.set_gid("reference")
         _mark_times(ax, result, colors, label=k == 0)
@@ -446,6 +559,9 @@ def plot_ranges(
 
 MAX_PAIR_ROBOTS = 30
 """Above this many robots the distance figure shows nearest-neighbour statistics, not pairs."""
+MAX_STAT_POINTS = 2_000_000
+"""Most robot-samples a statistics-over-robots curve is computed from (a large swarm's
+long run gets fewer, evenly strided, samples)."""
 
 
 def _plot_nearest_neighbour_band(ax: Axes, t: NDArray[np.float64], q: NDArray[np.float64]) -> None:
@@ -482,13 +598,15 @@ def plot_interrobot_distances(result: SimulationResult, ax: Axes | None = None) 
     """
     if ax is None:
         ax = _new_axes(1, 1, (8.0, 4.5))[0]
+    n = result.n_robots
     idx = _thin(result.t.size)
+    if n > MAX_PAIR_ROBOTS:
+        idx = _thin(result.t.size, min(MAX_POINTS, max(2, MAX_STAT_POINTS // n)))
     t = result.t[idx]
     q = result.q_true[idx]
-    n = result.n_robots
     if n > MAX_PAIR_ROBOTS:
         _plot_nearest_neighbour_band(ax, t, q)
-        title = f"Nearest-neighbour distances of {n} robots"
+        title = f"Nearest-neighbour distances of {count_text(n)} robots"
     else:
         iu, ju = np.triu_indices(n, 1)
         dist = np.linalg.norm(q[:, iu] - q[:, ju], axis=-1)  # (T', P)
@@ -556,6 +674,46 @@ def _moving_rms(x: NDArray[np.float64], width: int) -> NDArray[np.float64]:
     return np.sqrt(_moving_mean(x * x, width))
 
 
+def _over_robots(x: NDArray[np.float64], qs: Sequence[float]) -> NDArray[np.float64]:
+    """Percentiles ``qs`` over robots (axis 1) of the finite values, (T, K) → (len(qs), T);
+    NaN at samples without any."""
+    out = np.full((len(qs), x.shape[0]), np.nan)
+    has = np.isfinite(x).any(axis=1)
+    if has.any():
+        out[:, has] = np.nanpercentile(x[has], qs, axis=1)
+    return out
+
+
+def _plot_error_statistics(ax: Axes, result: SimulationResult, denied: NDArray[np.intp]) -> None:
+    """Min, median, 90th percentile and max over the robots without GPS of the position error,
+    and the median of their bounds (a large swarm's estimation-error figure)."""
+    idx = _thin(result.t.size, min(MAX_POINTS, max(2, MAX_STAT_POINTS // denied.size)))
+    t = result.t[idx]
+    rows = np.ix_(idx, denied)
+    e = np.where(result.gps[rows], np.nan, result.position_error[rows])
+    e = np.where(e > 0.0, e, np.nan)  # log axis
+    lo, mid, p90, hi = _over_robots(e, [0, 50, 90, 100])
+    ax.fill_between(
+        t, lo, hi, color="tab:red", alpha=0.15, linewidth=0, label="min–max over those robots"
+    ).set_gid("error_band")
+    (ln,) = ax.plot(t, mid, color="tab:red", linewidth=2.0, label="median")
+    ln.set_gid("error_median")
+    (ln,) = ax.plot(t, p90, color="tab:red", linewidth=0.9, label="90th percentile")
+    ln.set_gid("error_p90")
+    bounds = (
+        (crlb_series, "crlb", "--", 1.0, "Cramér–Rao bound"),
+        (posterior_crlb_series, "posterior_crlb", ":", 1.4, "posterior Cramér–Rao bound"),
+    )
+    for series, gid, linestyle, width, label in bounds:
+        b = series(result)[rows]
+        b = np.where(np.isfinite(b) & (b > 0), b, np.nan)
+        if np.isfinite(b).any():
+            median = _over_robots(b, [50])[0]
+            style = {"linestyle": linestyle, "linewidth": width}
+            (bl,) = ax.plot(t, median, color="black", label=f"median {label}", **style)
+            bl.set_gid(gid)
+
+
 def plot_estimation_error(
     result: SimulationResult, ax: Axes | None = None, window: float | None = None
 ) -> Axes:
@@ -569,6 +727,11 @@ def plot_estimation_error(
     (:func:`avtflock.metrics.crlb_series`) a dashed line in its colour, and its posterior
     bound (:func:`avtflock.metrics.posterior_crlb_series`: any estimator using all readings
     and odometry so far) a dotted one.
+
+    More than :data:`MAX_LEGEND_ROBOTS` GPS-denied robots are drawn as statistics over the
+    robots without GPS at each sample instead: a min–max band (gid ``"error_band"``), the
+    median (``"error_median"``) and 90th percentile (``"error_p90"``) of their errors and the
+    medians of their bounds (``"crlb"``, ``"posterior_crlb"``, black); no per-robot lines.
 
     Parameters
     ----------
@@ -593,6 +756,27 @@ def plot_estimation_error(
     if denied.size == 0:
         _no_data(ax)
         ax.set_title("Position estimation error")
+        return ax
+    if denied.size > MAX_LEGEND_ROBOTS:
+        _plot_error_statistics(ax, result, denied)
+        sigma = result.scenario.range_sensor.noise_std
+        if sigma > 0:
+            label = f"range noise σ = {sigma:g} m"
+            ax.axhline(sigma, color="0.4", linestyle="-.", linewidth=1.0, label=label).set_gid(
+                "sigma"
+            )
+        _mark_times(ax, result, robot_colors(result.n_robots), label=True)
+        ax.set_yscale("log")
+        ax.set_xlim(result.t[0], result.t[-1])
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel(r"$\|\hat q_i - q_i\|$ [m]")
+        ax.set_title(
+            f"Position estimation error of {count_text(denied.size)} GPS-denied robots "
+            "(over those without GPS at each sample)",
+            fontsize=10,
+        )
+        ax.grid(True, which="major", linewidth=0.4, alpha=0.5)
+        ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8, frameon=False)
         return ax
     colors = robot_colors(result.n_robots)
     idx = _thin(result.t.size)
@@ -707,7 +891,11 @@ def _range_figure(result: SimulationResult) -> Figure:
     return fig
 
 
-def save_figures(result: SimulationResult, out_dir: str | Path) -> list[Path]:
+def save_figures(
+    result: SimulationResult,
+    out_dir: str | Path,
+    progress: Callable[[int, int], None] | None = None,
+) -> list[Path]:
     """Write the five figures of a run as PNG files into ``out_dir``.
 
     ``trajectories.png`` (Fig. 4/8), ``positions.png`` (Fig. 5), ``ranges.png`` (Fig. 6),
@@ -720,6 +908,9 @@ def save_figures(result: SimulationResult, out_dir: str | Path) -> list[Path]:
     result : SimulationResult
     out_dir : str or Path
         Created if missing.
+    progress : callable(step, total), optional
+        Called after each figure is written: ``progress(k, 5)`` (the signature of
+        :func:`avtflock.engine.simulate`'s ``progress``).
 
     Returns
     -------
@@ -730,6 +921,9 @@ def save_figures(result: SimulationResult, out_dir: str | Path) -> list[Path]:
     out.mkdir(parents=True, exist_ok=True)
     sc = result.scenario
     suptitle = f"{sc.name} — estimator {sc.estimator.kind}, seed {result.seed}"
+    changes = {k: v for k, v in changed_keys(sc).items() if k != "estimator.kind"}
+    if changes:  # two runs with different overrides never get the same title
+        suptitle += f"\n{describe_changes(changes)}"
 
     def single(
         figsize: tuple[float, float], draw: Callable[[SimulationResult, Axes], Axes]
@@ -763,6 +957,8 @@ def save_figures(result: SimulationResult, out_dir: str | Path) -> list[Path]:
             paths.append(path)
         finally:
             fig.clear()
+        if progress is not None:
+            progress(len(paths), len(FIGURE_FILES))
     return paths
 
 
@@ -1099,6 +1295,32 @@ def plot_rmse_vs_noise(
     return list(axes)
 
 
+def wrap_title(fig: Figure, title: str, fontsize: float, fraction: float = 0.94) -> str:
+    """``title`` with line breaks between words so that no line is wider than ``fraction``
+    of the figure (measured with the figure's renderer; its own line breaks are kept)."""
+    from matplotlib.font_manager import FontProperties
+
+    renderer = fig.canvas.get_renderer()
+    prop = FontProperties(size=fontsize)
+    limit = fraction * fig.bbox.width
+
+    def width(text: str) -> float:
+        return renderer.get_text_width_height_descent(text, prop, ismath=False)[0]
+
+    lines = []
+    for paragraph in title.split("\n"):
+        line = ""
+        for word in paragraph.split(" "):
+            longer = f"{line} {word}" if line else word
+            if line and width(longer) > limit:
+                lines.append(line)
+                line = word
+            else:
+                line = longer
+        lines.append(line)
+    return "\n".join(lines)
+
+
 def _save_panels(
     path: str | Path,
     n_panels: int,
@@ -1112,7 +1334,9 @@ def _save_panels(
     try:
         axes = list(fig.subplots(nrows, ncols, squeeze=False, sharex=sharex).ravel())
         draw(axes)
-        fig.suptitle(title, fontsize=10)
+        # A one-panel figure is narrower than a long title: wrapped, and constrained layout
+        # makes room for every line.
+        fig.suptitle(wrap_title(fig, title, fontsize=10), fontsize=10)
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         _save(fig, path)

@@ -3,8 +3,9 @@
 The page needs no network to be viewed: plotly.js is inlined once in the page head, figures
 are PNG files embedded as base64 ``data:`` URIs. Sections: the scenario summary and its
 events, the headline metrics with one sentence on what each means, every figure of
-:func:`avtflock.plots.save_figures`, an interactive trajectory view with a time slider, and
-the full scenario TOML.
+:func:`avtflock.plots.save_figures`, an interactive trajectory view with a time slider (at
+most :data:`MAX_VIEW_ROBOTS` robots and :data:`MAX_VIEW_POINTS` robot positions: a large
+swarm is decimated, and the page says so), and the full scenario TOML.
 
 Building blocks for other pages (comparisons, sweeps): :func:`html_page` turns a title and
 ``(heading, html)`` sections into a page; :func:`table_html`, :func:`image_html`,
@@ -17,7 +18,7 @@ import base64
 import html
 import math
 import tempfile
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -32,12 +33,21 @@ from avtflock.animate import (
     reference_path,
     run_events,
 )
-from avtflock.plots import FIGURE_FILES, save_figures
+from avtflock.plots import FIGURE_FILES, count_text, save_figures, shown_robots
 from avtflock.results import SimulationResult, atomic_file
 
 REPORT_FILE = "report.html"
 MAX_FRAMES = 300
 """Most frames of the trajectory view's time slider (evenly spaced samples)."""
+MAX_VIEW_ROBOTS = 200
+"""Most robots drawn in the trajectory view (evenly spaced ids; the page says so)."""
+MAX_VIEW_POINTS = 15_000
+"""Most robot positions (robots × frames) in the trajectory view's frames: larger swarms get
+fewer frames, so that the page stays a few MB whatever the run."""
+MAX_PATH_POINTS = 30_000
+"""Most points of the faint true paths of the trajectory view, over all robots drawn."""
+MAX_LISTED = 30
+"""Most robot ids, events or per-robot values listed in the page; more are summarised."""
 PLOT_DIV_ID = "trajectory-plot"
 
 # Key → (label, one sentence on what it means). Keys of avtflock.metrics.compute_metrics.
@@ -315,13 +325,28 @@ def plotly_html(fig: Any, div_id: str, *, height: int | None = None) -> str:
 
 
 def format_value(value: Any) -> str:
-    """A metric value as short text: 4 significant digits, per-robot dicts as "robot i: v"."""
+    """A metric value as short text: 4 significant digits, per-robot dicts as "robot i: v"
+    (more than :data:`MAX_LISTED` robots: the first ones, then the count, median and max)."""
     if value is None:
         return "—"
     if isinstance(value, bool):
         return str(value).lower()
     if isinstance(value, Mapping):
-        return ", ".join(f"robot {k}: {format_value(v)}" for k, v in value.items()) or "—"
+        items = list(value.items())
+        text = ", ".join(f"robot {k}: {format_value(v)}" for k, v in items[:MAX_LISTED])
+        if len(items) > MAX_LISTED:
+            nums = np.array([v for _, v in items if isinstance(v, int | float)], dtype=float)
+            nums = nums[np.isfinite(nums)]
+            stats = (
+                f"; median {format_value(float(np.median(nums)))}, max "
+                f"{format_value(float(nums.max()))}"
+                if nums.size
+                else ""
+            )
+            text += (
+                f", … ({count_text(len(items))} robots in all{stats}; every value in metrics.json)"
+            )
+        return text or "—"
     if isinstance(value, float):
         if math.isnan(value):
             return "NaN"
@@ -369,7 +394,10 @@ def _segment_text(seg: Any) -> str:
 
 
 def _ids(indices: Sequence[int] | np.ndarray) -> str:
-    return ", ".join(str(int(i) + 1) for i in indices) or "none"
+    ids = [str(int(i) + 1) for i in indices]
+    if len(ids) > MAX_LISTED:
+        return ", ".join(ids[:MAX_LISTED]) + f", … ({count_text(len(ids))} robots)"
+    return ", ".join(ids) or "none"
 
 
 def summary_html(result: SimulationResult) -> str:
@@ -412,7 +440,11 @@ def summary_html(result: SimulationResult) -> str:
     desc = "".join(f"<p>{escape(p)}</p>" for p in sc.description.split("\n\n") if p.strip())
     events = run_events(result)
     if events:
-        ev = "<ul>" + "".join(f"<li>t = {e.t:g} s: {escape(e.text)}</li>" for e in events)
+        ev = "<ul>" + "".join(
+            f"<li>t = {e.t:g} s: {escape(e.text)}</li>" for e in events[:MAX_LISTED]
+        )
+        if len(events) > MAX_LISTED:
+            ev += f"<li>… and {count_text(len(events) - MAX_LISTED)} more</li>"
         ev += "</ul>"
     else:
         ev = "<p class='muted'>none</p>"
@@ -433,26 +465,86 @@ def _segments_xy(a: np.ndarray, b: np.ndarray) -> tuple[list[Any], list[Any]]:
     return xs, ys
 
 
-def trajectory_figure(result: SimulationResult, max_frames: int = MAX_FRAMES) -> Any:
+def view_sampling(
+    result: SimulationResult, max_frames: int = MAX_FRAMES, max_robots: int = MAX_VIEW_ROBOTS
+) -> tuple[np.ndarray, np.ndarray]:
+    """The robots and samples the trajectory view draws: ``(robot indices, sample indices)``.
+
+    Every robot up to ``max_robots``, else that many evenly spaced ids; at most
+    ``max_frames`` evenly spaced samples, and at most :data:`MAX_VIEW_POINTS` robot positions
+    in all (first and last sample kept).
+    """
+    robots = shown_robots(result.n_robots, max_robots)
+    t_n = result.t.size
+    n_frames = min(max_frames, t_n, max(2, MAX_VIEW_POINTS // max(1, robots.size)))
+    frames = np.unique(np.linspace(0, t_n - 1, n_frames).round().astype(int))
+    return robots, frames
+
+
+def _every(step: float, noun: str) -> str:
+    """ "every 50th id", "about every 13th sample", or "evenly spaced ids" for a stride < 1.5."""
+    k = round(step)
+    if k <= 1:
+        return f"evenly spaced {noun}s"
+    suffix = "th" if 10 <= k % 100 <= 20 else {1: "st", 2: "nd", 3: "rd"}.get(k % 10, "th")
+    return ("" if abs(step - k) < 1e-9 else "about ") + f"every {k}{suffix} {noun}"
+
+
+def view_note(result: SimulationResult, robots: np.ndarray, frames: np.ndarray) -> str:
+    """What the trajectory view leaves out, as a sentence ("" when it shows everything)."""
+    n, t_n = result.n_robots, result.t.size
+    if robots.size == n and frames.size == t_n:
+        return ""
+    robot_step = (n - 1) / max(1, robots.size - 1)
+    who = (
+        f"{count_text(robots.size)} of {count_text(n)} robots ({_every(robot_step, 'id')})"
+        if robots.size < n
+        else f"all {count_text(n)} robots"
+    )
+    when = (
+        f"{count_text(frames.size)} of {count_text(t_n)} recorded samples "
+        f"({_every((t_n - 1) / max(1, frames.size - 1), 'sample')})"
+        if frames.size < t_n
+        else f"all {count_text(t_n)} recorded samples"
+    )
+    return (
+        f"Showing {who} at {when}, to keep this page small"
+        + ("" if robots.size == n else " (and no neighbour links)")
+        + "; every robot and sample is in timeseries.npz (avtflock export writes them as CSV)."
+    )
+
+
+def trajectory_figure(
+    result: SimulationResult,
+    max_frames: int = MAX_FRAMES,
+    max_robots: int = MAX_VIEW_ROBOTS,
+    progress: Callable[[int, int], None] | None = None,
+) -> Any:
     """Interactive plotly view of the run: robots over time with a time slider and play button.
 
     Static: obstacles, the reference path, the goal and faint true paths. Moving (the first
     five traces, updated by the frames): neighbour links, estimate-error segments, robots
     (triangles along their heading, coloured by GPS state, hover for details), estimates of
-    robots without GPS, the current reference. At most ``max_frames`` evenly spaced samples.
+    robots without GPS, the current reference. The robots and samples drawn are those of
+    :func:`view_sampling` (all of them for small runs); neighbour links only when every robot
+    is drawn.
+    ``progress(frame, n_frames)`` is called after each frame is built.
     """
     import plotly.graph_objects as go
 
-    n = result.n_robots
+    robots, frames_idx = view_sampling(result, max_frames, max_robots)
+    n = robots.size
+    decimated = n < result.n_robots
     t = result.t
-    states = gps_states(result.gps)
-    frames_idx = np.unique(np.linspace(0, t.size - 1, min(max_frames, t.size)).round().astype(int))
+    states = gps_states(result.gps[:, robots])
     r = float(result.scenario.flocking.r)
-    iu = np.triu_indices(n, 1)
+    # Links among a subset of the robots would be misleading (and the largest part of the
+    # page): drawn only when every robot is.
+    iu = np.triu_indices(0 if decimated else n, 1)
 
     def moving(k: int) -> list[dict[str, Any]]:
-        q = result.q_true[k]
-        b = result.q_belief[k]
+        q = result.q_true[k, robots]
+        b = result.q_belief[k, robots]
         st = states[k]
         d = np.linalg.norm(q[iu[0]] - q[iu[1]], axis=-1)
         near = d < r
@@ -460,15 +552,16 @@ def trajectory_figure(result: SimulationResult, max_frames: int = MAX_FRAMES) ->
         denied = np.flatnonzero(st != STATE_GPS)
         ex, ey = _segments_xy(q[denied], b[denied])
         err = np.linalg.norm(b - q, axis=-1)
-        heading = np.degrees(np.angle(np.exp(1j * result.theta[k])))  # wrapped to (−180, 180]
+        theta = result.theta[k, robots]
+        heading = np.degrees(np.angle(np.exp(1j * theta)))  # wrapped to (−180, 180]
+        # The position comes from the trace's hovertemplate (x, y are sent anyway).
         hover = [
-            f"robot {i + 1}<br>{STATE_LABELS[st[i]]}<br>q = ({q[i, 0]:.3f}, {q[i, 1]:.3f}) m"
-            f"<br>θ = {heading[i]:.0f}°"
+            f"robot {robots[i] + 1}<br>{STATE_LABELS[st[i]]}<br>θ = {heading[i]:.0f}°"
             + (f"<br>estimate error {100 * err[i]:.1f} cm" if st[i] != STATE_GPS else "")
             for i in range(n)
         ]
         # Plotly's triangle-up points up; marker.angle turns it clockwise, in degrees.
-        angle = _round(90.0 - np.degrees(result.theta[k]), 1)
+        angle = _round(90.0 - np.degrees(theta), 1)
         return [
             {"type": "scatter", "x": lx, "y": ly},
             {"type": "scatter", "x": ex, "y": ey},
@@ -500,6 +593,7 @@ def trajectory_figure(result: SimulationResult, max_frames: int = MAX_FRAMES) ->
             line={"color": "#999", "width": 1.2},
             name=f"neighbours (< r = {r:g} m)",
             hoverinfo="skip",
+            showlegend=not decimated,
         )
     )
     fig.add_trace(
@@ -523,10 +617,10 @@ def trajectory_figure(result: SimulationResult, max_frames: int = MAX_FRAMES) ->
                 "line": {"color": "black", "width": 1},
                 **first[2]["marker"],
             },
-            text=[str(i + 1) for i in range(n)] if n <= 30 else None,
+            text=[str(i + 1) for i in robots] if n <= 30 else None,
             textposition="top right",
             hovertext=first[2]["hovertext"],
-            hoverinfo="text",
+            hovertemplate="%{hovertext}<br>q = (%{x:.3f}, %{y:.3f}) m<extra></extra>",
             name="robots",
             showlegend=False,
         )
@@ -573,20 +667,25 @@ def trajectory_figure(result: SimulationResult, max_frames: int = MAX_FRAMES) ->
                 },
             )
         )
-    step = max(1, math.ceil(t.size / 3000))
-    for i in range(n):
-        fig.add_trace(
-            go.Scatter(
-                x=_round(result.q_true[::step, i, 0], 3),
-                y=_round(result.q_true[::step, i, 1], 3),
-                mode="lines",
-                line={"color": "rgba(120,120,120,0.35)", "width": 1},
-                hoverinfo="skip",
-                name="true paths",
-                legendgroup="paths",
-                showlegend=i == 0,
-            )
+    # The faint true paths: one trace, robots apart by None (one trace per robot costs
+    # plotly a lot for large swarms).
+    step = max(1, math.ceil(t.size / 3000), math.ceil(t.size * n / MAX_PATH_POINTS))
+    path = result.q_true[::step, robots]  # (T', n, 2)
+    gap = np.full((1, n, 2), np.nan)
+    path = np.concatenate([path, gap]).transpose(1, 0, 2).reshape(-1, 2)
+    path_x = [None if math.isnan(v) else v for v in _round(path[:, 0], 3)]
+    path_y = [None if math.isnan(v) else v for v in _round(path[:, 1], 3)]
+    fig.add_trace(
+        go.Scatter(
+            x=path_x,
+            y=path_y,
+            mode="lines",
+            connectgaps=False,
+            line={"color": "rgba(120,120,120,0.35)", "width": 1},
+            hoverinfo="skip",
+            name="true paths" + (" (robots shown)" if decimated else ""),
         )
+    )
     ref = reference_path(result, 3000)
     ref_x = [None if math.isnan(v) else v for v in _round(ref[:, 0], 3)]
     ref_y = [None if math.isnan(v) else v for v in _round(ref[:, 1], 3)]
@@ -650,9 +749,11 @@ def trajectory_figure(result: SimulationResult, max_frames: int = MAX_FRAMES) ->
 
     frames = []
     steps = []
-    for k in frames_idx:
+    for j, k in enumerate(frames_idx):
         name = f"{t[k]:.1f}"
         frames.append(go.Frame(name=name, data=moving(int(k)), traces=list(range(n_moving))))
+        if progress is not None:
+            progress(j + 1, frames_idx.size)
         steps.append(
             {
                 "label": name,
@@ -749,10 +850,18 @@ def trajectory_figure(result: SimulationResult, max_frames: int = MAX_FRAMES) ->
     return fig
 
 
+def _missing_figures(run_dir: Path | None) -> list[str]:
+    return [n for n in FIGURE_FILES if run_dir is None or not (run_dir / n).is_file()]
+
+
 def _figure_pngs(
-    result: SimulationResult, run_dir: Path | None, draw_missing: bool = True
+    result: SimulationResult,
+    run_dir: Path | None,
+    draw_missing: bool = True,
+    progress: Callable[[int, int], None] | None = None,
 ) -> list[tuple[str, bytes]]:
-    """The PNGs of :data:`FIGURE_FILES`: from the run directory, drawn now if missing."""
+    """The PNGs of :data:`FIGURE_FILES`: from the run directory, drawn now if missing
+    (``progress`` as in :func:`avtflock.plots.save_figures`)."""
     found = {}
     if run_dir is not None:
         for name in FIGURE_FILES:
@@ -761,30 +870,48 @@ def _figure_pngs(
                 found[name] = p.read_bytes()
     if draw_missing and len(found) < len(FIGURE_FILES):
         with tempfile.TemporaryDirectory() as tmp:
-            for p in save_figures(result, tmp):
+            for p in save_figures(result, tmp, progress=progress):
                 found.setdefault(p.name, p.read_bytes())
     return [(name, found[name]) for name in FIGURE_FILES if name in found]
 
 
 def report_sections(
-    result: SimulationResult, run_dir: str | Path | None = None, *, figures: bool = True
+    result: SimulationResult,
+    run_dir: str | Path | None = None,
+    *,
+    figures: bool = True,
+    progress: Callable[[int, int], None] | None = None,
 ) -> list[tuple[str, str]]:
     """The ``(heading, html)`` sections of a run's report (for :func:`html_page`).
 
     ``figures=False``: only the figures already in ``run_dir`` are shown (none drawn).
+    ``progress(step, total)``: called as each missing figure is drawn and each frame of the
+    trajectory view is built.
     """
     rd = Path(run_dir) if run_dir is not None else None
     sc = result.scenario
+    robots, frames = view_sampling(result)
+    # save_figures draws all of them when any is missing
+    n_draw = len(FIGURE_FILES) if figures and _missing_figures(rd) else 0
+    total = n_draw + frames.size
+
+    def tick(offset: int) -> Callable[[int, int], None] | None:
+        if progress is None:
+            return None
+        return lambda step, _total: progress(offset + step, total)
+
     figures_html = "".join(
         image_html(png, name.removesuffix(".png").replace("_", " "), FIGURE_CAPTIONS.get(name, ""))
-        for name, png in _figure_pngs(result, rd, figures)
+        for name, png in _figure_pngs(result, rd, figures, tick(0))
     )
     toml_text = sc.source
     if rd is not None and (rd / "scenario.toml").is_file():
         toml_text = (rd / "scenario.toml").read_text()
-    view = plotly_html(trajectory_figure(result), PLOT_DIV_ID)
+    view = plotly_html(trajectory_figure(result, progress=tick(n_draw)), PLOT_DIV_ID)
+    note = view_note(result, robots, frames)
     view += (
-        "<p class='muted'>Triangles point along each robot's heading; hover a robot for its "
+        (f"<p id='view-note'><b>{escape(note)}</b></p>" if note else "")
+        + "<p class='muted'>Triangles point along each robot's heading; hover a robot for its "
         "state and estimate error. Hollow circles are the positions that robots without GPS "
         "believe.</p>"
     )
@@ -815,13 +942,18 @@ def report_sections(
 
 
 def build_report(
-    result: SimulationResult, run_dir: str | Path | None = None, *, figures: bool = True
+    result: SimulationResult,
+    run_dir: str | Path | None = None,
+    *,
+    figures: bool = True,
+    progress: Callable[[int, int], None] | None = None,
 ) -> str:
-    """The report page of a run as HTML text (``figures`` as in :func:`report_sections`)."""
+    """The report page of a run as HTML text (``figures``, ``progress`` as in
+    :func:`report_sections`)."""
     sc = result.scenario
     return html_page(
         f"avtflock run: {sc.name}",
-        report_sections(result, run_dir, figures=figures),
+        report_sections(result, run_dir, figures=figures, progress=progress),
         subtitle=f"estimator {sc.estimator.kind} · seed {result.seed} · {sc.n_robots} robots · "
         f"{sc.duration:g} s",
         plotly=True,
@@ -834,17 +966,21 @@ def write_report(
     path: str | Path | None = None,
     *,
     figures: bool = True,
+    progress: Callable[[int, int], None] | None = None,
 ) -> Path:
     """Write the report page of a run (default ``RUN_DIR/report.html``); returns its path.
 
     Figures are taken from the run directory; those missing are drawn for the page (the run
-    directory is not changed), unless ``figures=False``. Written via a temporary file and
-    renamed.
+    directory is not changed), unless ``figures=False``. Large swarms are decimated in the
+    trajectory view (:func:`view_sampling`; the page says what is shown), so the page stays
+    a few MB. ``progress(step, total)``, if given, is called as the page is built (each
+    figure drawn, each frame of the trajectory view), the same signature as
+    :func:`avtflock.engine.simulate`'s. Written via a temporary file and renamed.
     """
     rd = Path(run_dir)
     out = Path(path) if path is not None else rd / REPORT_FILE
     out.parent.mkdir(parents=True, exist_ok=True)
-    text = build_report(result, rd, figures=figures)
+    text = build_report(result, rd, figures=figures, progress=progress)
     with atomic_file(out, "w", encoding="utf-8") as fh:
         fh.write(text)
     return out

@@ -7,6 +7,10 @@ Run directory layout (written by :func:`save_run`)::
       scenario.toml     the exact scenario that was run (every key)
       timeseries.npz    time series, NumPy ``.npz`` (compressed), keys below
       *.png             figures (written by avtflock.plots)
+      report.html       the report page (written by avtflock.report)
+
+A run directory is written all or nothing and replaced as a whole (:func:`run_directory`,
+in :mod:`avtflock.staging`): built in a temporary sibling, swapped in at the end.
 
 ``timeseries.npz`` keys (T samples, N robots; time-major; robot index 0-based = paper id − 1):
 
@@ -38,8 +42,11 @@ q_ref                   (T, 2)          reference q_d, m
 from __future__ import annotations
 
 import json
+import math
 import os
 import tempfile
+import zipfile
+import zlib
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -49,7 +56,9 @@ from typing import IO, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from avtflock.errors import InputError
 from avtflock.scenario import Scenario
+from avtflock.staging import run_directory
 
 FORMAT = "avtflock-run"
 FORMAT_VERSION = 1
@@ -135,10 +144,11 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
         fh.write(data)
 
 
-def save_run(result: SimulationResult, out_dir: str | Path) -> Path:
-    """Write ``metrics.json``, ``scenario.toml`` and ``timeseries.npz`` into ``out_dir``."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+def write_run_files(result: SimulationResult, directory: str | Path) -> Path:
+    """Write ``metrics.json``, ``scenario.toml`` and ``timeseries.npz`` into an existing
+    ``directory`` (each file atomically; other files are left alone). To write a whole run
+    directory, use :func:`save_run` or :func:`run_directory`."""
+    out = Path(directory)
     with atomic_file(out / "timeseries.npz") as fh:  # a file object: numpy adds no ".npz"
         np.savez_compressed(
             fh, format=np.array(FORMAT), format_version=np.array(FORMAT_VERSION), **result.series()
@@ -151,21 +161,160 @@ def save_run(result: SimulationResult, out_dir: str | Path) -> Path:
     return out
 
 
-class RunDirectoryError(ValueError):
+def save_run(result: SimulationResult, out_dir: str | Path) -> Path:
+    """Write the run directory ``out_dir``: ``metrics.json``, ``scenario.toml`` and
+    ``timeseries.npz``, all or nothing (:func:`run_directory`).
+
+    ``out_dir`` is replaced as a whole (figures of an earlier run in it are gone); it must be
+    absent, empty or an avtflock run directory, else :class:`OutputDirectoryError`. Add
+    figures afterwards with :func:`avtflock.plots.save_figures`, or write everything inside
+    one ``with run_directory(out_dir) as tmp:`` block.
+    """
+    with run_directory(out_dir) as tmp:
+        write_run_files(result, tmp)
+    return Path(out_dir)
+
+
+class RunDirectoryError(InputError):
     """A run directory that is missing, incomplete or of another format version."""
 
 
+# Expected shape of each series in letters: T samples, N robots, K range columns (N, or 0 in
+# cell-list runs, which keep no (N, N) range series), numbers for fixed sizes; and its kind.
+_SERIES_SHAPES: dict[str, tuple[str, str]] = {
+    "t": ("T", "float"),
+    "q_true": ("TN2", "float"),
+    "theta": ("TN", "float"),
+    "q_belief": ("TN2", "float"),
+    "gps": ("TN", "bool"),
+    "mode": ("TN", "mode"),
+    "range_measured": ("TNK", "float"),
+    "range_filtered": ("TNK", "float"),
+    "command": ("TN2", "float"),
+    "inputs": ("TN2", "float"),
+    "q_ref": ("T2", "float"),
+}
+# The true state and the reference: finite in every run that did not diverge (the ranges hold
+# NaN where there was no reading; the other series are used as they are).
+_FINITE_KEYS = ("q_true", "theta", "q_ref")
+_CORRUPT = (OSError, EOFError, ValueError, KeyError, TypeError, zipfile.BadZipFile, zlib.error)
+
+
+def _member_headers(npz: Any, path: Path) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
+    """Shape and dtype of each array of an open ``NpzFile`` from its ``.npy`` headers, checked
+    against the member's uncompressed size (so a corrupt header cannot ask for terabytes)."""
+    out = {}
+    for info in npz.zip.infolist():
+        key = info.filename.removesuffix(".npy")
+        with npz.zip.open(info) as fh:
+            version = np.lib.format.read_magic(fh)
+            if version == (1, 0):
+                shape, _, dtype = np.lib.format.read_array_header_1_0(fh)
+            else:
+                shape, _, dtype = np.lib.format.read_array_header_2_0(fh)
+        if dtype.hasobject:
+            raise RunDirectoryError(f"{path}: {key} holds Python objects (not an avtflock run)")
+        # Deflate expands at most ~1032:1: a size beyond that is a corrupt directory entry.
+        room = min(info.file_size, 1100 * info.compress_size + 4096)
+        if math.prod(shape) * dtype.itemsize > room:
+            raise RunDirectoryError(f"{path}: {key} is truncated or corrupt (header says {shape})")
+        out[key] = (tuple(shape), dtype)
+    return out
+
+
+def _check_series(series: dict[str, np.ndarray], path: Path) -> dict[str, np.ndarray]:
+    """The series with the dtypes of the format, or :class:`RunDirectoryError` naming the
+    first array whose shape or kind does not fit the others (T and N: the sizes most arrays
+    agree on, so that the odd one out is blamed)."""
+
+    def most_common(sizes: list[int]) -> int:
+        return max(sorted(set(sizes)), key=sizes.count) if sizes else 0
+
+    dims = {key: series[key].shape for key in _SERIES_SHAPES}
+    robot_axis = [k for k, (spec, _) in _SERIES_SHAPES.items() if spec[1:2] == "N"]
+    n_t = most_common([s[0] for s in dims.values() if s])
+    n = most_common([dims[k][1] for k in robot_axis if len(dims[k]) > 1])
+    if n_t == 0 or n == 0:
+        raise RunDirectoryError(
+            f"{path}: no samples or no robots (t {dims['t']}, q_true {dims['q_true']})"
+        )
+    k = dims["range_measured"][2] if len(dims["range_measured"]) == 3 else n
+    if k not in (0, n):
+        k = n
+    sizes = {"T": n_t, "N": n, "K": k, "2": 2}
+    out = {}
+    for key, (letters, kind) in _SERIES_SHAPES.items():
+        a = series[key]
+        want = tuple(sizes[c] for c in letters)
+        if a.shape != want:
+            shown = "(" + ", ".join(letters) + ")" if len(letters) > 1 else f"({letters},)"
+            raise RunDirectoryError(
+                f"{path}: {key} has shape {a.shape}, expected {shown} = {want} "
+                f"(T = {n_t} samples, N = {n} robots)"
+            )
+        if kind == "float":
+            if a.dtype.kind not in "fiu":
+                raise RunDirectoryError(f"{path}: {key} has dtype {a.dtype}, expected float")
+            a = a.astype(np.float64, copy=False)
+        elif kind == "bool":
+            if a.dtype.kind != "b":
+                raise RunDirectoryError(f"{path}: {key} has dtype {a.dtype}, expected bool")
+        else:
+            if a.dtype.kind not in "iu":
+                raise RunDirectoryError(f"{path}: {key} has dtype {a.dtype}, expected int8")
+            if a.size and (a.min() < MODE_GPS or a.max() > MODE_DEAD_RECKONING):
+                raise RunDirectoryError(f"{path}: {key} has values outside 0, 1, 2")
+            a = a.astype(np.int8, copy=False)
+        out[key] = a
+    t = out["t"]
+    if not np.isfinite(t).all() or (np.diff(t) <= 0).any():
+        raise RunDirectoryError(f"{path}: t is not a finite increasing sequence of times")
+    for key in _FINITE_KEYS:
+        if not np.isfinite(out[key]).all():
+            raise RunDirectoryError(
+                f"{path}: {key} holds infinite or NaN values (a corrupt file or a diverged run)"
+            )
+    return out
+
+
 def load_series(run_dir: str | Path) -> dict[str, np.ndarray]:
-    """Read ``timeseries.npz`` of a run directory, checking its format and version."""
+    """Read ``timeseries.npz`` of a run directory, checking its format, version and the shape
+    and dtype of every array (module docstring); :class:`RunDirectoryError` with one line if
+    it is missing, truncated, corrupt or inconsistent."""
     path = Path(run_dir) / "timeseries.npz"
     if not path.is_file():
         raise RunDirectoryError(f"{run_dir}: no timeseries.npz (not an avtflock run directory)")
-    with np.load(path, allow_pickle=False) as data:
-        if str(data.get("format", "")) != FORMAT:
-            raise RunDirectoryError(f"{path}: not an avtflock run file")
-        version = int(data["format_version"])
-        if version != FORMAT_VERSION:
-            raise RunDirectoryError(
-                f"{path}: format version {version}, this avtflock reads version {FORMAT_VERSION}"
-            )
-        return {k: data[k] for k in SERIES_KEYS}
+    if path.stat().st_size == 0:
+        raise RunDirectoryError(f"{path}: empty file (a truncated run)")
+    try:
+        with open(path, "rb") as fh:
+            magic = fh.read(4)
+        if magic != b"PK\x03\x04":  # every .npz is a zip archive
+            raise RunDirectoryError(f"{path}: not an avtflock run file (not a .npz archive)")
+        data = np.load(path, allow_pickle=False)
+        if not isinstance(data, np.lib.npyio.NpzFile):
+            raise RunDirectoryError(f"{path}: not an avtflock run file (not a .npz archive)")
+        with data:
+            headers = _member_headers(data, path)
+            if "format" not in headers or str(data["format"]) != FORMAT:
+                raise RunDirectoryError(f"{path}: not an avtflock run file")
+            if headers.get("format_version", ((), None))[0] != ():
+                raise RunDirectoryError(f"{path}: format_version missing or not a number")
+            version = int(data["format_version"])
+            if version != FORMAT_VERSION:
+                raise RunDirectoryError(
+                    f"{path}: format version {version}, this avtflock reads version "
+                    f"{FORMAT_VERSION}"
+                )
+            missing = [k for k in SERIES_KEYS if k not in headers]
+            if missing:
+                raise RunDirectoryError(f"{path}: no {missing[0]} array (incomplete run file)")
+            series = {k: data[k] for k in SERIES_KEYS}
+    except RunDirectoryError:
+        raise
+    except PermissionError as exc:
+        raise RunDirectoryError(f"{path}: cannot read ({exc.strerror})") from None
+    except _CORRUPT as exc:
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise RunDirectoryError(f"{path}: truncated or corrupt ({reason})") from None
+    return _check_series(series, path)

@@ -8,14 +8,39 @@ A run directory holds ``metrics.json``, ``scenario.toml`` and ``timeseries.npz``
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
-from avtflock.config import ScenarioError, load_scenario
+from avtflock.config import (
+    ScenarioError,
+    build_scenario,
+    parse_toml,
+    read_text_file,
+    validate_config,
+)
 from avtflock.results import RunDirectoryError, SimulationResult, load_series
 
 
+def _number(metrics: dict, key: str, where: str, kind: type, default: float) -> float:
+    """``metrics[key]`` as ``kind`` (int: a whole number >= 0), or one line naming it."""
+    value = metrics.get(key, default)
+    ok = (isinstance(value, int) and not isinstance(value, bool)) or (
+        isinstance(value, float) and math.isfinite(value)
+    )
+    if not ok or (kind is int and (value != int(value) or value < 0)):
+        what = "an integer >= 0" if kind is int else "a number"
+        shown = repr(value) if len(repr(value)) <= 40 else repr(value)[:37] + "..."
+        raise RunDirectoryError(f"{where}: {key} is {shown}, expected {what}")
+    return kind(value)
+
+
 def load_run(run_dir: str | Path) -> SimulationResult:
-    """Load a run directory written by ``avtflock run`` (or :func:`avtflock.save_run`)."""
+    """Load a run directory written by ``avtflock run`` (or :func:`avtflock.save_run`).
+
+    Raises :class:`RunDirectoryError` (one line naming the file) if a file is missing,
+    unreadable, not UTF-8, not valid TOML / JSON, of another format version, or if the time
+    series are truncated, corrupt or inconsistent with each other or with the scenario.
+    """
     path = Path(run_dir)
     if not path.is_dir():
         raise RunDirectoryError(f"{run_dir}: no such run directory")
@@ -23,14 +48,30 @@ def load_run(run_dir: str | Path) -> SimulationResult:
         if not (path / name).is_file():
             raise RunDirectoryError(f"{run_dir}: missing {name} (not a complete avtflock run)")
     series = load_series(path)
+    where = f"{run_dir}/scenario.toml"
+    data = parse_toml(
+        read_text_file(path / "scenario.toml", RunDirectoryError, where=where),
+        RunDirectoryError,
+        where=where,
+    )
     try:
-        scenario = load_scenario(path / "scenario.toml")
+        scenario = build_scenario(validate_config(data))
     except ScenarioError as exc:
-        raise RunDirectoryError(f"{run_dir}/scenario.toml: {exc}") from None
+        raise RunDirectoryError(f"{where}: {exc}") from None
+    where = f"{run_dir}/metrics.json"
+    text = read_text_file(path / "metrics.json", RunDirectoryError, where=where)
     try:
-        metrics = json.loads((path / "metrics.json").read_text())
-    except json.JSONDecodeError as exc:
-        raise RunDirectoryError(f"{run_dir}/metrics.json: not valid JSON ({exc})") from None
+        metrics = json.loads(text)
+    except ValueError as exc:
+        raise RunDirectoryError(f"{where}: not valid JSON ({exc})") from None
+    except RecursionError:
+        raise RunDirectoryError(f"{where}: not valid JSON (nested too deeply)") from None
+    if not isinstance(metrics, dict):
+        raise RunDirectoryError(
+            f"{where}: holds a JSON {type(metrics).__name__}, expected an object of metrics"
+        )
+    seed = _number(metrics, "seed", where, int, 0)
+    wall_time = _number(metrics, "wall_time_s", where, float, 0.0)
     if series["q_true"].shape[1] != scenario.n_robots:
         raise RunDirectoryError(
             f"{run_dir}: timeseries has {series['q_true'].shape[1]} robots, "
@@ -38,8 +79,8 @@ def load_run(run_dir: str | Path) -> SimulationResult:
         )
     return SimulationResult(
         scenario=scenario,
-        seed=int(metrics.get("seed", 0)),
-        wall_time_s=float(metrics.get("wall_time_s", 0.0)),
+        seed=seed,
+        wall_time_s=wall_time,
         metrics=metrics,
         **series,
     )

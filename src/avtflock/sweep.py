@@ -107,6 +107,7 @@ from avtflock.config import (
     builtin_scenarios,
     config_to_dict,
     load_config,
+    read_toml_file,
     to_toml,
     validate_config,
 )
@@ -365,13 +366,9 @@ def _read_spec(spec_or_path: str | Path | Mapping[str, Any]) -> tuple[SweepFile,
             text = ""
     else:
         path = Path(spec_or_path)
-        if not path.is_file():
+        if not path.is_file() and not path.is_dir():
             raise SweepError(f"{path}: no such sweep file")
-        text = path.read_text()
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise SweepError(f"{path}: invalid TOML: {exc}") from None
+        text, data = read_toml_file(path, SweepError)
         base_dir = path.resolve().parent
     try:
         spec = SweepFile.model_validate(data)
@@ -411,6 +408,8 @@ def load_sweep(spec_or_path: str | Path | Mapping[str, Any] | SweepPlan) -> Swee
     if scenario not in builtin_scenarios():
         path = Path(scenario).expanduser()
         path = path if path.is_absolute() else base_dir / path
+        if path.is_dir():
+            raise SweepError(f"scenario: {scenario!r} is a directory, not a scenario file")
         if not path.is_file():
             known = ", ".join(builtin_scenarios())
             raise SweepError(
@@ -426,7 +425,8 @@ def load_sweep(spec_or_path: str | Path | Mapping[str, Any] | SweepPlan) -> Swee
         try:
             load_config(scenario)
         except ScenarioError as exc:
-            raise SweepError(f"scenario {spec.scenario!r}: {exc}") from None
+            reason = str(exc).removeprefix(f"{scenario}: ")  # the file is named once
+            raise SweepError(f"scenario {spec.scenario!r}: {reason}") from None
         try:
             base = load_config(scenario, spec.overrides)
         except ScenarioError as exc:
@@ -654,7 +654,50 @@ def _pool_pass(pending: Sequence[SweepRun], on_done: _OnDone, workers: int) -> l
     return lost
 
 
+MAIN_GUARD_HINT = (
+    "local worker processes start by importing your script again (multiprocessing 'spawn'): "
+    'put the call to run_sweep / run_compare under `if __name__ == "__main__":`, or pass '
+    "workers=1 to run in this process"
+)
+
+
+def _unguarded_main_call() -> bool:
+    """Whether ``__main__`` is a script that calls run_sweep / run_compare at its top level
+    (outside ``if __name__ == "__main__":``): every spawned worker would call it again."""
+    import ast
+
+    import __main__
+
+    path = getattr(__main__, "__file__", None)
+    if not path or not str(path).endswith(".py"):
+        return False
+    try:
+        tree = ast.parse(Path(path).read_text())
+    except (OSError, SyntaxError, ValueError):
+        return False
+
+    def calls(nodes: Iterable[ast.AST]) -> bool:
+        for node in nodes:
+            if isinstance(node, ast.If) and "__name__" in ast.unparse(node.test):
+                continue  # the guard (or a test of __name__): not run on import
+            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef | ast.ClassDef):
+                continue
+            for sub in ast.walk(node):
+                if isinstance(sub, ast.Call):
+                    f = sub.func
+                    name = f.attr if isinstance(f, ast.Attribute) else getattr(f, "id", "")
+                    if name in ("run_sweep", "run_compare"):
+                        return True
+        return False
+
+    return calls(tree.body)
+
+
 def _execute_pool(pending: Sequence[SweepRun], on_done: _OnDone, workers: int) -> None:
+    if getattr(multiprocessing.current_process(), "_inheriting", False):
+        raise SweepError(f"run_sweep called while a worker process was starting: {MAIN_GUARD_HINT}")
+    if _unguarded_main_call():
+        raise SweepError(f"{MAIN_GUARD_HINT}")
     todo = list(pending)
     for attempt in range(POOL_RESTARTS + 1):
         todo = _pool_pass(todo, on_done, min(workers, len(todo)))
@@ -663,8 +706,8 @@ def _execute_pool(pending: Sequence[SweepRun], on_done: _OnDone, workers: int) -
         if attempt < POOL_RESTARTS:
             _log.warning("a worker process died; restarting the pool for %d runs", len(todo))
     raise SweepRunError(
-        f"worker processes died {POOL_RESTARTS + 1} times (killed, or out of memory?); "
-        f"{len(todo)} runs not done"
+        f"worker processes died {POOL_RESTARTS + 1} times (killed, or out of memory? from a "
+        f"script: {MAIN_GUARD_HINT}); {len(todo)} runs not done"
     )
 
 
