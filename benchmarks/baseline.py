@@ -49,7 +49,8 @@ class BaselineResult:
 def _setup(scenario: Scenario, seed: int):
     """Initial poses and GPS schedule as the engine draws them for this seed (same streams)."""
     init_ss, events_ss = np.random.SeedSequence(seed).spawn(2)
-    pose = initial_poses(scenario.initial, scenario.n_robots, np.random.default_rng(init_ss))
+    rng = np.random.default_rng(init_ss)
+    pose = initial_poses(scenario.initial, scenario.n_robots, rng, scenario.obstacles)
     return pose, resolve_gps_schedule(scenario, np.random.default_rng(events_ss))
 
 

@@ -20,7 +20,8 @@ stopped by an address-space limit instead of the machine's OOM killer:
    ``avtflock run swarm --set robots.count=N --set simulation.duration=D --out TMP`` with
    figures and report (N = 10 000 for 20 s, and 100 000 for 1 s), in a fresh process: its
    wall time, CPU time and peak RSS (``ru_maxrss`` of that child, from ``os.wait4``) and
-   the size of its ``report.html``.
+   the size of its ``report.html``. An untimed 100-robot run first loads (or, after a
+   change, compiles) the engine's numba cache.
 
 The tables are printed as Markdown and written to ``benchmarks/results.md`` (raw numbers in
 ``benchmarks/results.json``). ``--cases e2e`` alone replaces only the end-to-end section of
@@ -332,7 +333,8 @@ def _e2e_markdown(rows: list[dict[str, Any]], started: str) -> str:
     lines += [
         "",
         "*wall s*: from start to exit of the process (imports, numba cache load, simulation, "
-        "metrics, run files, five figures, report); *CPU s*: its user + system time (both "
+        "metrics, run files, five figures, report), after an untimed warm-up run that loads "
+        "or, after a change, compiles the numba cache; *CPU s*: its user + system time (both "
         "cores count); *peak RSS*: its `ru_maxrss`, MB = 10⁶ bytes. 1-minute load average "
         f"before→after: {loads or '—'}.",
         "",
@@ -835,6 +837,11 @@ def main(argv: list[str] | None = None) -> int:
 
     e2e_rows = []
     if "e2e" in args.cases:
+        if not args.quick:  # numba compiles once after a change: not part of the timings
+            print("[bench] e2e warm-up (compiles the engine if needed) …", file=sys.stderr)
+            warm = run_e2e(*E2E_QUICK[0], args.mem_limit_gb, timeout)
+            if not warm.get("ok"):
+                print(f"[bench]   warm-up failed: {warm.get('error')}", file=sys.stderr)
         for n, duration in E2E_QUICK if args.quick else E2E_RUNS:
             print(f"[bench] e2e N={n}, {duration:g} s …", file=sys.stderr, flush=True)
             row = run_e2e(n, duration, args.mem_limit_gb, timeout)

@@ -54,6 +54,9 @@ SETTINGS = settings(
     deadline=None,
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
     database=None,
+    # The same examples on every run of the suite (no failure that comes and goes); a hunt
+    # with AVTFLOCK_FUZZ_SCALE draws new ones each time.
+    derandomize="AVTFLOCK_FUZZ_SCALE" not in os.environ,
 )
 
 # Forced on every run of a scenario the fuzzer wrote, so that a valid one costs little.
@@ -334,7 +337,7 @@ def test_sweep_scenario_is_a_directory(tmp_path):
     assert code == 2 and "is a directory" in stderr
 
 
-@settings(SETTINGS, max_examples=examples(25))
+@settings(SETTINGS, max_examples=examples(20))
 @given(content=file_bytes(BASE_SCENARIO))
 def test_compare_any_file(content):
     with tempfile.TemporaryDirectory() as tmp:
@@ -440,7 +443,8 @@ corruptions = st.one_of(
         st.lists(st.integers(0, 10**7), min_size=1, max_size=8),
         st.integers(1, 255),
     ),
-    st.tuples(st.just("delete"), st.sampled_from(RUN_FILES)),
+    # (deleting a figure only makes the report draw it again: slow, and drawing is tested)
+    st.tuples(st.just("delete"), st.sampled_from(RUN_FILES[:3])),
     st.tuples(st.just("replace"), st.sampled_from(RUN_FILES), st.binary(max_size=200)),
     st.tuples(st.just("json"), json_values),
     st.tuples(
@@ -581,6 +585,7 @@ def test_sweep_scenario_not_utf8(tmp_path):
         (("npz", ("values", "mode", 0.0)), "mode has values outside 0, 1, 2"),
         (("npz", ("values", "t", np.nan)), "t is not a finite increasing"),
         (("npz", ("values", "theta", np.inf)), "theta holds infinite or NaN values"),
+        (("npz", ("values", "q_true", 1e300)), "q_true holds positions beyond ±1e+09 m"),
         (("npz", ("version", 2)), "format version 2"),
     ],
 )

@@ -174,6 +174,34 @@ def test_random_placement_keeps_its_spacing(n, spacing, seed):
         assert gaps.min() >= spacing
 
 
+@pytest.mark.parametrize(
+    ("name", "overrides"),
+    [
+        ("swarm", {"robots.count": 10_000}),  # the lattice grows over the obstacle field
+        ("paper", {"obstacles.circles": [{"center": [4, 0], "radius": 0.8}]}),  # in the box
+    ],
+)
+def test_placement_keeps_robots_out_of_obstacles(name, overrides):
+    from avtflock.obstacles import obstacle_clearance
+
+    sc = load_scenario(name, overrides)
+    for seed in range(3):
+        pose = initial_poses(sc.initial, sc.n_robots, np.random.default_rng(seed), sc.obstacles)
+        spacing = sc.initial.spacing if sc.initial.kind == "lattice" else sc.initial.min_spacing
+        margin = 0.5 * spacing - sc.initial.jitter * sc.initial.spacing * (
+            sc.initial.kind == "lattice"
+        )
+        assert obstacle_clearance(sc.obstacles, pose[:, :2]).min() > margin
+
+
+def test_placement_without_obstacles_nearby_is_unchanged():
+    """The obstacle test only skips candidates: with none near, the draws are the same."""
+    sc = load_scenario("paper")
+    with_obstacles = initial_poses(sc.initial, 6, np.random.default_rng(3), sc.obstacles)
+    without = initial_poses(sc.initial, 6, np.random.default_rng(3))
+    assert with_obstacles.tobytes() == without.tobytes()
+
+
 # ---------------------------------------------------------------- suspicious input
 
 
@@ -196,7 +224,13 @@ def test_builtins_give_no_warning(name):
     [
         ({"sensors.gps.never": [6, 6]}, "sensors.gps.never: robot ids listed twice: [6]"),
         ({"simulation.record_dt": 0.03}, "recorded every 2 steps (0.04 s)"),
-        ({"obstacles.circles": [{"center": [4, 0], "radius": 0.5}]}, "obstacles.circles"),
+        (
+            {
+                "robots.initial.kind": "given",
+                "robots.initial.positions": [[0, 4], [1, 0], [2, 0], [3, 0], [4, 0], [5, 0]],
+            },
+            "obstacles.circles: obstacle 1 (1-based) contains some of robots.initial.positions",
+        ),
         ({"reference.segments.1.position": [0, 4]}, "lies inside the obstacle"),
     ],
 )

@@ -41,10 +41,11 @@ T = TypeVar("T")
 
 # Above 64 robots the compiled engine runs on every core through OpenMP (numba's "omp"
 # layer), whose threads by default spin while they wait at the end of each parallel loop. On
-# a machine whose cores are busy with other work that spinning made a 10 000-robot run three
-# times slower (85 s instead of 28 s): waiting threads sleep instead. Results do not depend
-# on it; OMP_WAIT_POLICY=active in the environment keeps the spinning. Set before the engine
-# first runs in parallel (OpenMP reads it when it starts), and inherited by worker processes.
+# a machine whose cores are busy with other work that spinning made a 10 000-robot simulation
+# about three times slower (69 s instead of 23 s, README "Large swarms and speed"): waiting
+# threads sleep instead. Results do not depend on it; OMP_WAIT_POLICY=active in the
+# environment keeps the spinning. Set before the engine first runs in parallel (OpenMP reads
+# it when it starts), and inherited by worker processes.
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 app = typer.Typer(

@@ -572,32 +572,20 @@ def _inside_circle(
 
 
 def _start_area_obstacles(cfg: ScenarioConfig) -> list[int]:
-    """1-based ids of the circle obstacles that overlap the area robots start in."""
+    """1-based ids of the circle obstacles that given initial positions lie inside (random
+    and lattice placement skip the obstacles by themselves)."""
     init = cfg.robots.initial
+    if init.kind != "given":
+        return []
     circles = cfg.obstacles.circles
-    if init.kind == "given":
-        return sorted(
-            {
-                i + 1
-                for p in init.positions
-                for i, c in enumerate(circles)
-                if math.dist(p, c.center) < c.radius
-            }
-        )
-    if init.kind == "random":
-        (x0, x1), (y0, y1) = init.x_range, init.y_range
-    else:  # lattice: the hexagon of robots.count sites around the centre, as a square
-        half = 0.5 * init.spacing * math.sqrt(cfg.robots.count) * 1.1
-        (x0, x1), (y0, y1) = (
-            (init.center[0] - half, init.center[0] + half),
-            (init.center[1] - half, init.center[1] + half),
-        )
-    out = []
-    for i, c in enumerate(circles):
-        nearest = (min(max(c.center[0], x0), x1), min(max(c.center[1], y0), y1))
-        if math.dist(nearest, c.center) < c.radius:
-            out.append(i + 1)
-    return out
+    return sorted(
+        {
+            i + 1
+            for p in init.positions
+            for i, c in enumerate(circles)
+            if math.dist(p, c.center) < c.radius
+        }
+    )
 
 
 def _warn_doubtful(cfg: ScenarioConfig) -> None:
@@ -617,8 +605,8 @@ def _warn_doubtful(cfg: ScenarioConfig) -> None:
     if hit:
         _warn(
             f"obstacles.circles: obstacle{'s' * (len(hit) > 1)} {', '.join(map(str, hit))} "
-            f"(1-based) overlap{'s' * (len(hit) == 1)} the area robots start in "
-            "(robots.initial): robots may start inside an obstacle"
+            f"(1-based) contain{'s' * (len(hit) == 1)} some of robots.initial.positions: "
+            "those robots start inside an obstacle"
         )
     last = cfg.reference.segments[-1]
     goal = last.position if isinstance(last, PointSegmentConfig) else None

@@ -42,6 +42,7 @@ from avtflock.flocking import ControllerState, flocking_command
 from avtflock.metrics import compute_metrics
 from avtflock.multilateration import multilaterate_batch, refine_positions
 from avtflock.noise import odometry_draws, step_draws, stream_key
+from avtflock.obstacles import Obstacles, obstacle_clearance
 from avtflock.rangefilters import (
     KF_SLOTS,
     RangeKFParams,
@@ -81,16 +82,24 @@ class InitialPlacementError(InputError):
 RSA_JAMMING_COVERAGE = 0.547
 
 
-def initial_poses(init: InitialConditions, n: int, rng: np.random.Generator) -> np.ndarray:
-    """Initial poses (N, 3): given, or uniform in the box with a minimum spacing (rejection).
+def initial_poses(
+    init: InitialConditions,
+    n: int,
+    rng: np.random.Generator,
+    obstacles: Obstacles | None = None,
+) -> np.ndarray:
+    """Initial poses (N, 3): given, or uniform in the box with a minimum spacing (rejection),
+    or on a jittered hexagonal lattice.
 
     Random placement draws N candidates at a time and keeps each one at least ``min_spacing``
     from those kept before it (up to 1000 rounds); a cell grid of side ``min_spacing`` finds
     the robots near a candidate, so a round costs O(N). A count that random sequential
-    addition cannot reach (:func:`placement_capacity`) fails at once.
+    addition cannot reach (:func:`placement_capacity`) fails at once. With ``obstacles``,
+    random candidates and lattice sites closer than half a spacing to an obstacle (or
+    inside it) are skipped; given positions are taken as they are.
     """
     if init.kind == "lattice":
-        return _lattice_poses(init, n, rng)
+        return _lattice_poses(init, n, rng, obstacles)
     if init.kind == "given":
         pos = np.asarray(init.positions, dtype=float).reshape(n, 2)
         head = np.asarray(init.headings, dtype=float)
@@ -109,7 +118,10 @@ def initial_poses(init: InitialConditions, n: int, rng: np.random.Generator) -> 
     grid: dict[tuple[int, int], list[np.ndarray]] = {}
     for _ in range(1000):
         cand = rng.uniform(lo, hi, size=(n, 2))
-        for c in cand:
+        free = _clear_of(obstacles, cand, 0.5 * spacing)
+        for c, ok in zip(cand, free, strict=True):
+            if not ok:
+                continue
             if len(kept) == n:
                 break
             if spacing <= 0:
@@ -156,15 +168,31 @@ def _placement_message(init: InitialConditions, n: int, capacity: float) -> str:
     )
 
 
-def _lattice_poses(init: InitialConditions, n: int, rng: np.random.Generator) -> np.ndarray:
-    """The n sites of a hexagonal lattice nearest ``init.center``, jittered; random headings."""
+def _clear_of(obstacles: Obstacles | None, q: np.ndarray, margin: float) -> np.ndarray:
+    """Whether each point (K, 2) is more than ``margin`` from every obstacle (K,) bool."""
+    if obstacles is None or obstacles.circle_radii.size + obstacles.wall_starts.shape[0] == 0:
+        return np.ones(q.shape[0], dtype=bool)
+    return np.all(obstacle_clearance(obstacles, q) > margin, axis=1)
+
+
+def _lattice_poses(
+    init: InitialConditions, n: int, rng: np.random.Generator, obstacles: Obstacles | None
+) -> np.ndarray:
+    """The n sites of a hexagonal lattice nearest ``init.center`` that are clear of the
+    obstacles (by half a spacing), jittered; random headings."""
     side = int(np.ceil(np.sqrt(n))) + 3
-    a, b = np.meshgrid(np.arange(-side, side + 1), np.arange(-side, side + 1))
-    x = (a + 0.5 * (b % 2)) * init.spacing
-    y = b * init.spacing * np.sqrt(3.0) / 2.0
-    sites = np.column_stack([x.ravel(), y.ravel()])
-    order = np.lexsort((sites[:, 1], sites[:, 0], np.round(np.hypot(*sites.T), 9)))
-    pos = sites[order[:n]] + np.asarray(init.center)
+    while True:
+        a, b = np.meshgrid(np.arange(-side, side + 1), np.arange(-side, side + 1))
+        x = (a + 0.5 * (b % 2)) * init.spacing
+        y = b * init.spacing * np.sqrt(3.0) / 2.0
+        sites = np.column_stack([x.ravel(), y.ravel()])
+        order = np.lexsort((sites[:, 1], sites[:, 0], np.round(np.hypot(*sites.T), 9)))
+        ranked = sites[order] + np.asarray(init.center)
+        ranked = ranked[_clear_of(obstacles, ranked, 0.5 * init.spacing)]
+        if ranked.shape[0] >= n:  # the grid spans ±side spacings: enough sites, or grow it
+            break
+        side *= 2
+    pos = ranked[:n].copy()
     pos += rng.uniform(-1.0, 1.0, size=(n, 2)) * init.jitter * init.spacing
     return np.column_stack([pos, rng.uniform(-np.pi, np.pi, size=n)])
 
@@ -252,7 +280,9 @@ def simulate(
     # Initial positions from a sequential generator; sensor noise from the counter-based one
     # (avtflock.noise), so each reading's noise depends only on (seed, step, robot, anchor).
     init_ss, events_ss = np.random.SeedSequence(seed).spawn(2)
-    pose = initial_poses(scenario.initial, n, np.random.default_rng(init_ss))  # fails fast
+    pose = initial_poses(  # fails fast when the robots cannot fit
+        scenario.initial, n, np.random.default_rng(init_ss), scenario.obstacles
+    )
     backend = _resolve_backend(backend)
     schedule = resolve_gps_schedule(scenario, np.random.default_rng(events_ss))
     key = stream_key(seed)

@@ -197,6 +197,7 @@ _SERIES_SHAPES: dict[str, tuple[str, str]] = {
 # The true state and the reference: finite in every run that did not diverge (the ranges hold
 # NaN where there was no reading; the other series are used as they are).
 _FINITE_KEYS = ("q_true", "theta", "q_ref")
+MAX_COORDINATE = 1e9  # m; beyond it squared distances lose all precision (and overflow at 1e154)
 _CORRUPT = (OSError, EOFError, ValueError, KeyError, TypeError, zipfile.BadZipFile, zlib.error)
 
 
@@ -270,9 +271,15 @@ def _check_series(series: dict[str, np.ndarray], path: Path) -> dict[str, np.nda
     if not np.isfinite(t).all() or (np.diff(t) <= 0).any():
         raise RunDirectoryError(f"{path}: t is not a finite increasing sequence of times")
     for key in _FINITE_KEYS:
-        if not np.isfinite(out[key]).all():
+        a = out[key]
+        if not np.isfinite(a).all():
             raise RunDirectoryError(
                 f"{path}: {key} holds infinite or NaN values (a corrupt file or a diverged run)"
+            )
+        if key != "theta" and a.size and np.abs(a).max() > MAX_COORDINATE:
+            raise RunDirectoryError(
+                f"{path}: {key} holds positions beyond ±{MAX_COORDINATE:g} m (a corrupt file or "
+                "a diverged run)"
             )
     return out
 
