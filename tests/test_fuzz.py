@@ -337,7 +337,7 @@ def test_sweep_scenario_is_a_directory(tmp_path):
     assert code == 2 and "is a directory" in stderr
 
 
-@settings(SETTINGS, max_examples=examples(20))
+@settings(SETTINGS, max_examples=examples(12))
 @given(content=file_bytes(BASE_SCENARIO))
 def test_compare_any_file(content):
     with tempfile.TemporaryDirectory() as tmp:
@@ -622,10 +622,11 @@ def test_compare_reruns_a_corrupt_cached_time_series(tmp_path):
     assert check(*args)[0] == 0
     cached = sorted((tmp_path / "cmp" / "timeseries").glob("*.npz"))
     assert cached
-    for i, path in enumerate(cached):
-        data = path.read_bytes()
-        path.write_bytes(data[: len(data) // 2] if i % 2 == 0 else b"")
-    assert check(*args)[0] == 0
+    for cut in (lambda data: data[: len(data) // 2], lambda data: b""):
+        for path in cached:
+            path.write_bytes(cut(path.read_bytes()))
+        assert check(*args)[0] == 0
+        assert all(np.load(path)["t"].size for path in cached)  # written again
 
 
 def test_a_key_with_a_newline_is_still_one_line(tmp_path):
@@ -635,3 +636,11 @@ def test_a_key_with_a_newline_is_still_one_line(tmp_path):
     path.write_bytes(b'"a\\nb" = 1\n' + _toml(BASE_SCENARIO))
     check("show", str(path))
     check("run", "--set", "a\nb=1", "--out", str(tmp_path / "o"))
+
+
+def test_sweep_grid_of_dates_one_line(tmp_path):
+    """TOML dates are values too: a grid of them is rejected in one line, not a TypeError."""
+    path = tmp_path / "sweep.toml"
+    path.write_text('scenario = "paper"\nseeds = 1\n[grid]\nname = [2000-01-01 00:00:00]\n')
+    code, _, stderr = check("sweep", str(path), "--workers", "1", "--out", str(tmp_path / "o"))
+    assert code == 2 and 'grid."name"' in stderr

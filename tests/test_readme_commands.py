@@ -21,8 +21,9 @@ after ``make run``), as a reader following the README would.
 
 The ```python blocks run too, each as a script in an empty directory.
 
-This is the slowest test of the suite (the swarm runs, four sweeps of 60 paper runs, four
-comparisons); it prints the time of every command.
+This is the slowest test of the suite: the two swarm runs, a sweep of 60 paper runs (then
+resumed three ways), four comparisons (about 1 000 paper runs) and a 950-frame video; it prints
+the time of every command (``pytest -s``).
 """
 
 from __future__ import annotations

@@ -187,7 +187,9 @@ def _first_leaf(table: Mapping[str, Any]) -> str:
 
 
 def _canonical(value: Any) -> str:
-    return json.dumps(value, sort_keys=True, separators=(",", ":"), allow_nan=True)
+    # default=repr: TOML dates and times are no JSON; the scenario rejects them with one line,
+    # so they only need to compare (and hash) here, not to raise
+    return json.dumps(value, sort_keys=True, separators=(",", ":"), allow_nan=True, default=repr)
 
 
 class SweepFile(BaseModel):
