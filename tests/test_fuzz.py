@@ -7,11 +7,12 @@ of another shape, arrays of other shapes, dtypes or values). Each call goes thro
 ``avtflock.cli:main``, the console script's entry point and error boundary, in this process
 (a subprocess per example would be too slow), with ``sys.argv`` set and stdout / stderr
 captured. A failed call must say so in one ``error:`` line (warnings before it allowed) and
-exit with 2; an internal error (exit 1) fails the test with its logged traceback.
+exit with 2; an internal error (exit 1) fails the test with its logged traceback, and so does
+a Python warning nobody turned into a ``warning:`` line (printed as ``file.py:12: ...Warning``).
 
 Examples are kept cheap: valid scenarios are run 1 s long (``--set simulation.duration=1``
 and a coarse time step), sweeps and comparisons with one seed in this process; the file takes
-well under a minute. For a longer hunt: ``AVTFLOCK_FUZZ_SCALE=20 pytest tests/test_fuzz.py
+about 45 s on 2 cores. For a longer hunt: ``AVTFLOCK_FUZZ_SCALE=20 pytest tests/test_fuzz.py
 --hypothesis-show-statistics`` (20× the examples; the statistics show how many inputs were
 valid and which errors the others met).
 """
@@ -27,6 +28,7 @@ import re
 import shutil
 import sys
 import tempfile
+import warnings
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -72,6 +74,10 @@ CHEAP_SETS = [a for k, v in CHEAP.items() for a in ("--set", f"{k}={v}")]
 # ---------------------------------------------------------------- calling the entry point
 
 
+def _print_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    sys.stderr.write(warnings.formatwarning(message, category, filename, lineno, line))
+
+
 def call_main(*args: str) -> tuple[int, str, str]:
     """``avtflock ARGS`` through :func:`avtflock.cli.main` in this process: (exit code,
     stdout, stderr)."""
@@ -81,7 +87,16 @@ def call_main(*args: str) -> tuple[int, str, str]:
         mock.patch.object(sys, "argv", ["avtflock", *args]),
         contextlib.redirect_stdout(out),
         contextlib.redirect_stderr(err),
+        warnings.catch_warnings(),
     ):
+        # Python's own warning filters and printing, as in a fresh `avtflock` process (pytest
+        # records warnings instead): a warning nobody caught shows up on stderr.
+        warnings.resetwarnings()
+        warnings.simplefilter("default")
+        for quiet in (DeprecationWarning, PendingDeprecationWarning, ImportWarning):
+            warnings.simplefilter("ignore", quiet)
+        warnings.simplefilter("ignore", ResourceWarning)
+        warnings.showwarning = _print_warning
         try:
             main()
         except SystemExit as exc:
@@ -104,6 +119,8 @@ def assert_clean(args: tuple[str, ...] | list[str], code: int, stdout: str, stde
     """Exit 0, or exit 2 with one ``error:`` line; never a traceback or an internal error."""
     shown = f"avtflock {' '.join(args)}\n--- stderr:\n{stderr}\n{_logged_traceback(stderr)}"
     assert "Traceback" not in stderr + stdout, shown
+    raw = re.findall(r"^\S+:\d+: \w*Warning: .*$", stderr, flags=re.M)
+    assert not raw, f"a Python warning printed as is (not a one-line 'warning:'): {shown}"
     assert code in (0, 2), f"exit code {code}: {shown}"
     if code == 2:
         # Lines as a terminal shows them (str.splitlines also breaks at \x1c-\x1e, \x85).

@@ -60,7 +60,8 @@ out = Console(highlight=False)
 
 
 def _fail(message: str) -> None:
-    err.print(f"[bold red]error:[/] {message}", soft_wrap=True)
+    """One line on stderr (user input with newlines in it included), exit code 2."""
+    err.print(f"[bold red]error:[/] {_one_line(message)}", soft_wrap=True)
     raise typer.Exit(code=2)
 
 

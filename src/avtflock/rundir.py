@@ -9,10 +9,12 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 from pathlib import Path
 
 from avtflock.config import (
     ScenarioError,
+    ScenarioWarning,
     build_scenario,
     parse_toml,
     read_text_file,
@@ -55,7 +57,9 @@ def load_run(run_dir: str | Path) -> SimulationResult:
         where=where,
     )
     try:
-        scenario = build_scenario(validate_config(data))
+        with warnings.catch_warnings():  # shown when the run was made; not again per report
+            warnings.simplefilter("ignore", ScenarioWarning)
+            scenario = build_scenario(validate_config(data))
     except ScenarioError as exc:
         raise RunDirectoryError(f"{where}: {exc}") from None
     where = f"{run_dir}/metrics.json"
