@@ -43,3 +43,19 @@ def one_error_line(res: Any) -> str:
     assert len(lines) == 1, res.stderr
     assert "Traceback" not in res.output + res.stderr
     return lines[0]
+
+
+def small_swarm(seed: int, **overrides: Any) -> Any:
+    """A short run of the built-in ``swarm`` (300 robots, cell lists) with ``overrides``
+    (dotted keys, ``__`` for ``.``), its warnings (settle time etc.) silenced: for the tests
+    of large-swarm figures, reports and animations."""
+    import warnings
+
+    from avtflock import load_scenario, simulate
+
+    keys = {"robots.count": 300, "simulation.settle_time": 1.0}
+    keys.update({k.replace("__", "."): v for k, v in overrides.items()})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        scenario = load_scenario("swarm", keys)
+    return simulate(scenario, seed=seed)

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import invoke, one_error_line
+from helpers import invoke, one_error_line, small_swarm
 
 from avtflock import animate as anim
 from avtflock.config import load_scenario
@@ -242,20 +242,7 @@ def test_cli_missing_or_other_version_run_dir(run_dir, tmp_path):
 @pytest.fixture(scope="module")
 def swarm_result():
     """300 robots (above DETAIL_MAX_ROBOTS) for 4 s, recorded every 0.1 s."""
-    import warnings
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # robots start inside the obstacles, etc.
-        sc = load_scenario(
-            "swarm",
-            {
-                "robots.count": 300,
-                "simulation.duration": 4.0,
-                "simulation.record_dt": 0.1,
-                "simulation.settle_time": 1.0,
-            },
-        )
-    return simulate(sc, seed=2)
+    return small_swarm(2, simulation__duration=4.0, simulation__record_dt=0.1)
 
 
 @pytest.mark.parametrize("n_robots", [70, 300])

@@ -10,6 +10,7 @@ import matplotlib
 import matplotlib.pyplot as plt
 import numpy as np
 import pytest
+from helpers import small_swarm
 from matplotlib.patches import Circle
 
 from avtflock import plots
@@ -495,25 +496,14 @@ def test_save_figures_long_run_is_fast(result: SimulationResult, tmp_path: Path)
 @pytest.fixture(scope="module")
 def swarm_result() -> SimulationResult:
     """300 robots (cell lists), 2 s recorded every step; 45 never have GPS, ~38 lose it."""
-    import warnings
-
-    from avtflock.config import load_scenario
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # robots start inside the obstacles, etc.
-        sc = load_scenario(
-            "swarm",
-            {
-                "robots.count": 300,
-                "simulation.duration": 2.0,
-                "simulation.record_dt": 0.02,
-                "simulation.settle_time": 1.0,
-                "sensors.gps.denied_fraction": 0.15,
-                "sensors.gps.loss_fraction": 0.15,
-                "sensors.gps.loss_window": [0.2, 1.8],
-            },
-        )
-    return simulate(sc, seed=4)
+    return small_swarm(
+        4,
+        simulation__duration=2.0,
+        simulation__record_dt=0.02,
+        sensors__gps__denied_fraction=0.15,
+        sensors__gps__loss_fraction=0.15,
+        sensors__gps__loss_window=[0.2, 1.8],
+    )
 
 
 def _legend_texts(ax) -> list[str]:

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import invoke, one_error_line
+from helpers import invoke, one_error_line, small_swarm
 
 from avtflock import report
 from avtflock.config import load_scenario
@@ -341,22 +341,13 @@ def _embedded(page: str, call: str):
 def swarm_report(tmp_path_factory):
     """300 robots (cell lists) recorded at every step for 2 s: 101 samples; its report page
     (no figures) and the progress calls made while writing it."""
-    import warnings
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # robots start inside the obstacles, etc.
-        sc = load_scenario(
-            "swarm",
-            {
-                "robots.count": 300,
-                "simulation.duration": 2.0,
-                "simulation.record_dt": 0.02,
-                "simulation.settle_time": 1.0,
-                "sensors.gps.loss_window": [0.2, 1.8],
-                "sensors.gps.loss_fraction": 0.2,
-            },
-        )
-    result = simulate(sc, seed=5)
+    result = small_swarm(
+        5,
+        simulation__duration=2.0,
+        simulation__record_dt=0.02,
+        sensors__gps__loss_window=[0.2, 1.8],
+        sensors__gps__loss_fraction=0.2,
+    )
     out = tmp_path_factory.mktemp("swarmrep")
     calls: list[tuple[int, int]] = []
     path = report.write_report(
