@@ -24,11 +24,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from avtflock.engine import initial_poses, resolve_gps_schedule
-from avtflock.geometry import phi_alpha, phi_beta, sigma_norm_of_distance_sq
-from avtflock.obstacles import inside_obstacles, project_on_obstacles
-from avtflock.scenario import Scenario
-from avtflock.unicycle import integrate_pose
+from avtflock.model.geometry import phi_alpha, phi_beta, sigma_norm_of_distance_sq
+from avtflock.model.obstacles import inside_obstacles, project_on_obstacles
+from avtflock.model.unicycle import integrate_pose
+from avtflock.sim.engine import initial_poses, resolve_gps_schedule
+from avtflock.sim.scenario import Scenario
 
 # "No previous feedback" code of an AVT channel (never equal to ±1 or 0).
 _NONE = 2

@@ -17,7 +17,7 @@ import warnings
 from pathlib import Path
 
 import avtflock
-from avtflock.scenario import ESTIMATOR_KINDS
+from avtflock.sim.scenario import ESTIMATOR_KINDS
 
 HERE = Path(__file__).resolve().parent
 

@@ -153,7 +153,7 @@ def _engine_job(spec: dict[str, Any]) -> dict[str, Any]:
     import avtflock  # noqa: F401  (import cost outside the measurements)
 
     try:
-        import avtflock.compiled  # noqa: F401  (numba and LLVM, for rss_after_import_mb)
+        import avtflock.sim._loop  # noqa: F401  (numba and LLVM, for rss_after_import_mb)
     except ImportError:
         pass
     rss_import = _status_kb("VmRSS") / 1e3
@@ -441,7 +441,7 @@ def _prepare(case: Case, seed: int) -> None:
     case.n = scenario.n_robots
     schedule = scenario.gps_schedule
     try:  # the run's random GPS events, drawn from the seed as the engine draws them
-        from avtflock.engine import resolve_gps_schedule
+        from avtflock.sim.engine import resolve_gps_schedule
 
         events = np.random.default_rng(np.random.SeedSequence(seed).spawn(2)[1])
         schedule = resolve_gps_schedule(scenario, events)

@@ -15,7 +15,7 @@ just the matching cases. Review ``git diff tests/golden/results.json`` before co
 
 What is in the file
 -------------------
-Every estimator (``avtflock.scenario.ESTIMATOR_KINDS``) on ``paper`` seeds 0–4,
+Every estimator (``avtflock.sim.scenario.ESTIMATOR_KINDS``) on ``paper`` seeds 0–4,
 ``paper-table1`` seed 0 and ``swarm`` cut to 200 robots and 20 s (overrides in
 ``tests/golden_cases.py``). Per run: the metrics without timing fields, and per time-series
 array a sha256 of its bytes plus checksums that let the test tell "bits differ by rounding"

@@ -13,7 +13,7 @@ import statistics
 import numpy as np
 
 import avtflock
-from avtflock.metrics import pair_distances
+from avtflock.sim.metrics import pair_distances
 
 HEADLINE = [
     ("position_rmse_m.3", "RMSE robot 3 [m]"),

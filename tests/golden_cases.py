@@ -81,7 +81,7 @@ def run_key(scenario: str, overrides: dict[str, Any], seed: int) -> tuple[str, s
 
 def estimator_kinds() -> tuple[str, ...]:
     """Every estimator the package offers (one place to update if the name moves)."""
-    from avtflock.scenario import ESTIMATOR_KINDS
+    from avtflock.sim.scenario import ESTIMATOR_KINDS
 
     return tuple(ESTIMATOR_KINDS)
 

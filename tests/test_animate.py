@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 from helpers import invoke, one_error_line, small_swarm
 
-from avtflock import animate as anim
-from avtflock.config import load_scenario
-from avtflock.engine import simulate
-from avtflock.results import save_run
+from avtflock.io.config import load_scenario
+from avtflock.io.rundir import save_run
+from avtflock.sim.engine import simulate
+from avtflock.viz import animate as anim
 
 DURATION = 20.0
 
@@ -46,7 +46,7 @@ def run_dir(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def result(run_dir):
-    from avtflock.rundir import load_run
+    from avtflock.io.rundir import load_run
 
     return load_run(run_dir)
 

@@ -14,7 +14,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from avtflock.avt import (
+from avtflock.estimation.avt import (
     DEFAULT_DECREASE_FACTOR,
     DEFAULT_INCREASE_FACTOR,
     NO_FEEDBACK,

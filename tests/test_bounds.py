@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import avtflock
-from avtflock.bounds import range_crlb_rmse
+from avtflock.estimation.bounds import range_crlb_rmse
 
 
 def test_symmetric_three_anchors_hand_value():
@@ -60,7 +60,7 @@ def test_raw_pipeline_does_not_beat_the_bound_on_the_paper_run():
 
 def test_posterior_bound_of_a_static_robot_is_the_bayesian_bound_of_k_snapshots():
     """No motion noise: after k samples of J each, P = (P₀⁻¹ + k J)⁻¹ (matrix algebra)."""
-    from avtflock.bounds import posterior_crlb_rmse, range_fisher_information
+    from avtflock.estimation.bounds import posterior_crlb_rmse, range_fisher_information
 
     anchors = np.array([[2.0, 0.5], [-1.5, 1.8], [-1.0, -2.2]])
     truth = np.array([0.3, -0.2])
@@ -83,7 +83,7 @@ def test_posterior_bound_of_a_static_robot_is_the_bayesian_bound_of_k_snapshots(
 def test_posterior_bound_steady_state_hand_computed():
     """J = j I, Q = q I per sample: the steady state p per axis solves p = (p + q)/(1 + (p + q) j),
     i.e. j p² + q j p − q = 0; the bound is √(2p). A GPS fix resets it to its covariance."""
-    from avtflock.bounds import posterior_crlb_rmse
+    from avtflock.estimation.bounds import posterior_crlb_rmse
 
     j, q, t_n = 400.0, 1e-6, 3000
     info = np.broadcast_to([j, 0.0, j], (t_n, 1, 3))
@@ -102,7 +102,7 @@ def test_every_estimator_is_above_the_posterior_bound_and_the_ekf_is_close_to_it
 ):
     """The posterior CRLB bounds every estimator (it uses all readings and the odometry);
     the EKF, which uses exactly that information, is within 1.5× of it (paper, seed 0)."""
-    from avtflock.scenario import ESTIMATOR_KINDS
+    from avtflock.sim.scenario import ESTIMATOR_KINDS
 
     for kind in ESTIMATOR_KINDS:
         if kind == "cooperative":  # also ranges to GPS-denied robots: more information

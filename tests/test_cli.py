@@ -92,7 +92,7 @@ def test_warning_is_printed_but_run_proceeds(tmp_path):
 
 
 def test_run_help_lists_every_estimator():
-    from avtflock.scenario import ESTIMATOR_KINDS
+    from avtflock.sim.scenario import ESTIMATOR_KINDS
 
     p = avtflock("run", "--help")
     assert p.returncode == 0

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 from helpers import run_cli
 
-from avtflock.bounds import range_crlb_rmse
-from avtflock.compare import (
+from avtflock.estimation.bounds import range_crlb_rmse
+from avtflock.experiments.compare import (
     ESTIMATORS_DIR,
     NOISE_DIR,
     TIMESERIES_DIR,
@@ -22,11 +22,11 @@ from avtflock.compare import (
     run_compare,
     wilson_interval,
 )
-from avtflock.metrics import compute_metrics, crlb_series, flock_broken
-from avtflock.reference import PointSegment, Reference
-from avtflock.results import SimulationResult
-from avtflock.scenario import Scenario
-from avtflock.sensing import GPSSchedule, RangeSensorParams
+from avtflock.model.reference import PointSegment, Reference
+from avtflock.sensing.ranging import GPSSchedule, RangeSensorParams
+from avtflock.sim.metrics import compute_metrics, crlb_series, flock_broken
+from avtflock.sim.results import SimulationResult
+from avtflock.sim.scenario import Scenario
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 # A short paper run: robot 6 never has GPS, robot 3 loses it at 10 s.

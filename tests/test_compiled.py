@@ -129,7 +129,7 @@ def _assert_equal_runs(ref, fast) -> None:
 def test_numba_is_deterministic_and_chunking_invariant(monkeypatch):
     sc = avtflock.load_scenario("paper", {"simulation.duration": 30.0})
     a = avtflock.simulate(sc, seed=2, backend="numba")
-    import avtflock.engine as engine
+    import avtflock.sim.engine as engine
 
     monkeypatch.setattr(engine, "CHUNK_STEPS", 37)  # chunk boundaries must not matter
     b = avtflock.simulate(sc, seed=2, backend="numba")
@@ -220,8 +220,8 @@ def test_filter_state_carries_across_chunks_and_gps_regained(monkeypatch, kind):
     path equals the NumPy reference, and equals itself run in one chunk."""
     import dataclasses
 
-    import avtflock.engine as engine
-    from avtflock.sensing import GPSSchedule
+    import avtflock.sim.engine as engine
+    from avtflock.sensing.ranging import GPSSchedule
 
     sc = avtflock.load_scenario(
         "paper",

@@ -8,7 +8,7 @@ import warnings
 import pytest
 
 import avtflock
-from avtflock.config import (
+from avtflock.io.config import (
     ScenarioError,
     ScenarioWarning,
     load_config,

@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from avtflock.bounds import range_crlb_rmse
-from avtflock.ekf import ekf_predict_covariance, ekf_range_update, isotropic_covariance
+from avtflock.estimation.bounds import range_crlb_rmse
+from avtflock.estimation.ekf import ekf_predict_covariance, ekf_range_update, isotropic_covariance
 
 
 def test_single_update_hand_computed():

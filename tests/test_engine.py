@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import avtflock
-from avtflock.results import MODE_DEAD_RECKONING, MODE_GPS, MODE_MULTILATERATION
+from avtflock.sim.results import MODE_DEAD_RECKONING, MODE_GPS, MODE_MULTILATERATION
 
 REQUIRED_METRICS = {
     "scenario",
@@ -101,7 +101,7 @@ def test_gps_loss_switches_mode_and_controller_sees_beliefs_only():
 def test_commands_are_computed_from_beliefs_not_truth():
     """Recompute the (stateless, K_i = 0) PI command from the recorded beliefs: it matches the
     recorded command, while the same law on the true positions does not."""
-    from avtflock.flocking import pi_control
+    from avtflock.model.flocking import pi_control
 
     sc = avtflock.load_scenario(
         "paper",
@@ -191,7 +191,7 @@ def test_rk4_and_euler_close_on_short_run():
 
 
 def test_pair_statistics_kdtree_equals_dense(monkeypatch):
-    from avtflock import metrics
+    from avtflock.sim import metrics
 
     rng = np.random.default_rng(0)
     q = rng.uniform(0, 6, size=(3, 260, 2))

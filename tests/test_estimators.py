@@ -8,8 +8,8 @@ import pytest
 from helpers import run_cli
 
 import avtflock
-from avtflock.config import ScenarioError
-from avtflock.scenario import ESTIMATOR_KINDS
+from avtflock.io.config import ScenarioError
+from avtflock.sim.scenario import ESTIMATOR_KINDS
 
 SHORT = {"simulation.duration": 30.0, "simulation.settle_time": 5.0,
          "sensors.gps.lost_at": {"3": 10.0}}  # fmt: skip

@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 from helpers import invoke, one_error_line
 
-from avtflock import export
-from avtflock.config import load_scenario
-from avtflock.engine import simulate
-from avtflock.results import SERIES_KEYS, save_run
-from avtflock.rundir import load_run
+from avtflock.io import export
+from avtflock.io.config import load_scenario
+from avtflock.io.rundir import load_run, save_run
+from avtflock.sim.engine import simulate
+from avtflock.sim.results import SERIES_KEYS
 
 
 def _run(tmp_path_factory, name: str, overrides: dict) -> Path:

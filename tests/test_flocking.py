@@ -18,7 +18,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from avtflock.flocking import (
+from avtflock.model.flocking import (
     ControllerState,
     FlockingParams,
     OlfatiSaberGains,
@@ -28,7 +28,7 @@ from avtflock.flocking import (
     olfati_saber_control,
     pi_control,
 )
-from avtflock.obstacles import Obstacles
+from avtflock.model.obstacles import Obstacles
 
 TABLE1 = FlockingParams()  # a = b = 1, ε = 0.1, h = 0.2, d = 0.41, r = 0.6, d′ = 0.45
 NO_OBSTACLES = Obstacles()

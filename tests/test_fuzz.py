@@ -42,7 +42,7 @@ from hypothesis import strategies as st
 from hypothesis.errors import InvalidArgument
 
 from avtflock.cli import main
-from avtflock.results import SERIES_KEYS
+from avtflock.sim.results import SERIES_KEYS
 
 SCALE = float(os.environ.get("AVTFLOCK_FUZZ_SCALE", "1"))
 

@@ -14,7 +14,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from avtflock.geometry import (
+from avtflock.model.geometry import (
     bump,
     pairwise_displacements,
     phi,

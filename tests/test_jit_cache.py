@@ -60,10 +60,11 @@ def test_editing_an_imported_constant_recompiles_the_kernel(tmp_path):
 
 
 def test_salt_covers_the_modules_imported_from_the_package():
-    from avtflock import _jit, compiled
+    from avtflock import _jit
+    from avtflock.sim import _loop as compiled
 
-    salt = _jit.source_salt("avtflock.compiled")
+    salt = _jit.source_salt("avtflock.sim._loop")
     assert compiled.run_chunk.py_func.__name__ == f"run_chunk_serial__{salt}"
     assert compiled.run_chunk_parallel.py_func.__name__ == f"run_chunk_parallel__{salt}"
     assert len(salt) == _jit.SALT_DIGITS
-    assert _jit.source_salt("avtflock.ekf") != salt
+    assert _jit.source_salt("avtflock.estimation.ekf") != salt

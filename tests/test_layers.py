@@ -1,4 +1,21 @@
-"""Convention tests: one-way imports between layers, matplotlib and argument parsing confined."""
+"""Convention tests: one-way imports between the packages, matplotlib and argument parsing
+confined, kernels free of I/O, private modules named with ``_``.
+
+The package tree is the layer diagram (lower number = lower layer; a unit may import only
+units of strictly lower layers, or modules of its own package)::
+
+    0  errors, _jit           exceptions; numba compilation with source-salted cache names
+    1  model/                 geometry, obstacles, flocking law, unicycle, reference
+    2  sensing/, estimation/  ranging and noise; AVT, range filters, multilateration, EKF,
+                              bounds, estimator registry (side by side: they do not import
+                              each other)
+    3  sim/                   scenario, engine, the compiled step loop, results, metrics
+    4  io/                    TOML config, built-in scenarios, run directories, export
+    5  experiments/           sweeps and comparisons
+    6  viz/                   figures, animation, report
+    7  cli                    the command line
+    8  __init__               the curated public API
+"""
 
 from __future__ import annotations
 
@@ -9,97 +26,108 @@ import pytest
 
 SRC = Path(__file__).resolve().parents[1] / "src" / "avtflock"
 
-# Lower number = lower layer. A module may import only modules of strictly lower layers.
-# Leaves (layer 1) must not import each other: they sit side by side over geometry.
 LAYERS = {
     "errors": 0,
     "_jit": 0,
-    "geometry": 0,
-    "avt": 1,
-    "sensing": 1,
-    "multilateration": 1,
-    "obstacles": 1,
-    "unicycle": 1,
-    "reference": 1,
-    "noise": 1,
-    "bounds": 1,
-    "rangefilters": 1,
-    "ekf": 1,
-    "flocking": 2,
-    "compiled": 2,
-    "scenario": 3,
-    "staging": 3,
-    "results": 4,
-    "metrics": 5,
-    "engine": 6,
-    "config": 7,
-    "rundir": 8,
-    "sweep": 9,
-    "plots": 10,
-    "animate": 10,
-    "export": 10,
-    "report": 11,
-    "compare": 11,
-    "cli": 12,
-    "__init__": 13,
+    "model": 1,
+    "sensing": 2,
+    "estimation": 2,
+    "sim": 3,
+    "io": 4,
+    "experiments": 5,
+    "viz": 6,
+    "cli": 7,
+    "__init__": 8,
 }
-# The only modules that may import matplotlib (figures and videos).
-MATPLOTLIB_OK = {"plots", "animate"}
+# Data, not code: the built-in scenario files.
+DATA = {"scenarios"}
+# The only package that may import matplotlib (figures and videos).
+MATPLOTLIB_OK = {"viz"}
+# Pure numerical kernels: no I/O of any kind.
+KERNEL_UNITS = {"model", "sensing", "estimation"}
 
 
 def _imports(path: Path) -> set[str]:
     tree = ast.parse(path.read_text())
+    package = ".".join(("avtflock", *path.relative_to(SRC).parent.parts))
     names: set[str] = set()
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
             names.update(a.name for a in node.names)
-        elif isinstance(node, ast.ImportFrom) and node.module == "avtflock":
-            names.update(f"avtflock.{a.name}" for a in node.names)  # from avtflock import X
-        elif isinstance(node, ast.ImportFrom) and node.module:
-            names.add(node.module)
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                parts = package.split(".")
+                parts = parts[: len(parts) - node.level + 1]
+                base = ".".join([*parts, base] if base else parts)
+            names.add(base)
+            if base == "avtflock":
+                names.update(f"avtflock.{a.name}" for a in node.names)  # from avtflock import X
     return names
 
 
+def _unit(path: Path) -> str:
+    """The layer unit of a source file: its top-level package or module under avtflock."""
+    rel = path.relative_to(SRC)
+    return rel.parts[0] if len(rel.parts) > 1 else rel.stem
+
+
 def _modules() -> list[Path]:
-    return sorted(p for p in SRC.glob("*.py"))
+    return sorted(p for p in SRC.rglob("*.py") if _unit(p) not in DATA)
 
 
-def test_every_module_has_a_layer():
-    missing = [p.stem for p in _modules() if p.stem not in LAYERS]
-    assert not missing, f"add these modules to LAYERS: {missing}"
+def _id(path: Path) -> str:
+    return str(path.relative_to(SRC).with_suffix(""))
 
 
-@pytest.mark.parametrize("path", _modules(), ids=lambda p: p.stem)
+def test_every_unit_has_a_layer():
+    missing = sorted({_unit(p) for p in _modules()} - set(LAYERS))
+    assert not missing, f"add these packages or modules to LAYERS: {missing}"
+
+
+def test_the_tree_has_the_layers_and_nothing_flat_beyond_them():
+    flat = sorted(p.stem for p in SRC.glob("*.py"))
+    assert flat == sorted(["__init__", "_jit", "cli", "errors"])
+
+
+@pytest.mark.parametrize("path", _modules(), ids=_id)
 def test_imports_only_go_down(path: Path):
-    own = LAYERS[path.stem]
+    own_unit = _unit(path)
+    own = LAYERS[own_unit]
     for name in _imports(path):
         if not name.startswith("avtflock"):
             continue
-        target = name.split(".")[1] if "." in name else "__init__"
-        if target == "scenarios":
+        parts = name.split(".")
+        target = parts[1] if len(parts) > 1 else "__init__"
+        if target in DATA or target == own_unit:
             continue
-        assert LAYERS[target] < own, (
-            f"{path.stem} (layer {own}) imports {target} ({LAYERS[target]})"
-        )
+        assert LAYERS[target] < own, f"{_id(path)} (layer {own}) imports {name} ({LAYERS[target]})"
 
 
-@pytest.mark.parametrize("path", _modules(), ids=lambda p: p.stem)
-def test_matplotlib_only_in_plots_and_parsing_only_in_cli(path: Path):
+@pytest.mark.parametrize(
+    "pair", [("sensing", "estimation"), ("estimation", "sensing")], ids=lambda p: "→".join(p)
+)
+def test_sensing_and_estimation_sit_side_by_side(pair):
+    a, b = pair
+    for path in (SRC / a).rglob("*.py"):
+        assert not any(n.startswith(f"avtflock.{b}") for n in _imports(path)), _id(path)
+
+
+@pytest.mark.parametrize("path", _modules(), ids=_id)
+def test_matplotlib_only_in_viz_and_parsing_only_in_cli(path: Path):
     imports = _imports(path)
-    if path.stem not in MATPLOTLIB_OK:
-        assert not any(i.startswith("matplotlib") for i in imports), path.stem
-    if path.stem != "cli":
+    if _unit(path) not in MATPLOTLIB_OK:
+        assert not any(i.startswith("matplotlib") for i in imports), _id(path)
+    if _unit(path) != "cli":
         assert not any(i.split(".")[0] in {"typer", "argparse", "click"} for i in imports), (
-            path.stem
+            _id(path)
         )
 
 
 def test_kernels_do_no_io():
-    for stem, layer in LAYERS.items():
-        # _jit reads the package's own source files to name cache entries: compile-time
-        # plumbing under the kernels, not a kernel.
-        if layer > 2 or stem == "_jit":
+    for path in _modules():
+        if _unit(path) not in KERNEL_UNITS:
             continue
-        text = (SRC / f"{stem}.py").read_text()
+        text = path.read_text()
         for bad in ("open(", "print(", "np.random.seed", "import os", "pathlib"):
-            assert bad not in text, f"{stem} uses {bad!r}"
+            assert bad not in text, f"{_id(path)} uses {bad!r}"

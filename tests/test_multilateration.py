@@ -1,4 +1,4 @@
-"""Tests for avtflock.multilateration (paper eq. 18-20, NOTES.md §3)."""
+"""Tests for avtflock.estimation.multilateration (paper eq. 18-20, NOTES.md §3)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from avtflock.multilateration import (
+from avtflock.estimation.multilateration import (
     DegenerateGeometryError,
     multilaterate,
     multilaterate_batch,
@@ -357,7 +357,7 @@ def test_batch_empty_and_too_few_anchor_columns() -> None:
 
 
 def _refine_problem(seed: int, outlier: float = 0.0):
-    from avtflock.multilateration import multilaterate_batch
+    from avtflock.estimation.multilateration import multilaterate_batch
 
     rng = np.random.default_rng(seed)
     anchors = rng.uniform(-4.0, 4.0, size=(6, 2))
@@ -378,7 +378,7 @@ def test_refinement_finds_scipy_least_squares_minimiser(seed, loss, scale, outli
     minimiser of Σ ρ(‖x − a_j‖ − r_j) (plain or Huber loss with f_scale = huber_scale)."""
     from scipy.optimize import least_squares
 
-    from avtflock.multilateration import refine_positions
+    from avtflock.estimation.multilateration import refine_positions
 
     anchors, _, ranges, valid, start, ok = _refine_problem(seed, outlier)
     assert ok
@@ -391,7 +391,7 @@ def test_refinement_finds_scipy_least_squares_minimiser(seed, loss, scale, outli
 
 
 def test_refinement_keeps_noise_free_exact_point_and_helps_with_an_outlier():
-    from avtflock.multilateration import refine_positions
+    from avtflock.estimation.multilateration import refine_positions
 
     anchors = np.array([[0.0, 0.0], [4.0, 0.0], [0.0, 4.0], [4.0, 4.0]])
     truth = np.array([1.0, 2.5])
@@ -413,7 +413,7 @@ def test_refinement_keeps_noise_free_exact_point_and_helps_with_an_outlier():
 
 
 def test_refinement_rejects_bad_arguments():
-    from avtflock.multilateration import refine_positions
+    from avtflock.estimation.multilateration import refine_positions
 
     with pytest.raises(ValueError, match="iterations"):
         refine_positions(np.zeros((1, 2)), np.zeros((3, 2)), np.ones((1, 3)),
@@ -427,7 +427,7 @@ def test_refinement_never_raises_the_cost_on_near_collinear_anchors():
     """Undamped Gauss–Newton can jump across a line of anchors; with step halving the refined
     cost is never above the linear solution's (3 anchors within ±3 cm of a line, the robot
     5–50 cm off it: the reviewer's adversarial family)."""
-    from avtflock.multilateration import (
+    from avtflock.estimation.multilateration import (
         multilaterate_batch,
         range_residual_cost,
         refine_positions,

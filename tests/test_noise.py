@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from avtflock import noise
+from avtflock.sensing import noise
+from avtflock.sim import _loop as compiled
 
 
 def test_uniform_statistics_and_range():
@@ -56,7 +57,6 @@ def test_draws_depend_only_on_their_counters():
 
 def test_numba_twin_equals_numpy():
     pytest.importorskip("numba")
-    from avtflock import compiled
 
     key = noise.stream_key(123)
     rng = np.random.default_rng(0)
@@ -74,7 +74,7 @@ def test_numba_twin_equals_numpy():
 def test_odometry_draws_depend_only_on_seed_step_and_robot():
     """Robot i's odometry noise at step k is the same whatever N (and so whatever estimator
     or backend asks for it), differs between steps and between v and ω, and is N(0, 1)."""
-    from avtflock.noise import odometry_draws, stream_key
+    from avtflock.sensing.noise import odometry_draws, stream_key
 
     key = stream_key(3)
     small, large = odometry_draws(key, 17, 4), odometry_draws(key, 17, 50)

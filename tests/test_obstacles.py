@@ -13,7 +13,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from avtflock.obstacles import (
+from avtflock.model.obstacles import (
     Obstacles,
     obstacle_clearance,
     project_on_obstacles,

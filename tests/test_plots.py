@@ -1,4 +1,4 @@
-"""Tests for avtflock.plots (figures of paper Fig. 4-9 from a SimulationResult)."""
+"""Tests for avtflock.viz.plots (figures of paper Fig. 4-9 from a SimulationResult)."""
 
 from __future__ import annotations
 
@@ -13,14 +13,14 @@ import pytest
 from helpers import small_swarm
 from matplotlib.patches import Circle
 
-from avtflock import plots
-from avtflock.engine import simulate
-from avtflock.metrics import crlb_series
-from avtflock.obstacles import Obstacles
-from avtflock.reference import CircleSegment, PointSegment, Reference
-from avtflock.results import MODE_DEAD_RECKONING, SimulationResult
-from avtflock.scenario import EstimatorParams, InitialConditions, Scenario
-from avtflock.sensing import GPSSchedule
+from avtflock.model.obstacles import Obstacles
+from avtflock.model.reference import CircleSegment, PointSegment, Reference
+from avtflock.sensing.ranging import GPSSchedule
+from avtflock.sim.engine import simulate
+from avtflock.sim.metrics import crlb_series
+from avtflock.sim.results import MODE_DEAD_RECKONING, SimulationResult
+from avtflock.sim.scenario import EstimatorParams, InitialConditions, Scenario
+from avtflock.viz import plots
 
 N = 6
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -294,8 +294,8 @@ def test_estimation_error_marks_dead_reckoning(result: SimulationResult) -> None
 
 
 def test_estimation_error_draws_the_posterior_crlb(result: SimulationResult) -> None:
-    from avtflock.metrics import posterior_crlb_series
-    from avtflock.sensing import OdometryParams
+    from avtflock.sensing.ranging import OdometryParams
+    from avtflock.sim.metrics import posterior_crlb_series
 
     # without odometry noise the bound is 0 (exact dead reckoning) and is not drawn
     assert _by_gid(plots.plot_estimation_error(result), "posterior_crlb") == []
@@ -403,7 +403,7 @@ def test_rmse_vs_noise_error_bars_and_bound(tmp_path: Path) -> None:
 
 
 def test_estimator_colors_are_fixed() -> None:
-    from avtflock.scenario import ESTIMATOR_KINDS
+    from avtflock.sim.scenario import ESTIMATOR_KINDS
 
     colors = [plots.estimator_color(k) for k in ESTIMATOR_KINDS]
     assert len(set(colors)) == len(colors)

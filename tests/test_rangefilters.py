@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from avtflock.rangefilters import (
+from avtflock.estimation.rangefilters import (
     KF_SLOTS,
     RangeKFParams,
     kf_reset,

@@ -13,7 +13,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from avtflock.reference import CircleSegment, PointSegment, Reference, WaypointSegment
+from avtflock.model.reference import CircleSegment, PointSegment, Reference, WaypointSegment
 
 # Paper §5.1: circle of radius 4 m. Period 100 s is our choice (not given in the paper).
 R, PERIOD = 4.0, 100.0

@@ -14,7 +14,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from avtflock import cli
-from avtflock.config import (
+from avtflock.io.config import (
     ScenarioError,
     ScenarioWarning,
     build_scenario,
@@ -23,7 +23,7 @@ from avtflock.config import (
     load_config,
     load_scenario,
 )
-from avtflock.engine import (
+from avtflock.sim.engine import (
     InitialPlacementError,
     RunTooLargeError,
     check_memory,
@@ -32,7 +32,7 @@ from avtflock.engine import (
     placement_capacity,
     simulate,
 )
-from avtflock.scenario import InitialConditions
+from avtflock.sim.scenario import InitialConditions
 
 # ---------------------------------------------------------------- the error boundary
 
@@ -182,7 +182,7 @@ def test_random_placement_keeps_its_spacing(n, spacing, seed):
     ],
 )
 def test_placement_keeps_robots_out_of_obstacles(name, overrides):
-    from avtflock.obstacles import obstacle_clearance
+    from avtflock.model.obstacles import obstacle_clearance
 
     sc = load_scenario(name, overrides)
     for seed in range(3):
@@ -272,7 +272,7 @@ def test_changed_keys_are_the_overrides():
 
 
 def test_figure_titles_show_the_overrides(tmp_path):
-    from avtflock.plots import save_figures
+    from avtflock.viz.plots import save_figures
 
     cfg = load_config("paper", {"simulation.duration": 20.0, "simulation.settle_time": 5.0})
     result = simulate(build_scenario(cfg))
@@ -296,18 +296,18 @@ def test_figure_titles_show_the_overrides(tmp_path):
 
 def test_an_unguarded_script_is_told_to_add_the_main_guard(tmp_path, monkeypatch):
     import __main__
-    from avtflock import sweep
+    from avtflock.experiments import sweep
 
     script = tmp_path / "script.py"
     script.write_text(
-        "from avtflock.compare import run_compare\n"
+        "from avtflock.experiments.compare import run_compare\n"
         "def helper():\n    run_compare('paper', ['avt'])\n"
         "res = run_compare('paper', ['avt', 'raw'], seeds=5)\n"
     )
     monkeypatch.setattr(__main__, "__file__", str(script), raising=False)
     assert sweep._unguarded_main_call()
     script.write_text(
-        "from avtflock.compare import run_compare\n"
+        "from avtflock.experiments.compare import run_compare\n"
         "if __name__ == '__main__':\n    run_compare('paper', ['avt', 'raw'], seeds=5)\n"
     )
     assert not sweep._unguarded_main_call()

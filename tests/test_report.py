@@ -15,12 +15,11 @@ import numpy as np
 import pytest
 from helpers import invoke, one_error_line, small_swarm
 
-from avtflock import report
-from avtflock.config import load_scenario
-from avtflock.engine import simulate
-from avtflock.plots import FIGURE_FILES, save_figures
-from avtflock.results import save_run
-from avtflock.rundir import load_run
+from avtflock.io.config import load_scenario
+from avtflock.io.rundir import load_run, save_run
+from avtflock.sim.engine import simulate
+from avtflock.viz import report
+from avtflock.viz.plots import FIGURE_FILES, save_figures
 
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMIUM_ARGS = [

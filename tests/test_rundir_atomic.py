@@ -20,7 +20,7 @@ import pytest
 from helpers import SRC, invoke, one_error_line, run_cli
 
 from avtflock.cli import _default_run_name
-from avtflock.staging import (
+from avtflock.io.staging import (
     OutputDirectoryError,
     RunDirectoryBusyError,
     RunDirectoryWriter,
@@ -47,7 +47,7 @@ def _no_simulation(monkeypatch):
     def boom(*args, **kwargs):
         raise AssertionError("simulated although the output was refused")
 
-    monkeypatch.setattr("avtflock.engine.simulate", boom)
+    monkeypatch.setattr("avtflock.sim.engine.simulate", boom)
 
 
 def _popen(*args: str, cwd: Path) -> subprocess.Popen:
@@ -99,9 +99,8 @@ def test_second_run_replaces_the_first_completely(tmp_path):
 
 
 def test_save_run_replaces_the_directory_as_a_whole(tmp_path, short_paper):
-    from avtflock.engine import simulate
-    from avtflock.results import save_run
-    from avtflock.rundir import load_run
+    from avtflock.io.rundir import load_run, save_run
+    from avtflock.sim.engine import simulate
 
     out = tmp_path / "run"
     out.mkdir()

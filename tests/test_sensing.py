@@ -1,4 +1,4 @@
-"""Tests for avtflock.sensing (range sensor, GPS, GPS schedules; paper §4, §5)."""
+"""Tests for avtflock.sensing.ranging (range sensor, GPS, GPS schedules; paper §4, §5)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from avtflock.sensing import (
+from avtflock.sensing.ranging import (
     GPSParams,
     GPSSchedule,
     RangeSensorParams,
@@ -377,7 +377,7 @@ def test_max_anchors_keeps_the_nearest() -> None:
 
 def test_preferred_partners_are_selected_first():
     """max_anchors = 2 of three candidates: the far preferred one beats the nearer other."""
-    from avtflock.sensing import RangeSensorParams, range_readings
+    from avtflock.sensing.ranging import RangeSensorParams, range_readings
 
     q = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [3.0, 0.0]])
     params = RangeSensorParams(noise_std=0.0, max_range=10.0, max_anchors=2)

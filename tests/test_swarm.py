@@ -28,7 +28,7 @@ def test_default_swarm_holds(swarm_run):
 
 def test_swarm_gps_events_and_estimation(swarm_run):
     sc, r = swarm_run
-    from avtflock.engine import resolve_gps_schedule
+    from avtflock.sim.engine import resolve_gps_schedule
 
     never = ~r.gps.any(axis=0)
     assert never.sum() == 100  # 10 % of 1000 never have GPS

@@ -20,8 +20,8 @@ from pathlib import Path
 import pytest
 from helpers import SRC, run_cli
 
-from avtflock import sweep as sw
-from avtflock.sweep import (
+from avtflock.experiments import sweep as sw
+from avtflock.experiments.sweep import (
     SweepError,
     SweepInterrupted,
     SweepRunError,
@@ -448,7 +448,7 @@ def test_plot_sweep_draws_one_line_per_other_key(reference, tmp_path):
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    from avtflock import plots
+    from avtflock.viz import plots
 
     fig = Figure()
     FigureCanvasAgg(fig)
@@ -469,7 +469,7 @@ def test_plot_sweep_categorical_first_key():
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    from avtflock import plots
+    from avtflock.viz import plots
 
     agg = [
         {"estimator.kind": kind, "metric": "m", "n": 3, "mean": mean, "std": 0.1, "ci95": 0.2}

@@ -13,7 +13,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from avtflock.unicycle import (
+from avtflock.model.unicycle import (
     UnicycleParams,
     integrate_pose,
     inverse_offset_map,

@@ -17,13 +17,18 @@ Seed paper: "Dynamic Position Estimation and Flocking Control in Multi-Robot Sys
 R. Olfati-Saber, IEEE TAC 51(3):401-420, 2006.
 """
 
-from avtflock.avt import AdaptiveValueTracker, AVTParams, AVTState, Feedback
-from avtflock.config import ScenarioError, ScenarioWarning, builtin_scenarios, load_scenario
-from avtflock.engine import simulate
-from avtflock.multilateration import DegenerateGeometryError, multilaterate, multilaterate_batch
-from avtflock.results import RunDirectoryError, SimulationResult, load_series, save_run
-from avtflock.scenario import Scenario
-from avtflock.staging import OutputDirectoryError, RunDirectoryBusyError, run_directory
+from avtflock.estimation.avt import AdaptiveValueTracker, AVTParams, AVTState, Feedback
+from avtflock.estimation.multilateration import (
+    DegenerateGeometryError,
+    multilaterate,
+    multilaterate_batch,
+)
+from avtflock.io.config import ScenarioError, ScenarioWarning, builtin_scenarios, load_scenario
+from avtflock.io.rundir import RunDirectoryError, load_series, save_run
+from avtflock.io.staging import OutputDirectoryError, RunDirectoryBusyError, run_directory
+from avtflock.sim.engine import simulate
+from avtflock.sim.results import SimulationResult
+from avtflock.sim.scenario import Scenario
 
 __version__ = "0.1.0"
 

@@ -20,7 +20,8 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
-from avtflock.config import (
+from avtflock.errors import InputError
+from avtflock.io.config import (
     ScenarioError,
     ScenarioWarning,
     build_scenario,
@@ -29,13 +30,12 @@ from avtflock.config import (
     parse_value,
     to_toml,
 )
-from avtflock.errors import InputError
-from avtflock.results import RunDirectoryError
-from avtflock.scenario import ESTIMATOR_KINDS
+from avtflock.io.rundir import RunDirectoryError
+from avtflock.sim.scenario import ESTIMATOR_KINDS
 
 if TYPE_CHECKING:  # the sweep machinery is imported when a command needs it
-    from avtflock.compare import CompareResult
-    from avtflock.sweep import SweepProgressBar
+    from avtflock.experiments.compare import CompareResult
+    from avtflock.experiments.sweep import SweepProgressBar
 
 T = TypeVar("T")
 
@@ -70,7 +70,7 @@ def _run_runs(bar: SweepProgressBar, kept_in: Path, work: Callable[[], T]) -> T:
     bad input 2 (one line), a failed run 1, Ctrl-C 130 — saying where finished runs are kept."""
     from rich.markup import escape
 
-    from avtflock.sweep import SweepError, SweepInterrupted, SweepRunError
+    from avtflock.experiments.sweep import SweepError, SweepInterrupted, SweepRunError
 
     try:
         return work()
@@ -128,7 +128,7 @@ _LONG_RUN_S = 600.0
 def _warn_if_long(sc: Any) -> None:
     """Say before it starts that a run will take long, and which keys shorten it (after
     refusing one that cannot fit in memory)."""
-    from avtflock.engine import DENSE_MAX_ROBOTS, check_memory
+    from avtflock.sim.engine import DENSE_MAX_ROBOTS, check_memory
 
     check_memory(sc, cells=sc.n_robots > DENSE_MAX_ROBOTS)
     seconds = sc.n_steps * (_STEP_COST_S[0] + _STEP_COST_S[1] * sc.n_robots)
@@ -271,9 +271,9 @@ def run(
     """
     from rich.markup import escape
 
-    from avtflock.engine import InitialPlacementError, simulate
-    from avtflock.results import write_run_files
-    from avtflock.staging import OutputDirectoryError, RunDirectoryWriter
+    from avtflock.io.rundir import write_run_files
+    from avtflock.io.staging import OutputDirectoryError, RunDirectoryWriter
+    from avtflock.sim.engine import InitialPlacementError, simulate
 
     extra = {"estimator.kind": estimator} if estimator is not None else {}
     cfg = _load(scenario, sets, extra)
@@ -300,7 +300,7 @@ def run(
         write_run_files(result, stage)
         files = ["metrics.json", "timeseries.npz", "scenario.toml"]
         if plots:
-            from avtflock.plots import save_figures
+            from avtflock.viz.plots import save_figures
 
             with _LazyProgress("figures") as bar:  # one phase label at a time
                 files += [p.name for p in save_figures(result, stage, progress=bar)]
@@ -365,7 +365,7 @@ def _kept_dir(out_dir: str | None, default: Path) -> Path:
     any run: not empty, not a file, not under a file."""
     from rich.markup import escape
 
-    from avtflock.staging import OutputDirectoryError, check_directory_path
+    from avtflock.io.staging import OutputDirectoryError, check_directory_path
 
     try:
         check_directory_path(default if out_dir is None else out_dir)
@@ -408,7 +408,7 @@ def sweep(
     """
     from rich.markup import escape
 
-    from avtflock.sweep import (
+    from avtflock.experiments.sweep import (
         SweepError,
         SweepProgressBar,
         load_sweep,
@@ -442,7 +442,7 @@ def sweep(
     )
     files = [p.name for p in result.files]
     if plots:
-        from avtflock.plots import save_sweep_figures
+        from avtflock.viz.plots import save_sweep_figures
 
         files += [p.name for p in save_sweep_figures(result)]
     runs = f"{result.n_total} run{'s' * (result.n_total != 1)}"
@@ -456,7 +456,7 @@ def _run_dir_result(run_dir: Path):
     """The run in ``run_dir``, or one line on stderr and exit code 2."""
     from rich.markup import escape
 
-    from avtflock.rundir import load_run
+    from avtflock.io.rundir import load_run
 
     try:
         return load_run(run_dir)
@@ -471,7 +471,7 @@ def _write_report(
     progress: Callable[[int, int], None] | None = None,
 ) -> str:
     """Write ``report.html`` of a run into ``out_dir``; returns the file name (for `run`)."""
-    from avtflock.report import write_report
+    from avtflock.viz.report import write_report
 
     return write_report(result, out_dir, figures=figures, progress=progress).name
 
@@ -495,8 +495,8 @@ def animate(
     """Make a video of a run: robots, estimates, links, obstacles, reference, clock, events."""
     from rich.markup import escape
 
-    from avtflock.animate import AnimationError, check_options, video_format
-    from avtflock.animate import animate as make_video
+    from avtflock.viz.animate import AnimationError, check_options, video_format
+    from avtflock.viz.animate import animate as make_video
 
     try:
         kind = video_format(out_file, fmt)
@@ -534,7 +534,7 @@ def report(
     """(Re)make the self-contained HTML report of a run (metrics, figures, trajectory view)."""
     from rich.markup import escape
 
-    from avtflock.report import write_report
+    from avtflock.viz.report import write_report
 
     result = _run_dir_result(run_dir)
     try:
@@ -558,7 +558,7 @@ def export(
     """Export a run as tidy CSV files or as an MCAP file (topics per robot, for Foxglove)."""
     from rich.markup import escape
 
-    from avtflock.export import MCAP_FILE, export_csv, export_mcap
+    from avtflock.io.export import MCAP_FILE, export_csv, export_mcap
 
     if fmt not in ("csv", "mcap"):
         _fail(escape(f"--format {fmt!r}: must be one of csv, mcap"))
@@ -602,7 +602,7 @@ _COMPARE_OPTIONS = {
 
 
 def _option_names(message: str) -> str:
-    """A :class:`~avtflock.compare.CompareError` message with the option as typed here."""
+    """A :class:`~avtflock.experiments.compare.CompareError` message with the option as typed here."""
     for name, option in _COMPARE_OPTIONS.items():
         if message.startswith(name):
             return option + message.removeprefix(name)
@@ -659,8 +659,8 @@ def compare(
     """
     from rich.markup import escape
 
-    from avtflock.compare import load_compare, run_compare, table_cells
-    from avtflock.sweep import SweepError, SweepProgressBar
+    from avtflock.experiments.compare import load_compare, run_compare, table_cells
+    from avtflock.experiments.sweep import SweepError, SweepProgressBar
 
     if workers is not None and workers < 1:
         _fail(f"--workers: need at least 1 (got {workers})")

@@ -11,7 +11,7 @@ shape ``(..., B)``:
 
 Channels restart (``*_reset``) at their first reading and after a silence; otherwise each
 reading updates them (``*_update``). Functions return new arrays and never modify their inputs.
-No I/O, no configuration: pure kernels. :mod:`avtflock.compiled` has the same equations per
+No I/O, no configuration: pure kernels. :mod:`avtflock.sim._loop` has the same equations per
 channel (tests keep the two equal).
 """
 

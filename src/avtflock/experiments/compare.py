@@ -1,9 +1,9 @@
 """Estimators side by side (``avtflock compare``): same scenario, same seeds, same noise draws.
 
 Every estimator runs on the same scenario with the same seeds. The range noise of a reading is
-a function of (seed, step, robot, anchor) only (:mod:`avtflock.noise`), so for one seed every
+a function of (seed, step, robot, anchor) only (:mod:`avtflock.sensing.noise`), so for one seed every
 estimator sees the same noise draws and the same initial positions; what differs between
-estimators is only what they make of them. Two sweeps (:func:`avtflock.sweep.run_sweep`, so an
+estimators is only what they make of them. Two sweeps (:func:`avtflock.experiments.sweep.run_sweep`, so an
 interrupted comparison resumes where it stopped and never loses a finished run) and a few
 in-process reruns for the time series::
 
@@ -43,12 +43,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from avtflock.config import ScenarioWarning, build_scenario, builtin_scenarios, validate_config
-from avtflock.engine import simulate
-from avtflock.metrics import crlb_series, posterior_crlb_series
-from avtflock.results import atomic_file
-from avtflock.scenario import ESTIMATOR_KINDS
-from avtflock.sweep import (
+from avtflock.experiments.sweep import (
     ProgressCallback,
     SweepError,
     SweepInterrupted,
@@ -61,6 +56,11 @@ from avtflock.sweep import (
     run_sweep,
     write_csv,
 )
+from avtflock.io.config import ScenarioWarning, build_scenario, builtin_scenarios, validate_config
+from avtflock.io.staging import atomic_file
+from avtflock.sim.engine import simulate
+from avtflock.sim.metrics import crlb_series, posterior_crlb_series
+from avtflock.sim.scenario import ESTIMATOR_KINDS
 
 ESTIMATOR_KEY = "estimator.kind"
 NOISE_KEY = "sensors.range.noise_std"
@@ -380,8 +380,8 @@ def run_timeseries(run: SweepRun) -> dict[str, NDArray[Any]]:
 
     Returns ``t`` (T,), ``ids`` (K,) paper ids of the robots without GPS at some sample,
     ``error`` (T, K) ‖q_belief − q_true‖ (NaN while the robot has GPS), ``crlb`` (T, K)
-    (:func:`avtflock.metrics.crlb_series`, non-finite values as NaN), ``posterior_crlb``
-    (T, K) (:func:`avtflock.metrics.posterior_crlb_series`) and
+    (:func:`avtflock.sim.metrics.crlb_series`, non-finite values as NaN), ``posterior_crlb``
+    (T, K) (:func:`avtflock.sim.metrics.posterior_crlb_series`) and
     ``cost_per_step_us`` () — the run's ``wall_time_s`` (simulation and metrics) per step, µs.
     """
     with warnings.catch_warnings():
@@ -455,7 +455,7 @@ def run_compare(
         Built-in name or scenario file; or :func:`load_compare`'s plan (then the options
         from ``estimators`` to ``overrides`` are taken from the plan).
     estimators : sequence of str, optional
-        Names from :data:`avtflock.scenario.ESTIMATOR_KINDS` (default: all of them).
+        Names from :data:`avtflock.sim.scenario.ESTIMATOR_KINDS` (default: all of them).
     seeds : int or sequence of int
         A count (seeds 0..n−1) or the seeds; the same for every estimator.
     out_dir : str or Path, optional
@@ -474,7 +474,7 @@ def run_compare(
     workers : int, optional
         Worker processes of the sweeps (default: all cores; 1: in this process).
     progress : callable(done, total), optional
-        Over all simulations of the comparison (see :data:`avtflock.sweep.ProgressCallback`).
+        Over all simulations of the comparison (see :data:`avtflock.experiments.sweep.ProgressCallback`).
 
     Returns
     -------
@@ -608,7 +608,7 @@ def _columns_of(data: Mapping[str, NDArray[Any]], key: str, ids: Sequence[int]) 
 
 
 def _figures(result: CompareResult, series: Mapping[str, Mapping[str, NDArray[Any]]]) -> list[Path]:
-    from avtflock.plots import save_error_vs_time, save_rmse_vs_noise
+    from avtflock.viz.plots import save_error_vs_time, save_rmse_vs_noise
 
     plan = result.plan
     out = result.out_dir

@@ -47,7 +47,8 @@ from matplotlib.transforms import IdentityTransform
 from numpy.typing import NDArray
 
 from avtflock.errors import InputError
-from avtflock.results import SimulationResult, atomic_path
+from avtflock.io.staging import atomic_path
+from avtflock.sim.results import SimulationResult
 
 FORMATS: tuple[str, ...] = ("mp4", "gif")
 DEFAULT_FPS = 20.0

@@ -1,147 +1,40 @@
-"""What a run produced: the :class:`SimulationResult` and its run-directory format.
+"""Reading a run directory back into a :class:`SimulationResult` (for plots, reports, exports).
 
-Run directory layout (written by :func:`save_run`)::
-
-    RUN_DIR/
-      metrics.json      headline metrics (see README "What the numbers mean")
-      scenario.toml     the exact scenario that was run (every key)
-      timeseries.npz    time series, NumPy ``.npz`` (compressed), keys below
-      *.png             figures (written by avtflock.plots)
-      report.html       the report page (written by avtflock.report)
-
-A run directory is written all or nothing and replaced as a whole (:func:`run_directory`,
-in :mod:`avtflock.staging`): built in a temporary sibling, swapped in at the end.
-
-``timeseries.npz`` keys (T samples, N robots; time-major; robot index 0-based = paper id − 1):
-
-======================  ==============  ======================================================
-key                     shape, dtype    meaning
-======================  ==============  ======================================================
-format                  ()  str         ``"avtflock-run"``
-format_version          ()  int         1
-t                       (T,) float      sample times, s
-q_true                  (T, N, 2)       true offset-point positions q_l (eq. (14)), m
-theta                   (T, N)          true headings, rad
-q_belief                (T, N, 2)       what each robot believes and broadcasts: its GPS fix,
-                                        its estimate (multilateration or EKF), or its
-                                        dead-reckoned position, m
-gps                     (T, N) bool     GPS available
-mode                    (T, N) int8     0 GPS, 1 estimate (multilateration, or an EKF
-                                        update with >= 1 range), 2 dead reckoning
-range_measured          (T, N, N)       range robot i measured to robot j (a GPS robot;
-                                        cooperative: any robot), m (NaN: none)
-range_filtered          (T, N, N)       range after the estimator (the range filter's
-                                        output; raw: the reading; ekf, cooperative: the
-                                        range its estimate implies), m (NaN: none)
-command                 (T, N, 2)       offset-point velocity command u_p (eq. (21)), m/s
-inputs                  (T, N, 2)       applied [v, ω] after saturation, m/s and rad/s
-q_ref                   (T, 2)          reference q_d, m
-======================  ==============  ======================================================
+A run directory holds ``metrics.json``, ``scenario.toml`` and ``timeseries.npz`` (format in
+:mod:`avtflock.sim.results`). Anything missing or of another format version raises
+:class:`RunDirectoryError` with one line saying what is wrong.
 """
 
 from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
+import warnings
 import zipfile
 import zlib
-from collections.abc import Iterator
-from contextlib import contextmanager
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any
+from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
 from avtflock.errors import InputError
-from avtflock.scenario import Scenario
-from avtflock.staging import run_directory
-
-FORMAT = "avtflock-run"
-FORMAT_VERSION = 1
-
-MODE_GPS, MODE_MULTILATERATION, MODE_DEAD_RECKONING = 0, 1, 2
-
-SERIES_KEYS = (
-    "t",
-    "q_true",
-    "theta",
-    "q_belief",
-    "gps",
-    "mode",
-    "range_measured",
-    "range_filtered",
-    "command",
-    "inputs",
-    "q_ref",
+from avtflock.io.config import (
+    ScenarioError,
+    ScenarioWarning,
+    build_scenario,
+    parse_toml,
+    read_text_file,
+    validate_config,
 )
-
-
-@dataclass(frozen=True)
-class SimulationResult:
-    """Time series of one run (shapes in the module docstring), its scenario, seed and metrics."""
-
-    scenario: Scenario
-    seed: int
-    t: NDArray[np.float64]
-    q_true: NDArray[np.float64]
-    theta: NDArray[np.float64]
-    q_belief: NDArray[np.float64]
-    gps: NDArray[np.bool_]
-    mode: NDArray[np.int8]
-    range_measured: NDArray[np.float64]
-    range_filtered: NDArray[np.float64]
-    command: NDArray[np.float64]
-    inputs: NDArray[np.float64]
-    q_ref: NDArray[np.float64]
-    wall_time_s: float = 0.0
-    metrics: dict[str, Any] = field(default_factory=dict)
-
-    @property
-    def n_robots(self) -> int:
-        return self.q_true.shape[1]
-
-    @property
-    def position_error(self) -> NDArray[np.float64]:
-        """‖belief − truth‖ per robot and sample, (T, N), m."""
-        return np.linalg.norm(self.q_belief - self.q_true, axis=-1)
-
-    def series(self) -> dict[str, np.ndarray]:
-        """The time series as a dict of arrays (the ``timeseries.npz`` content)."""
-        return {k: getattr(self, k) for k in SERIES_KEYS}
-
-
-@contextmanager
-def atomic_path(path: Path, suffix: str = "") -> Iterator[Path]:
-    """A temporary path next to ``path`` to write to; renamed onto ``path`` when the block
-    ends without an error (readable by all: 0644), removed otherwise — so a crash never leaves
-    a half-written file. ``suffix``: for writers that go by the file extension."""
-    fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix)
-    os.close(fd)
-    tmp = Path(name)
-    try:
-        yield tmp
-        os.chmod(tmp, 0o644)  # mkstemp creates 0600; output files are meant to be shared
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-
-
-@contextmanager
-def atomic_file(path: Path, mode: str = "wb", **open_args: Any) -> Iterator[IO[Any]]:
-    """An open file whose content replaces ``path`` only once it is complete (atomic_path)."""
-    with atomic_path(path) as tmp, open(tmp, mode, **open_args) as fh:
-        yield fh
-
-
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` through :func:`atomic_file`."""
-    with atomic_file(path) as fh:
-        fh.write(data)
+from avtflock.io.staging import atomic_file, atomic_write_bytes, run_directory
+from avtflock.sim.results import (
+    FORMAT,
+    FORMAT_VERSION,
+    MODE_DEAD_RECKONING,
+    MODE_GPS,
+    SERIES_KEYS,
+    SimulationResult,
+)
 
 
 def write_run_files(result: SimulationResult, directory: str | Path) -> Path:
@@ -167,7 +60,7 @@ def save_run(result: SimulationResult, out_dir: str | Path) -> Path:
 
     ``out_dir`` is replaced as a whole (figures of an earlier run in it are gone); it must be
     absent, empty or an avtflock run directory, else :class:`OutputDirectoryError`. Add
-    figures afterwards with :func:`avtflock.plots.save_figures`, or write everything inside
+    figures afterwards with :func:`avtflock.viz.plots.save_figures`, or write everything inside
     one ``with run_directory(out_dir) as tmp:`` block.
     """
     with run_directory(out_dir) as tmp:
@@ -325,3 +218,70 @@ def load_series(run_dir: str | Path) -> dict[str, np.ndarray]:
         reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise RunDirectoryError(f"{path}: truncated or corrupt ({reason})") from None
     return _check_series(series, path)
+
+
+def _number(metrics: dict, key: str, where: str, kind: type, default: float) -> float:
+    """``metrics[key]`` as ``kind`` (int: a whole number >= 0), or one line naming it."""
+    value = metrics.get(key, default)
+    ok = (isinstance(value, int) and not isinstance(value, bool)) or (
+        isinstance(value, float) and math.isfinite(value)
+    )
+    if not ok or (kind is int and (value != int(value) or value < 0)):
+        what = "an integer >= 0" if kind is int else "a number"
+        shown = repr(value) if len(repr(value)) <= 40 else repr(value)[:37] + "..."
+        raise RunDirectoryError(f"{where}: {key} is {shown}, expected {what}")
+    return kind(value)
+
+
+def load_run(run_dir: str | Path) -> SimulationResult:
+    """Load a run directory written by ``avtflock run`` (or :func:`avtflock.save_run`).
+
+    Raises :class:`RunDirectoryError` (one line naming the file) if a file is missing,
+    unreadable, not UTF-8, not valid TOML / JSON, of another format version, or if the time
+    series are truncated, corrupt or inconsistent with each other or with the scenario.
+    """
+    path = Path(run_dir)
+    if not path.is_dir():
+        raise RunDirectoryError(f"{run_dir}: no such run directory")
+    for name in ("metrics.json", "scenario.toml", "timeseries.npz"):
+        if not (path / name).is_file():
+            raise RunDirectoryError(f"{run_dir}: missing {name} (not a complete avtflock run)")
+    series = load_series(path)
+    where = f"{run_dir}/scenario.toml"
+    data = parse_toml(
+        read_text_file(path / "scenario.toml", RunDirectoryError, where=where),
+        RunDirectoryError,
+        where=where,
+    )
+    try:
+        with warnings.catch_warnings():  # shown when the run was made; not again per report
+            warnings.simplefilter("ignore", ScenarioWarning)
+            scenario = build_scenario(validate_config(data))
+    except ScenarioError as exc:
+        raise RunDirectoryError(f"{where}: {exc}") from None
+    where = f"{run_dir}/metrics.json"
+    text = read_text_file(path / "metrics.json", RunDirectoryError, where=where)
+    try:
+        metrics = json.loads(text)
+    except ValueError as exc:
+        raise RunDirectoryError(f"{where}: not valid JSON ({exc})") from None
+    except RecursionError:
+        raise RunDirectoryError(f"{where}: not valid JSON (nested too deeply)") from None
+    if not isinstance(metrics, dict):
+        raise RunDirectoryError(
+            f"{where}: holds a JSON {type(metrics).__name__}, expected an object of metrics"
+        )
+    seed = _number(metrics, "seed", where, int, 0)
+    wall_time = _number(metrics, "wall_time_s", where, float, 0.0)
+    if series["q_true"].shape[1] != scenario.n_robots:
+        raise RunDirectoryError(
+            f"{run_dir}: timeseries has {series['q_true'].shape[1]} robots, "
+            f"scenario.toml has {scenario.n_robots}"
+        )
+    return SimulationResult(
+        scenario=scenario,
+        seed=seed,
+        wall_time_s=wall_time,
+        metrics=metrics,
+        **series,
+    )

@@ -19,7 +19,7 @@ Every step, for all robots at once:
 
 Randomness: initial positions come from ``SeedSequence(seed)``; sensor noise (range noise,
 range dropouts, GPS noise, odometry noise) from the counter-based generator of
-:mod:`avtflock.noise`, keyed by the seed: the noise of a reading is a function of (seed, step,
+:mod:`avtflock.sensing.noise`, keyed by the seed: the noise of a reading is a function of (seed, step,
 robot, anchor) only, so every estimator, backend and neighbour-search method sees the same
 noise for the same seed.
 """
@@ -35,15 +35,11 @@ from typing import Literal
 
 import numpy as np
 
-from avtflock.avt import NO_FEEDBACK, AVTParams, AVTState, avt_reset, avt_track
-from avtflock.ekf import ekf_predict_covariance, ekf_range_update, isotropic_covariance
 from avtflock.errors import InputError
-from avtflock.flocking import ControllerState, flocking_command
-from avtflock.metrics import compute_metrics
-from avtflock.multilateration import multilaterate_batch, refine_positions
-from avtflock.noise import odometry_draws, step_draws, stream_key
-from avtflock.obstacles import Obstacles, obstacle_clearance
-from avtflock.rangefilters import (
+from avtflock.estimation.avt import NO_FEEDBACK, AVTParams, AVTState, avt_reset, avt_track
+from avtflock.estimation.ekf import ekf_predict_covariance, ekf_range_update, isotropic_covariance
+from avtflock.estimation.multilateration import multilaterate_batch, refine_positions
+from avtflock.estimation.rangefilters import (
     KF_SLOTS,
     RangeKFParams,
     kf_reset,
@@ -55,20 +51,24 @@ from avtflock.rangefilters import (
     moving_slots,
     moving_update,
 )
-from avtflock.results import (
-    MODE_DEAD_RECKONING,
-    MODE_GPS,
-    MODE_MULTILATERATION,
-    SimulationResult,
-)
-from avtflock.scenario import POSITION_LEVEL_KINDS, InitialConditions, Scenario
-from avtflock.sensing import GPSSchedule, gps_fixes, odometry_readings, range_readings
-from avtflock.unicycle import (
+from avtflock.model.flocking import ControllerState, flocking_command
+from avtflock.model.obstacles import Obstacles, obstacle_clearance
+from avtflock.model.unicycle import (
     integrate_pose,
     inverse_offset_map,
     offset_point,
     saturate_inputs,
 )
+from avtflock.sensing.noise import odometry_draws, step_draws, stream_key
+from avtflock.sensing.ranging import GPSSchedule, gps_fixes, odometry_readings, range_readings
+from avtflock.sim.metrics import compute_metrics
+from avtflock.sim.results import (
+    MODE_DEAD_RECKONING,
+    MODE_GPS,
+    MODE_MULTILATERATION,
+    SimulationResult,
+)
+from avtflock.sim.scenario import POSITION_LEVEL_KINDS, InitialConditions, Scenario
 
 ProgressCallback = Callable[[int, int], None]
 
@@ -252,7 +252,7 @@ def simulate(
         Called after every chunk of steps (``CHUNK_STEPS``, 1024 for small swarms).
     backend : {"auto", "numba", "numpy"}
         "numpy" runs the reference kernels step by step; "numba" runs the same pipeline
-        compiled (:mod:`avtflock.compiled`), equal to the reference to floating-point
+        compiled (:mod:`avtflock.sim._loop`), equal to the reference to floating-point
         tolerance and much faster; "auto" takes numba when it is installed.
     neighbours : {"auto", "dense", "cells"}
         How the compiled path finds neighbours: all pairs (O(N²) per step) or cell lists with
@@ -260,7 +260,7 @@ def simulate(
         ``DENSE_MAX_ROBOTS`` robots. The two agree to floating-point tolerance (tested). The
         NumPy reference is always dense. Cell runs record no (N, N) range series.
     metrics : bool
-        Compute the end-of-run metrics (:func:`avtflock.metrics.compute_metrics`, which
+        Compute the end-of-run metrics (:func:`avtflock.sim.metrics.compute_metrics`, which
         include the Cramér–Rao bounds). False: ``.metrics`` holds only ``backend``,
         ``neighbours`` and ``wall_time_s`` (for timing the stepping alone, or when only
         the series are wanted).
@@ -278,7 +278,7 @@ def simulate(
     every = scenario.record_every
 
     # Initial positions from a sequential generator; sensor noise from the counter-based one
-    # (avtflock.noise), so each reading's noise depends only on (seed, step, robot, anchor).
+    # (avtflock.sensing.noise), so each reading's noise depends only on (seed, step, robot, anchor).
     init_ss, events_ss = np.random.SeedSequence(seed).spawn(2)
     pose = initial_poses(  # fails fast when the robots cannot fit
         scenario.initial, n, np.random.default_rng(init_ss), scenario.obstacles
@@ -417,7 +417,7 @@ def _resolve_backend(backend: str) -> str:
     if backend == "numpy":
         return backend
     try:
-        import avtflock.compiled  # noqa: F401
+        import avtflock.sim._loop  # noqa: F401
     except ImportError:
         if backend == "numba":
             raise
@@ -664,7 +664,7 @@ def _run_chunk_numpy(scenario, state, k0, k1, key, q_refs, v_refs, k_rec, row, r
 
 def _packed_params(scenario: Scenario) -> tuple[np.ndarray, ...]:
     """Scenario parameters packed as the float arrays :func:`compiled.run_chunk` takes."""
-    from avtflock import compiled as c
+    from avtflock.sim import _loop as c
 
     f = scenario.flocking
     pi, os_ = f.pi, f.olfati_saber
@@ -746,10 +746,10 @@ def _packed_params(scenario: Scenario) -> tuple[np.ndarray, ...]:
 
 
 def _run_chunk_numba(scenario, state, k0, k1, key, q_ref, v_ref, k_rec, row, rec, cells) -> int:
-    """Fast path: the same steps through :func:`avtflock.compiled.run_chunk`."""
+    """Fast path: the same steps through :func:`avtflock.sim._loop.run_chunk`."""
     import numba
 
-    from avtflock.compiled import run_chunk, run_chunk_parallel
+    from avtflock.sim._loop import run_chunk, run_chunk_parallel
 
     fp, up, sp, ep = _packed_params(scenario)
     obs = scenario.obstacles

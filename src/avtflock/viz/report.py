@@ -3,7 +3,7 @@
 The page needs no network to be viewed: plotly.js is inlined once in the page head, figures
 are PNG files embedded as base64 ``data:`` URIs. Sections: the scenario summary and its
 events, the headline metrics with one sentence on what each means, every figure of
-:func:`avtflock.plots.save_figures`, an interactive trajectory view with a time slider (at
+:func:`avtflock.viz.plots.save_figures`, an interactive trajectory view with a time slider (at
 most :data:`MAX_VIEW_ROBOTS` robots and :data:`MAX_VIEW_POINTS` robot positions: a large
 swarm is decimated, and the page says so), and the full scenario TOML.
 
@@ -25,7 +25,9 @@ from typing import Any
 
 import numpy as np
 
-from avtflock.animate import (
+from avtflock.io.staging import atomic_file
+from avtflock.sim.results import SimulationResult
+from avtflock.viz.animate import (
     STATE_COLORS,
     STATE_GPS,
     STATE_LABELS,
@@ -33,8 +35,7 @@ from avtflock.animate import (
     reference_path,
     run_events,
 )
-from avtflock.plots import FIGURE_FILES, count_text, save_figures, shown_robots
-from avtflock.results import SimulationResult, atomic_file
+from avtflock.viz.plots import FIGURE_FILES, count_text, save_figures, shown_robots
 
 REPORT_FILE = "report.html"
 MAX_FRAMES = 300
@@ -50,7 +51,7 @@ MAX_LISTED = 30
 """Most robot ids, events or per-robot values listed in the page; more are summarised."""
 PLOT_DIV_ID = "trajectory-plot"
 
-# Key → (label, one sentence on what it means). Keys of avtflock.metrics.compute_metrics.
+# Key → (label, one sentence on what it means). Keys of avtflock.sim.metrics.compute_metrics.
 METRIC_MEANINGS: dict[str, tuple[str, str]] = {
     "position_rmse_m": (
         "position RMSE while GPS-denied [m]",
@@ -861,7 +862,7 @@ def _figure_pngs(
     progress: Callable[[int, int], None] | None = None,
 ) -> list[tuple[str, bytes]]:
     """The PNGs of :data:`FIGURE_FILES`: from the run directory, drawn now if missing
-    (``progress`` as in :func:`avtflock.plots.save_figures`)."""
+    (``progress`` as in :func:`avtflock.viz.plots.save_figures`)."""
     found = {}
     if run_dir is not None:
         for name in FIGURE_FILES:
@@ -975,7 +976,7 @@ def write_report(
     trajectory view (:func:`view_sampling`; the page says what is shown), so the page stays
     a few MB. ``progress(step, total)``, if given, is called as the page is built (each
     figure drawn, each frame of the trajectory view), the same signature as
-    :func:`avtflock.engine.simulate`'s. Written via a temporary file and renamed.
+    :func:`avtflock.sim.engine.simulate`'s. Written via a temporary file and renamed.
     """
     rd = Path(run_dir)
     out = Path(path) if path is not None else rd / REPORT_FILE

@@ -24,8 +24,8 @@ import numpy as np
 from numba import prange
 
 from avtflock._jit import kernel
-from avtflock.ekf import MIN_ANCHOR_DISTANCE
-from avtflock.multilateration import MAX_STEP_HALVINGS, SMALL_STEP
+from avtflock.estimation.ekf import MIN_ANCHOR_DISTANCE
+from avtflock.estimation.multilateration import MAX_STEP_HALVINGS, SMALL_STEP
 
 # Flocking parameters (FlockingParams, PIGains, OlfatiSaberGains).
 (
@@ -104,7 +104,7 @@ REFINE_CODES = {"none": 0, "gauss-newton": 1, "huber": 2}
 N_E = 21
 NO_FEEDBACK = 2
 MODE_GPS, MODE_MULTILATERATION, MODE_DEAD_RECKONING = 0, 1, 2
-# Counter-based noise: the numba twin of avtflock.noise (same constants and streams).
+# Counter-based noise: the numba twin of avtflock.sensing.noise (same constants and streams).
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _MIX_1 = np.uint64(0xBF58476D1CE4E5B9)
 _MIX_2 = np.uint64(0x94D049BB133111EB)
@@ -760,13 +760,13 @@ def _run_chunk_impl(
     rec_inputs: np.ndarray,
     rec_ref: np.ndarray,
 ) -> int:
-    """Run steps k0 … k1−1 of :func:`avtflock.engine.simulate`, updating the state in place.
+    """Run steps k0 … k1−1 of :func:`avtflock.sim.engine.simulate`, updating the state in place.
 
     Dense mode (``use_cells`` False, AVT arrays (N, N), ``slot_anchor`` (N, 0)) visits all
     pairs; cell mode finds neighbours with cell lists (O(N) per step) and keeps each robot's
     range channels in S slots (channel arrays and ``slot_anchor`` (N, S)). Both visit neighbours in
     increasing index order and so compute the same sums. Noise comes from the counter-based
-    generator keyed by ``key`` (avtflock.noise); reference arrays are indexed by ``k − k0``;
+    generator keyed by ``key`` (avtflock.sensing.noise); reference arrays are indexed by ``k − k0``;
     samples are written at the steps in ``k_rec`` from ``row`` on (ranges only if ``rec_meas``
     has N columns). Returns the next row. At ``k == n_steps`` the step is recorded but the
     robots are not moved (as in the engine).

@@ -42,7 +42,7 @@ Sweep directory (``OUT``)::
       runs.csv          tidy table: run id, grid keys, seed, every metric (per-robot metrics
       runs.parquet      flattened to "position_rmse_m.6"); one row per run, in grid × seed order
       aggregate.csv     per grid point and metric: n, mean, std, 95 % CI half-width (Student t)
-      <metric>.png      figures, written by :func:`avtflock.plots.save_sweep_figures`
+      <metric>.png      figures, written by :func:`avtflock.viz.plots.save_sweep_figures`
 
 A run's ``<id>`` is the sha256 of a canonical JSON of the fully resolved scenario TOML, the
 overrides (``[set]`` and the grid point) and the seed: rerunning a sweep skips every run
@@ -98,7 +98,7 @@ from rich.progress import (
 )
 from rich.text import Text
 
-from avtflock.config import (
+from avtflock.io.config import (
     ScenarioConfig,
     ScenarioError,
     ScenarioWarning,
@@ -111,8 +111,8 @@ from avtflock.config import (
     to_toml,
     validate_config,
 )
-from avtflock.engine import InitialPlacementError, simulate
-from avtflock.results import atomic_path, atomic_write_bytes
+from avtflock.io.staging import atomic_path, atomic_write_bytes
+from avtflock.sim.engine import InitialPlacementError, simulate
 
 RECORD_FORMAT = "avtflock-sweep-run"
 RECORD_FORMAT_VERSION = 1
@@ -397,7 +397,7 @@ def load_sweep(spec_or_path: str | Path | Mapping[str, Any] | SweepPlan) -> Swee
     SweepError
         One line naming the offending key (and value). Scenario warnings (e.g. an AVT
         precision not well below the range noise of a grid point) are issued as
-        :class:`~avtflock.config.ScenarioWarning`.
+        :class:`~avtflock.io.config.ScenarioWarning`.
     """
     if isinstance(spec_or_path, SweepPlan):
         return spec_or_path
@@ -1018,7 +1018,7 @@ def run_sweep(
     Returns
     -------
     SweepResult
-        Figures are not drawn here: see :func:`avtflock.plots.save_sweep_figures`.
+        Figures are not drawn here: see :func:`avtflock.viz.plots.save_sweep_figures`.
 
     Raises
     ------

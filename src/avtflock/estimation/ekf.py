@@ -14,7 +14,7 @@ stored as its three distinct entries ``[P_xx, P_xy, P_yy]``.
   q ← q + K (z − h), P ← P − K S Kᵀ. Several ranges are applied one after the other, each
   linearised at the current mean, in increasing anchor order.
 
-Pure kernels: no I/O, no configuration. :mod:`avtflock.compiled` has the same equations per
+Pure kernels: no I/O, no configuration. :mod:`avtflock.sim._loop` has the same equations per
 robot (tests keep the two equal).
 
 References

@@ -11,7 +11,7 @@ written with the shortest representation that reads back to the same float)::
 
 ``mode`` is ``gps``, ``multilateration`` or ``dead_reckoning``; an empty field in
 ``ranges.csv`` is a missing value. :func:`read_csv` reads a directory back into the arrays of
-:class:`~avtflock.results.SimulationResult` (the ``timeseries.npz`` keys).
+:class:`~avtflock.sim.results.SimulationResult` (the ``timeseries.npz`` keys).
 
 MCAP: JSON messages described by JSON schemas (``jsonschema`` encoding), with log_time =
 publish_time = round(t · 10⁹) ns, in time order. Topics (robot ids 1-based, valid ROS 2 names):
@@ -48,12 +48,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from avtflock.errors import InputError
-from avtflock.results import (
+from avtflock.io.staging import atomic_file
+from avtflock.sim.results import (
     MODE_DEAD_RECKONING,
     MODE_GPS,
     MODE_MULTILATERATION,
     SimulationResult,
-    atomic_file,
 )
 
 CSV_FILES = ("poses.csv", "beliefs.csv", "ranges.csv", "commands.csv", "reference.csv")
@@ -192,7 +192,7 @@ def read_csv(csv_dir: str | Path) -> dict[str, np.ndarray]:
     dict
         The ``timeseries.npz`` keys (``t``, ``q_true``, ``theta``, ``q_belief``, ``gps``,
         ``mode``, ``range_measured``, ``range_filtered``, ``command``, ``inputs``,
-        ``q_ref``) with the shapes of :class:`~avtflock.results.SimulationResult`.
+        ``q_ref``) with the shapes of :class:`~avtflock.sim.results.SimulationResult`.
     """
     d = Path(csv_dir)
     ref = _read_table(d / "reference.csv", ("t", "x", "y"))

@@ -11,10 +11,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from avtflock.bounds import posterior_crlb_rmse, range_crlb_rmse, range_fisher_information
-from avtflock.ekf import ekf_predict_covariance, isotropic_covariance
-from avtflock.obstacles import obstacle_clearance
-from avtflock.results import MODE_DEAD_RECKONING, SimulationResult
+from avtflock.estimation.bounds import (
+    posterior_crlb_rmse,
+    range_crlb_rmse,
+    range_fisher_information,
+)
+from avtflock.estimation.ekf import ekf_predict_covariance, isotropic_covariance
+from avtflock.model.obstacles import obstacle_clearance
+from avtflock.sim.results import MODE_DEAD_RECKONING, SimulationResult
 
 
 def pair_distances(q: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -352,7 +352,7 @@ def refine_positions(
     lower cost, keeps its position. Steps shorter than ``SMALL_STEP`` (converged: a cost
     change below rounding) are taken as they are.
     ``scipy.optimize.least_squares`` finds the same minimiser (tested); this form is
-    vectorised over robots and has a twin in :mod:`avtflock.compiled`.
+    vectorised over robots and has a twin in :mod:`avtflock.sim._loop`.
 
     Parameters
     ----------

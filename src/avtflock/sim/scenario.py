@@ -1,7 +1,7 @@
 """The scenario: a frozen composition of every parameter object a run needs.
 
 No I/O here — TOML files, validation of user input and the registry of built-in scenarios
-live in :mod:`avtflock.config`. Robot indices are 0-based in this module (the TOML files and
+live in :mod:`avtflock.io.config`. Robot indices are 0-based in this module (the TOML files and
 the metrics use the paper's 1-based robot ids).
 """
 
@@ -13,11 +13,11 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from avtflock.flocking import FlockingParams
-from avtflock.obstacles import Obstacles
-from avtflock.reference import Reference
-from avtflock.sensing import GPSParams, GPSSchedule, OdometryParams, RangeSensorParams
-from avtflock.unicycle import UnicycleParams
+from avtflock.model.flocking import FlockingParams
+from avtflock.model.obstacles import Obstacles
+from avtflock.model.reference import Reference
+from avtflock.model.unicycle import UnicycleParams
+from avtflock.sensing.ranging import GPSParams, GPSSchedule, OdometryParams, RangeSensorParams
 
 FloatArray = NDArray[np.float64]
 EstimatorKind = Literal["raw", "avt", "mean", "median", "kf", "ekf", "cooperative"]

@@ -31,10 +31,12 @@ from pydantic import (
 )
 
 from avtflock.errors import InputError
-from avtflock.flocking import FlockingParams, OlfatiSaberGains, PIGains
-from avtflock.obstacles import Obstacles
-from avtflock.reference import CircleSegment, PointSegment, Reference, WaypointSegment
-from avtflock.scenario import (
+from avtflock.model.flocking import FlockingParams, OlfatiSaberGains, PIGains
+from avtflock.model.obstacles import Obstacles
+from avtflock.model.reference import CircleSegment, PointSegment, Reference, WaypointSegment
+from avtflock.model.unicycle import UnicycleParams
+from avtflock.sensing.ranging import GPSParams, GPSSchedule, OdometryParams, RangeSensorParams
+from avtflock.sim.scenario import (
     EstimatorKind,
     EstimatorParams,
     InitialConditions,
@@ -42,8 +44,6 @@ from avtflock.scenario import (
     RefineKind,
     Scenario,
 )
-from avtflock.sensing import GPSParams, GPSSchedule, OdometryParams, RangeSensorParams
-from avtflock.unicycle import UnicycleParams
 
 PosFloat = Annotated[float, Field(gt=0)]
 PosFloatOrInf = Annotated[float, Field(gt=0, allow_inf_nan=True)]  # inf means "no bound"

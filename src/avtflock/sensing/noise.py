@@ -10,7 +10,7 @@ The bits come from four rounds of the SplitMix64 finaliser (Steele, Lea & Flood 
 mixer of ``java.util.SplittableRandom``), one round per counter; uniforms take the top 53
 bits; normals use the Box–Muller transform of two uniforms from two streams. Statistical checks
 (mean, variance, correlation between neighbouring counters, a χ² test of uniformity) are in
-``tests/test_noise.py``. :mod:`avtflock.compiled` has a numba twin of these functions,
+``tests/test_noise.py``. :mod:`avtflock.sim._loop` has a numba twin of these functions,
 tested equal bit for bit.
 
 References

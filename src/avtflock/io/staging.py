@@ -30,9 +30,12 @@ import os
 import secrets
 import shutil
 import signal
+import tempfile
 from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from types import TracebackType
+from typing import IO, Any
 
 from avtflock.errors import InputError
 
@@ -379,3 +382,33 @@ def run_directory_lock(target: str | Path) -> Iterator[Path]:
         yield real
     finally:
         writer._unlock()
+
+
+@contextmanager
+def atomic_path(path: Path, suffix: str = "") -> Iterator[Path]:
+    """A temporary path next to ``path`` to write to; renamed onto ``path`` when the block
+    ends without an error (readable by all: 0644), removed otherwise — so a crash never leaves
+    a half-written file. ``suffix``: for writers that go by the file extension."""
+    fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix)
+    os.close(fd)
+    tmp = Path(name)
+    try:
+        yield tmp
+        os.chmod(tmp, 0o644)  # mkstemp creates 0600; output files are meant to be shared
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+@contextmanager
+def atomic_file(path: Path, mode: str = "wb", **open_args: Any) -> Iterator[IO[Any]]:
+    """An open file whose content replaces ``path`` only once it is complete (atomic_path)."""
+    with atomic_path(path) as tmp, open(tmp, mode, **open_args) as fh:
+        yield fh
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` through :func:`atomic_file`."""
+    with atomic_file(path) as fh:
+        fh.write(data)

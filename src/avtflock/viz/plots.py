@@ -1,4 +1,4 @@
-"""Figures of one run (paper Fig. 4-9), drawn from a :class:`~avtflock.results.SimulationResult`.
+"""Figures of one run (paper Fig. 4-9), drawn from a :class:`~avtflock.sim.results.SimulationResult`.
 
 The only module of avtflock that imports matplotlib. Plotting is separate from computation:
 every function takes a finished result, draws into the ``ax=``/``axes=`` it is given (or into
@@ -39,10 +39,11 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch
 from numpy.typing import NDArray
 
-from avtflock.config import changed_keys, describe_changes
-from avtflock.metrics import crlb_series, posterior_crlb_series
-from avtflock.results import MODE_DEAD_RECKONING, SimulationResult, atomic_file
-from avtflock.scenario import ESTIMATOR_KINDS
+from avtflock.io.config import changed_keys, describe_changes
+from avtflock.io.staging import atomic_file
+from avtflock.sim.metrics import crlb_series, posterior_crlb_series
+from avtflock.sim.results import MODE_DEAD_RECKONING, SimulationResult
+from avtflock.sim.scenario import ESTIMATOR_KINDS
 
 MAX_POINTS = 4000
 """Most samples drawn per curve; longer series are thinned by an integer stride."""
@@ -724,8 +725,8 @@ def plot_estimation_error(
     (a long run is otherwise a solid band). Samples in dead-reckoning mode (``mode == 2``: too
     few anchors or a degenerate geometry) are marked with crosses. Log y axis; the range
     noise σ is a dash-dotted reference line, each robot's snapshot Cramér–Rao bound
-    (:func:`avtflock.metrics.crlb_series`) a dashed line in its colour, and its posterior
-    bound (:func:`avtflock.metrics.posterior_crlb_series`: any estimator using all readings
+    (:func:`avtflock.sim.metrics.crlb_series`) a dashed line in its colour, and its posterior
+    bound (:func:`avtflock.sim.metrics.posterior_crlb_series`: any estimator using all readings
     and odometry so far) a dotted one.
 
     More than :data:`MAX_LEGEND_ROBOTS` GPS-denied robots are drawn as statistics over the
@@ -910,7 +911,7 @@ def save_figures(
         Created if missing.
     progress : callable(step, total), optional
         Called after each figure is written: ``progress(k, 5)`` (the signature of
-        :func:`avtflock.engine.simulate`'s ``progress``).
+        :func:`avtflock.sim.engine.simulate`'s ``progress``).
 
     Returns
     -------
@@ -967,7 +968,7 @@ def save_figures(
 import typing as _typing  # noqa: E402  (appended section; kept apart from the run figures)
 
 if _typing.TYPE_CHECKING:
-    from avtflock.sweep import SweepResult
+    from avtflock.experiments.sweep import SweepResult
 
 
 def _is_number(value: object) -> bool:
@@ -978,7 +979,7 @@ def _sweep_value(value: object) -> str:
     """A swept value as a label: strings bare, anything else as in TOML."""
     if isinstance(value, str):
         return value
-    from avtflock.sweep import point_label
+    from avtflock.experiments.sweep import point_label
 
     return point_label({"v": value}).removeprefix("v = ")
 
@@ -994,7 +995,7 @@ def plot_sweep(result: SweepResult, metric: str, ax: Axes | None = None) -> Axes
     Parameters
     ----------
     result : SweepResult
-        From :func:`avtflock.sweep.run_sweep`.
+        From :func:`avtflock.experiments.sweep.run_sweep`.
     metric : str
         One of ``result.metrics`` (an aggregated column, e.g. ``"position_rmse_m.6"``).
     ax : Axes, optional
@@ -1101,7 +1102,7 @@ _POSTERIOR_STYLE = {"color": "black", "linestyle": ":", "linewidth": 1.6}
 
 def estimator_color(kind: str) -> tuple[float, float, float, float]:
     """The colour of an estimator in every comparison figure (``tab10`` by its place in
-    :data:`avtflock.scenario.ESTIMATOR_KINDS`; grey for an unknown name)."""
+    :data:`avtflock.sim.scenario.ESTIMATOR_KINDS`; grey for an unknown name)."""
     from matplotlib import colormaps
 
     if kind not in ESTIMATOR_KINDS:

@@ -19,14 +19,14 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from avtflock.geometry import (
+from avtflock.model.geometry import (
     bump,
     phi_alpha,
     phi_beta,
     sigma_norm_of_distance_sq,
     sigma_norm_scalar,
 )
-from avtflock.obstacles import (
+from avtflock.model.obstacles import (
     Obstacles,
     inside_obstacles,
     project_on_obstacles,

@@ -1,0 +1,103 @@
+"""What a run produced: the :class:`SimulationResult` and its run-directory format.
+
+Run directory layout (written by :func:`save_run`)::
+
+    RUN_DIR/
+      metrics.json      headline metrics (see README "What the numbers mean")
+      scenario.toml     the exact scenario that was run (every key)
+      timeseries.npz    time series, NumPy ``.npz`` (compressed), keys below
+      *.png             figures (written by avtflock.viz.plots)
+      report.html       the report page (written by avtflock.viz.report)
+
+A run directory is written all or nothing and replaced as a whole (:func:`run_directory`,
+in :mod:`avtflock.io.staging`): built in a temporary sibling, swapped in at the end.
+
+``timeseries.npz`` keys (T samples, N robots; time-major; robot index 0-based = paper id − 1):
+
+======================  ==============  ======================================================
+key                     shape, dtype    meaning
+======================  ==============  ======================================================
+format                  ()  str         ``"avtflock-run"``
+format_version          ()  int         1
+t                       (T,) float      sample times, s
+q_true                  (T, N, 2)       true offset-point positions q_l (eq. (14)), m
+theta                   (T, N)          true headings, rad
+q_belief                (T, N, 2)       what each robot believes and broadcasts: its GPS fix,
+                                        its estimate (multilateration or EKF), or its
+                                        dead-reckoned position, m
+gps                     (T, N) bool     GPS available
+mode                    (T, N) int8     0 GPS, 1 estimate (multilateration, or an EKF
+                                        update with >= 1 range), 2 dead reckoning
+range_measured          (T, N, N)       range robot i measured to robot j (a GPS robot;
+                                        cooperative: any robot), m (NaN: none)
+range_filtered          (T, N, N)       range after the estimator (the range filter's
+                                        output; raw: the reading; ekf, cooperative: the
+                                        range its estimate implies), m (NaN: none)
+command                 (T, N, 2)       offset-point velocity command u_p (eq. (21)), m/s
+inputs                  (T, N, 2)       applied [v, ω] after saturation, m/s and rad/s
+q_ref                   (T, 2)          reference q_d, m
+======================  ==============  ======================================================
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from avtflock.sim.scenario import Scenario
+
+FORMAT = "avtflock-run"
+FORMAT_VERSION = 1
+
+MODE_GPS, MODE_MULTILATERATION, MODE_DEAD_RECKONING = 0, 1, 2
+
+SERIES_KEYS = (
+    "t",
+    "q_true",
+    "theta",
+    "q_belief",
+    "gps",
+    "mode",
+    "range_measured",
+    "range_filtered",
+    "command",
+    "inputs",
+    "q_ref",
+)
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """Time series of one run (shapes in the module docstring), its scenario, seed and metrics."""
+
+    scenario: Scenario
+    seed: int
+    t: NDArray[np.float64]
+    q_true: NDArray[np.float64]
+    theta: NDArray[np.float64]
+    q_belief: NDArray[np.float64]
+    gps: NDArray[np.bool_]
+    mode: NDArray[np.int8]
+    range_measured: NDArray[np.float64]
+    range_filtered: NDArray[np.float64]
+    command: NDArray[np.float64]
+    inputs: NDArray[np.float64]
+    q_ref: NDArray[np.float64]
+    wall_time_s: float = 0.0
+    metrics: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def n_robots(self) -> int:
+        return self.q_true.shape[1]
+
+    @property
+    def position_error(self) -> NDArray[np.float64]:
+        """‖belief − truth‖ per robot and sample, (T, N), m."""
+        return np.linalg.norm(self.q_belief - self.q_true, axis=-1)
+
+    def series(self) -> dict[str, np.ndarray]:
+        """The time series as a dict of arrays (the ``timeseries.npz`` content)."""
+        return {k: getattr(self, k) for k in SERIES_KEYS}
