@@ -24,11 +24,78 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from avtflock.model.geometry import phi_alpha, phi_beta, sigma_norm_of_distance_sq
-from avtflock.model.obstacles import inside_obstacles, project_on_obstacles
-from avtflock.model.unicycle import integrate_pose
 from avtflock.sim.engine import initial_poses, resolve_gps_schedule
 from avtflock.sim.scenario import Scenario
+
+# ---- The equations as dense NumPy code (the comparator's own, as published code has them;
+# avtflock's single implementation is the compiled kernels of avtflock.model).
+
+
+def sigma_norm_of_distance_sq(sq, eps):
+    """σ-norm from ‖z‖² (§3.2), element-wise."""
+    return sq / (np.sqrt(1.0 + eps * sq) + 1.0)
+
+
+def _bump(z, h):
+    fall = 0.5 * (1.0 + np.cos(np.pi * np.clip((z - h) / (1.0 - h), 0.0, 1.0)))
+    return np.where(z < 0.0, 0.0, fall)
+
+
+def _sigma_1(z):
+    return z / np.sqrt(1.0 + z * z)
+
+
+def phi_alpha(z, *, r_alpha, d_alpha, h, a, b):
+    """φ_α(z) = ρ_h(z/r_α) φ(z − d_α) (Olfati-Saber 2006 eq. (16)), element-wise."""
+    c = abs(a - b) / np.sqrt(4.0 * a * b)
+    return _bump(z / r_alpha, h) * 0.5 * ((a + b) * _sigma_1(z - d_alpha + c) + (a - b))
+
+
+def phi_beta(z, *, d_beta, h):
+    """φ_β(z) = ρ_h(z/d_β)(σ₁(z − d_β) − 1), element-wise."""
+    return _bump(z / d_beta, h) * (_sigma_1(z - d_beta) - 1.0)
+
+
+def project_on_obstacles(obstacles, q):
+    """β-agents (N, K + W, 2): closest points of circles (μ q + (1 − μ) y) and walls."""
+    c = obstacles.circle_centers
+    rel = q[:, None, :] - c[None, :, :]
+    dist = np.linalg.norm(rel, axis=-1)
+    mu = obstacles.circle_radii[None, :] / np.maximum(dist, 1e-12)
+    circ = mu[..., None] * q[:, None, :] + (1.0 - mu[..., None]) * c[None, :, :]
+    s, e = obstacles.wall_starts, obstacles.wall_ends
+    seg = e - s
+    t = np.einsum("nwk,wk->nw", q[:, None, :] - s[None], seg) / np.einsum("wk,wk->w", seg, seg)
+    wall = s[None] + np.clip(t, 0.0, 1.0)[..., None] * seg[None]
+    return np.concatenate([circ, wall], axis=1)
+
+
+def inside_obstacles(obstacles, q):
+    """(N, K + W) bool: inside a circle (walls have no inside)."""
+    rel = q[:, None, :] - obstacles.circle_centers[None, :, :]
+    inside = np.einsum("nkj,nkj->nk", rel, rel) < obstacles.circle_radii[None, :] ** 2
+    walls = np.zeros((q.shape[0], obstacles.wall_starts.shape[0]), bool)
+    return np.concatenate([inside, walls], 1)
+
+
+def _rhs(pose, inputs):
+    out = np.empty_like(pose)
+    out[:, 0] = inputs[:, 0] * np.cos(pose[:, 2])
+    out[:, 1] = inputs[:, 0] * np.sin(pose[:, 2])
+    out[:, 2] = inputs[:, 1]
+    return out
+
+
+def integrate_pose(pose, inputs, dt, integrator):
+    """One step of eq. (13), Euler or RK4, inputs held."""
+    if integrator == "euler":
+        return pose + dt * _rhs(pose, inputs)
+    k1 = _rhs(pose, inputs)
+    k2 = _rhs(pose + 0.5 * dt * k1, inputs)
+    k3 = _rhs(pose + 0.5 * dt * k2, inputs)
+    k4 = _rhs(pose + dt * k3, inputs)
+    return pose + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
 
 # "No previous feedback" code of an AVT channel (never equal to ±1 or 0).
 _NONE = 2

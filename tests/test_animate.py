@@ -13,6 +13,7 @@ from avtflock.io.config import load_scenario
 from avtflock.io.rundir import save_run
 from avtflock.sim.engine import simulate
 from avtflock.viz import animate as anim
+from avtflock.viz import animation_frame as frame
 
 DURATION = 20.0
 
@@ -118,13 +119,13 @@ def test_gps_states_distinguish_never_and_lost():
     gps = np.array(
         [[True, False, False], [True, False, True], [False, False, True], [True, True, False]]
     )
-    s = anim.gps_states(gps)
-    g, nv, lo = anim.STATE_GPS, anim.STATE_NEVER, anim.STATE_LOST
+    s = frame.gps_states(gps)
+    g, nv, lo = frame.STATE_GPS, frame.STATE_NEVER, frame.STATE_LOST
     assert s.tolist() == [[g, nv, nv], [g, nv, g], [lo, nv, g], [g, g, lo]]
 
 
 def test_events_are_gps_losses_and_goal_switches(result):
-    events = anim.run_events(result)
+    events = frame.run_events(result)
     kinds = [(e.kind, e.robot) for e in events]
     assert kinds == [("gps_lost", 2), ("goal_switch", None)]
     assert events[0].t == pytest.approx(10.0, abs=0.11)
@@ -135,7 +136,7 @@ def test_events_are_gps_losses_and_goal_switches(result):
 
 def test_frame_draws_event_text_clock_and_one_marker_per_robot(result):
     frames = anim.frame_indices(result.t, 20, 10)  # a frame every 0.5 s
-    scene = anim._Scene(result, frames, 20.0, 50.0)
+    scene = frame.Scene(result, frames, 20.0, 50.0)
     try:
         f = int(np.argmin(np.abs(result.t[frames] - 15.5)))
         scene.draw(f)
@@ -262,16 +263,16 @@ def test_links_of_a_cell_list_swarm_are_every_close_pair(swarm_result, n_robots)
         range_measured=res.range_measured[:, keep],
         range_filtered=res.range_filtered[:, keep],
     )
-    scene = anim._Scene(small, np.arange(3), 20.0, 40.0)
+    scene = frame.Scene(small, np.arange(3), 20.0, 40.0)
     try:
         scene.draw(1)
         q = small.q_true[1]
         d = np.linalg.norm(q[:, None] - q[None], axis=-1)
         n_links = int(np.triu(d < res.scenario.flocking.r, 1).sum())
         links = scene.views[0]["links"].get_segments()
-        assert len(links) == (n_links if n_robots <= anim.DETAIL_MAX_ROBOTS else 0)
+        assert len(links) == (n_links if n_robots <= frame.DETAIL_MAX_ROBOTS else 0)
         assert len(scene.views[0]["robots"].get_offsets()) == n_robots
-        assert len(scene.trails.get_segments()) == min(n_robots, anim.DETAIL_MAX_ROBOTS)
+        assert len(scene.trails.get_segments()) == min(n_robots, frame.DETAIL_MAX_ROBOTS)
     finally:
         scene.close()
 
@@ -280,7 +281,7 @@ def test_large_swarm_frames_are_dots_and_fast(swarm_result):
     import time
 
     frames = anim.frame_indices(swarm_result.t, 20, 20)
-    scene = anim._Scene(swarm_result, frames, 20.0, 50.0)
+    scene = frame.Scene(swarm_result, frames, 20.0, 50.0)
     try:
         assert not scene.detail
         scene.draw(0)

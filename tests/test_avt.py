@@ -1,7 +1,9 @@
 """Tests for the Adaptive Value Tracker (seed paper §4.2, Algorithm 1; NOTES.md).
 
-Families: hand-checked step-rule sequences, properties (bounds, convergence,
-tolerance), vectorised == loop of scalar trackers, noise behaviour, validation.
+Families: hand-checked step-rule sequences and properties (bounds, convergence,
+tolerance) of the scalar AdaptiveValueTracker; the compiled kernels the engine runs
+(avt_start / avt_update / avt_feedback) equal to it bit for bit, with hand values and
+convergence of their own; noise behaviour; validation.
 """
 
 from __future__ import annotations
@@ -20,13 +22,11 @@ from avtflock.estimation.avt import (
     NO_FEEDBACK,
     AdaptiveValueTracker,
     AVTParams,
-    AVTState,
+    AVTRecord,
     Feedback,
-    avt_adjust,
     avt_feedback,
-    avt_init,
-    avt_reset,
-    avt_track,
+    avt_start,
+    avt_update,
 )
 
 INC, DEC, PRE = Feedback.INCREASE, Feedback.DECREASE, Feedback.PRESERVE
@@ -269,187 +269,173 @@ def test_bounds_invariant(
 
 
 # ---------------------------------------------------------------------------
-# Vectorised == loop of scalar trackers
+# Compiled kernels (avt_start / avt_update / avt_feedback) == the scalar class
 # ---------------------------------------------------------------------------
 
 
-def _scalar_state(trackers: list[AdaptiveValueTracker], shape: tuple[int, ...]) -> tuple:
-    value = np.array([t.value for t in trackers]).reshape(shape)
-    delta = np.array([t.delta for t in trackers]).reshape(shape)
-    last = np.array(
-        [NO_FEEDBACK if t.last_feedback is None else int(t.last_feedback) for t in trackers],
-        dtype=np.int8,
-    ).reshape(shape)
-    return value, delta, last
+def _code(t: AdaptiveValueTracker) -> int:
+    """The kernels' code of a tracker's last feedback (NO_FEEDBACK before the first)."""
+    return NO_FEEDBACK if t.last_feedback is None else int(t.last_feedback)
 
 
-def _assert_same(state: AVTState, trackers: list[AdaptiveValueTracker]) -> None:
-    value, delta, last = _scalar_state(trackers, state.value.shape)
-    assert state.value.dtype == np.float64 and state.delta.dtype == np.float64
-    assert state.last_feedback.dtype == np.int8
-    np.testing.assert_array_equal(state.value, value)
-    np.testing.assert_array_equal(state.delta, delta)
-    np.testing.assert_array_equal(state.last_feedback, last)
-
-
-@settings(max_examples=60, deadline=None)
-@given(
-    cfg=_config(),
-    boost=st.booleans(),
-    tol_factor=st.sampled_from([0.0, 0.0, 0.5, 2.0]),
-    factors=st.tuples(st.floats(1.05, 4.0), st.floats(1.05, 4.0)),
-    seed=st.integers(0, 2**32 - 1),
-    n_ops=st.integers(1, 40),
-)
-def test_vectorised_equals_scalar_loop(
-    cfg: dict[str, float],
-    boost: bool,
-    tol_factor: float,
-    factors: tuple[float, float],
-    seed: int,
-    n_ops: int,
-) -> None:
-    shape = (3, 4)
-    n = 12
-    lo, hi = cfg["v_min"], cfg["v_max"]
-    width = hi - lo
-    lam_inc, lam_dec = factors
-    tol = tol_factor * cfg["delta_min"]
-    params = AVTParams(
-        **cfg,
-        increase_factor=lam_inc,
-        decrease_factor=lam_dec,
-        boost_after_preserve=boost,
-        tolerance=tol,
+def _scalar_twin(params: AVTParams, initial: float, initial_delta: float) -> AdaptiveValueTracker:
+    return AdaptiveValueTracker(
+        params.v_min,
+        params.v_max,
+        params.delta_min,
+        params.delta_max,
+        initial=initial,
+        initial_delta=initial_delta,
+        increase_factor=params.increase_factor,
+        decrease_factor=params.decrease_factor,
+        boost_after_preserve=params.boost_after_preserve,
     )
-    kw = dict(cfg, increase_factor=lam_inc, decrease_factor=lam_dec, boost_after_preserve=boost)
-    rng = np.random.default_rng(seed)
 
-    initial = rng.uniform(lo, hi, shape)
-    init_delta = float(rng.uniform(cfg["delta_min"], cfg["delta_max"]))
-    state = avt_init(params, initial, initial_delta=init_delta)
-    trackers = [
-        AdaptiveValueTracker(**kw, initial=x, initial_delta=init_delta) for x in initial.flat
-    ]
-    _assert_same(state, trackers)
 
-    for _ in range(n_ops):
-        op = rng.choice(["track", "track", "track", "adjust", "reset"])
-        active = rng.random(shape) < 0.8 if rng.random() < 0.5 else None
-        act_flat = np.ones(n, bool) if active is None else active.ravel()
-        snapshot = [a.copy() for a in (state.value, state.delta, state.last_feedback)]
-        if op == "track":
-            # Near the current values (to exercise PRESERVE and the band edges), out of
-            # range, or missing.
-            m = state.value + rng.normal(0.0, 3 * cfg["delta_min"], shape)
-            m = np.where(rng.random(shape) < 0.15, state.value, m)
-            m = np.where(rng.random(shape) < 0.1, state.value + tol, m)
-            m = np.where(rng.random(shape) < 0.15, rng.uniform(lo - width, hi + width, shape), m)
-            m = np.where(rng.random(shape) < 0.15, np.nan, m)
-            m_in = m.copy()
-            new = avt_track(params, state, m, active)
-            np.testing.assert_array_equal(m, m_in)  # input untouched
-            for k in np.flatnonzero(act_flat):
-                trackers[k].track(float(m.flat[k]), tol)
-        elif op == "adjust":
-            codes = rng.choice(np.array([-1, 0, 1, NO_FEEDBACK], dtype=np.int8), shape)
-            new = avt_adjust(params, state, codes, active)
-            for k in np.flatnonzero(act_flat):
-                if codes.flat[k] != NO_FEEDBACK:
-                    trackers[k].adjust(Feedback(int(codes.flat[k])))
-        else:
-            mask = rng.random(shape) < 0.3
-            values = rng.uniform(lo - width / 2, hi + width / 2, shape)
-            values[~mask & (rng.random(shape) < 0.5)] = np.nan  # ignored where not masked
-            reset_delta = float(rng.uniform(cfg["delta_min"], cfg["delta_max"]))
-            use_default = rng.random() < 0.5
-            new = avt_reset(
-                params, state, mask, values, initial_delta=None if use_default else reset_delta
-            )
-            for k in np.flatnonzero(mask.ravel()):
-                trackers[k] = AdaptiveValueTracker(
-                    **kw,
-                    initial=min(max(float(values.flat[k]), lo), hi),
-                    initial_delta=cfg["delta_max"] if use_default else reset_delta,
-                )
-        # Pure functions: the old state is untouched.
-        for a, b in zip((state.value, state.delta, state.last_feedback), snapshot, strict=True):
-            np.testing.assert_array_equal(a, b)
-        state = new
-        _assert_same(state, trackers)
+def _started_twin(params: AVTParams, reading: float) -> AdaptiveValueTracker:
+    """The scalar tracker equivalent to ``avt_start(reading)``: the engine starts a channel at
+    v = its first reading clamped to [v_min, v_max], Δ = Δ_min, no feedback yet."""
+    return _scalar_twin(params, min(max(reading, params.v_min), params.v_max), params.delta_min)
+
+
+def _assert_same(state: tuple[float, float, int], t: AdaptiveValueTracker) -> None:
+    """Exact equality of (v, Δ, p) (``==``: +0.0 and −0.0 count as equal)."""
+    value, delta, last = state
+    assert type(value) is float and type(delta) is float and type(last) is int
+    assert value == t.value, (value, t.value)
+    assert delta == t.delta, (delta, t.delta)
+    assert last == _code(t), (last, _code(t))
+
+
+@st.composite
+def _params(draw: st.DrawFn) -> AVTParams:
+    cfg = draw(_config())
+    tol = draw(st.one_of(st.just(0.0), st.sampled_from([0.5, 1.0, 2.0]), st.floats(0.0, 3.0)))
+    return AVTParams(
+        **cfg,
+        increase_factor=draw(st.floats(1.05, 4.0)),
+        decrease_factor=draw(st.floats(1.05, 4.0)),
+        boost_after_preserve=draw(st.booleans()),
+        tolerance=tol * cfg["delta_min"],
+    )
+
+
+def _readings(value: float, params: AVTParams) -> st.SearchStrategy[float]:
+    """A reading for a channel at ``value``: on it, on the band edges and one ulp outside,
+    near it (PRESERVE / reversals), or anywhere, outside the search space too."""
+    tol = params.tolerance
+    width = params.v_max - params.v_min
+    return st.one_of(
+        st.just(value),
+        st.sampled_from(
+            [
+                value + tol,
+                value - tol,
+                math.nextafter(value + tol, math.inf),
+                math.nextafter(value - tol, -math.inf),
+            ]
+        ),
+        st.floats(value - 5 * params.delta_min, value + 5 * params.delta_min),
+        st.floats(params.v_min - width, params.v_max + width),
+    )
+
+
+@settings(max_examples=200, deadline=None)
+@given(params=_params(), engine_start=st.booleans(), data=st.data())
+def test_kernels_equal_scalar_tracker_bit_for_bit(
+    params: AVTParams, engine_start: bool, data: st.DataObject
+) -> None:
+    """avt_start / avt_update == AdaptiveValueTracker(...).track(reading, tolerance), exactly,
+    after every reading: from the engine's start (avt_start of a first reading anywhere, even
+    outside [v_min, v_max]) or from any state (v, Δ, no feedback)."""
+    ar = params.record()
+    lo, hi = params.v_min, params.v_max
+    if engine_start:
+        first = data.draw(st.floats(lo - (hi - lo), hi + (hi - lo)), label="first reading")
+        state = avt_start(first, ar)
+        tracker = _started_twin(params, first)
+    else:
+        value = data.draw(st.floats(lo, hi), label="initial value")
+        delta = data.draw(st.floats(params.delta_min, params.delta_max), label="initial delta")
+        state = (value, delta, NO_FEEDBACK)
+        tracker = _scalar_twin(params, value, delta)
+    _assert_same(state, tracker)
+    for _ in range(data.draw(st.integers(1, 60), label="readings")):
+        reading = data.draw(_readings(state[0], params), label="reading")
+        state = avt_update(*state, reading, ar)
+        tracker.track(reading, params.tolerance)
+        _assert_same(state, tracker)
 
 
 def test_avt_feedback_codes() -> None:
-    params = AVTParams(0.0, 10.0, 0.1, 1.0, tolerance=0.5)
-    value = np.full(7, 5.0)
-    meas = np.array([6.0, 5.5, 5.2, 5.0, 4.5, math.nextafter(4.5, 0.0), np.nan])
-    np.testing.assert_array_equal(avt_feedback(params, value, meas), [1, 0, 0, 0, 0, -1, 2])
-    assert avt_feedback(params, value, meas).dtype == np.int8
+    """Algorithm 1 with a closed tolerance band: |error| == tol is PRESERVE."""
+    meas = [6.0, 5.5, 5.2, 5.0, 4.5, math.nextafter(4.5, 0.0)]
+    assert [avt_feedback(5.0, m, 0.5) for m in meas] == [1, 0, 0, 0, 0, -1]
     # tolerance 0: exact Algorithm 1, one ulp either side is a direction.
-    p0 = AVTParams(0.0, 10.0, 0.1, 1.0)
-    meas0 = np.array([math.nextafter(5.0, 9.0), 5.0, math.nextafter(5.0, 0.0)])
-    np.testing.assert_array_equal(avt_feedback(p0, np.full(3, 5.0), meas0), [1, 0, -1])
+    meas0 = [math.nextafter(5.0, 9.0), 5.0, math.nextafter(5.0, 0.0)]
+    assert [avt_feedback(5.0, m, 0.0) for m in meas0] == [1, 0, -1]
+    assert [int(f) for f in (INC, PRE, DEC)] == [1, 0, -1]  # the kernels' codes
 
 
-def test_avt_track_equals_feedback_then_adjust() -> None:
-    params = AVTParams(0.0, 10.0, 0.01, 1.0, tolerance=0.02)
-    rng = np.random.default_rng(7)
-    state = avt_init(params, rng.uniform(0, 10, (5, 5)))
-    for _ in range(30):
-        m = rng.uniform(0, 10, (5, 5))
-        m[rng.random((5, 5)) < 0.2] = np.nan
-        active = rng.random((5, 5)) < 0.7
-        a = avt_track(params, state, m, active)
-        b = avt_adjust(params, state, avt_feedback(params, state.value, m), active)
-        for x, y in zip(dataclasses.astuple(a), dataclasses.astuple(b), strict=True):
-            np.testing.assert_array_equal(x, y)
-        state = a
+def test_avt_start_clamps_and_starts_at_delta_min() -> None:
+    ar = AVTParams(0.0, 10.0, 0.1, 2.0).record()
+    assert avt_start(3.0, ar) == (3.0, 0.1, NO_FEEDBACK)
+    assert avt_start(-5.0, ar) == (0.0, 0.1, NO_FEEDBACK)  # clamped
+    assert avt_start(12.0, ar) == (10.0, 0.1, NO_FEEDBACK)
+    # First direction keeps Δ = Δ_min, the second one doubles it.
+    state = avt_update(*avt_start(3.0, ar), 9.0, ar)
+    assert state == (3.1, 0.1, 1)
+    assert avt_update(*state, 9.0, ar) == (pytest.approx(3.3, abs=1e-15), 0.2, 1)
 
 
-def test_inactive_and_nan_channels_keep_state_exactly() -> None:
-    params = AVTParams(0.0, 10.0, 0.01, 1.0)
-    state = avt_init(params, np.linspace(1, 9, 6).reshape(2, 3))
-    state = avt_track(params, state, np.full((2, 3), 5.0))  # ±1 towards 5
-    np.testing.assert_allclose(state.value, [[2.0, 3.6, 5.2], [4.8, 6.4, 8.0]], atol=1e-15)
-    meas = np.array([[9.0, np.nan, 9.0], [1.0, 1.0, np.nan]])
-    active = np.array([[True, True, False], [False, True, True]])
-    new = avt_track(params, state, meas, active)
-    keep = np.array([[False, True, True], [True, False, True]])
-    for old_a, new_a in zip(dataclasses.astuple(state), dataclasses.astuple(new), strict=True):
-        np.testing.assert_array_equal(new_a[keep], old_a[keep])
-    # The two live channels repeat their direction: Δ would double but Δ_max = 1.
-    np.testing.assert_allclose(new.value[~keep], [3.0, 5.4], atol=1e-15)
-    np.testing.assert_array_equal(new.delta[~keep], [1.0, 1.0])
-    np.testing.assert_array_equal(new.last_feedback[~keep], [1, -1])
+def test_avt_update_hand_values_at_delta_max() -> None:
+    """Δ = Δ_max = 1 from v = 1, 2.6, …, 9 towards 5: one step of 1 each; a repeated direction
+    would double Δ but it stays at Δ_max."""
+    ar = AVTParams(0.0, 10.0, 0.01, 1.0).record()
+    states = [avt_update(v, 1.0, NO_FEEDBACK, 5.0, ar) for v in np.linspace(1, 9, 6)]
+    np.testing.assert_allclose([s[0] for s in states], [2.0, 3.6, 5.2, 4.8, 6.4, 8.0], atol=1e-15)
+    assert [s[1:] for s in states] == [(1.0, 1)] * 3 + [(1.0, -1)] * 3
+    up = avt_update(*states[0], 9.0, ar)
+    down = avt_update(*states[4], 1.0, ar)
+    assert up[0] == pytest.approx(3.0, abs=1e-15) and up[1:] == (1.0, 1)
+    assert down[0] == pytest.approx(5.4, abs=1e-15) and down[1:] == (1.0, -1)
 
 
-def test_avt_init_and_reset() -> None:
-    params = AVTParams(0.0, 10.0, 0.1, 2.0)
-    initial = np.array([[1.0, 2.0], [3.0, 4.0]])
-    state = avt_init(params, initial)
-    initial[0, 0] = 7.0  # the state does not alias the caller's array
-    assert state.value[0, 0] == 1.0
-    np.testing.assert_array_equal(state.delta, np.full((2, 2), 2.0))
-    np.testing.assert_array_equal(state.last_feedback, np.full((2, 2), NO_FEEDBACK))
-    state = avt_track(params, state, np.full((2, 2), 9.0))
-    mask = np.array([[True, False], [True, False]])
-    reset = avt_reset(params, state, mask, np.array([[-5.0, np.nan], [12.0, np.nan]]), 0.5)
-    np.testing.assert_array_equal(reset.value, [[0.0, 4.0], [10.0, 6.0]])  # clamped
-    np.testing.assert_array_equal(reset.delta, [[0.5, 2.0], [0.5, 2.0]])
-    np.testing.assert_array_equal(reset.last_feedback, [[NO_FEEDBACK, 1], [NO_FEEDBACK, 1]])
-    nothing = np.zeros((2, 2), bool)
-    assert avt_reset(params, state, nothing, np.nan) is state  # NaN ignored off the mask
-    with pytest.raises(ValueError, match="mask"):
-        avt_reset(params, state, np.ones(3, bool), 1.0)
-    with pytest.raises(ValueError, match="values must not be NaN"):
-        avt_reset(params, state, mask, np.nan)
-    with pytest.raises(ValueError, match="initial_delta"):
-        avt_reset(params, state, mask, 1.0, initial_delta=3.0)
+@settings(max_examples=150, deadline=None)
+@given(
+    cfg=_config(),
+    target_frac=st.floats(0.0, 1.0),
+    start_frac=st.floats(0.0, 1.0),
+    boost=st.booleans(),
+    engine_start=st.booleans(),
+)
+def test_kernel_converges_on_constant_target(
+    cfg: dict[str, float], target_frac: float, start_frac: float, boost: bool, engine_start: bool
+) -> None:
+    """test_converges_on_constant_target on the kernels, from the engine's start (avt_start:
+    Δ = Δ_min) or from Δ = Δ_max: within 2Δ_min of v*, mean |error| ≤ Δ_min over any 4
+    steps, Δ ≤ 2Δ_min."""
+    lo, hi, dmin = cfg["v_min"], cfg["v_max"], cfg["delta_min"]
+    ar = AVTParams(**cfg, boost_after_preserve=boost).record()
+    target = lo + target_frac * (hi - lo)
+    start = lo + start_frac * (hi - lo)
+    state = avt_start(start, ar) if engine_start else (start, cfg["delta_max"], NO_FEEDBACK)
+    for _ in range(int(4 * (hi - lo) / cfg["delta_max"]) + 200):
+        state = avt_update(*state, target, ar)
+    slack = 1e-9 * dmin + 1e-12 * max(abs(lo), abs(hi))
+    errors = []
+    for _ in range(40):  # and it stays there
+        state = avt_update(*state, target, ar)
+        errors.append(abs(state[0] - target))
+        assert errors[-1] < 2 * dmin + slack
+        assert state[1] <= 2 * dmin
+    window_means = np.convolve(errors, np.ones(4) / 4, mode="valid")
+    assert window_means.max() <= dmin + slack
 
 
-def test_avt_params_fields_and_frozen() -> None:
+def test_avt_params_fields_frozen_and_record() -> None:
     params = AVTParams(0, 10, 0.1, 2)
-    assert [f.name for f in dataclasses.fields(params)] == [
+    names = [
         "v_min",
         "v_max",
         "delta_min",
@@ -459,8 +445,12 @@ def test_avt_params_fields_and_frozen() -> None:
         "boost_after_preserve",
         "tolerance",
     ]
+    assert [f.name for f in dataclasses.fields(params)] == names
     assert isinstance(params.v_min, float)
-    avt_track(params, avt_init(params, np.ones(3)), np.ones(3))  # builds the cached tables
+    record = params.record()
+    assert isinstance(record, AVTRecord) and list(record._fields) == names
+    assert tuple(record) == dataclasses.astuple(params)
+    assert [type(x) for x in record] == [float] * 6 + [bool, float]
     assert params == AVTParams(0.0, 10.0, 0.1, 2.0)
     with pytest.raises(dataclasses.FrozenInstanceError):
         params.v_min = 1.0  # type: ignore[misc]
@@ -472,16 +462,18 @@ def test_avt_params_fields_and_frozen() -> None:
 
 
 def _settled_rms(params: AVTParams, sigma: float, seed: int) -> tuple[float, float]:
-    """RMS error of the AVT and of the raw measurements on v* = 3 + N(0, σ²)."""
+    """RMS error of the AVT kernels and of the raw measurements on v* = 3 + N(0, σ²), 32
+    channels started at v = 5, Δ = Δ_max."""
     rng = np.random.default_rng(seed)
+    ar = params.record()
     channels, settle, steps = 32, 1000, 4000
-    state = avt_init(params, np.full(channels, 5.0))
+    states = [(5.0, params.delta_max, NO_FEEDBACK)] * channels
     sq_avt = sq_raw = 0.0
     for k in range(settle + steps):
         meas = 3.0 + sigma * rng.standard_normal(channels)
-        state = avt_track(params, state, meas)
+        states = [avt_update(*s, float(m), ar) for s, m in zip(states, meas, strict=True)]
         if k >= settle:
-            sq_avt += float(np.sum((state.value - 3.0) ** 2))
+            sq_avt += sum((s[0] - 3.0) ** 2 for s in states)
             sq_raw += float(np.sum((meas - 3.0) ** 2))
     n = channels * steps
     return math.sqrt(sq_avt / n), math.sqrt(sq_raw / n)
@@ -557,24 +549,3 @@ def test_tolerance_validation() -> None:
         AVTParams(**_GOOD, tolerance=-0.1)  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="tolerance"):
         AdaptiveValueTracker(**_GOOD).track(1.0, tolerance=-1e-9)  # type: ignore[arg-type]
-
-
-def test_vectorised_input_validation() -> None:
-    params = AVTParams(**_GOOD)  # type: ignore[arg-type]
-    with pytest.raises(ValueError, match="^initial must"):
-        avt_init(params, np.array([1.0, 11.0]))
-    with pytest.raises(ValueError, match="^initial must"):
-        avt_init(params, np.array([1.0, np.nan]))
-    with pytest.raises(ValueError, match="initial_delta"):
-        avt_init(params, np.ones(2), initial_delta=0.01)
-    state = avt_init(params, np.ones((2, 3)))
-    with pytest.raises(ValueError, match="feedback"):
-        avt_adjust(params, state, np.full((2, 3), 3))
-    with pytest.raises(ValueError, match="feedback"):
-        avt_adjust(params, state, np.full((2, 3), 1.0))
-    with pytest.raises(ValueError, match="feedback must be broadcastable"):
-        avt_adjust(params, state, np.ones((4, 3), np.int8))
-    with pytest.raises(ValueError, match="measurement"):
-        avt_track(params, state, np.ones((3, 2)))
-    with pytest.raises(ValueError, match="active"):
-        avt_track(params, state, np.ones((2, 3)), active=np.ones((2, 2), bool))

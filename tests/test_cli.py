@@ -100,10 +100,41 @@ def test_run_help_lists_every_estimator():
 
 
 def test_headline_table_summarises_a_swarm_of_per_robot_values():
-    from avtflock.cli import MAX_LISTED_ROBOTS, _fmt
+    from avtflock.cli._commands import MAX_LISTED_ROBOTS, _fmt
 
     few = {"3": 0.1, "6": 0.25}
     assert _fmt(few) == "robot 3: 0.1, robot 6: 0.25"
     many = {str(i): i / 1000 for i in range(1, 1001)}
     assert len(many) > MAX_LISTED_ROBOTS
     assert _fmt(many) == "1 000 robots, median 0.501, max 1 (each in metrics.json)"
+
+
+@pytest.mark.parametrize(
+    ("library", "shown"),
+    [
+        (
+            "scheduler= and dask_local=True exclude each other",
+            "--scheduler and --dask-local exclude each other",
+        ),
+        (
+            "workers: not used with scheduler= (the cluster has its workers)",
+            "--workers: not used with --scheduler (the cluster has its workers)",
+        ),
+        ("workers: need at least 1 (got 0)", "--workers: need at least 1 (got 0)"),
+        (
+            "scheduler=/dask_local=True need Dask: install avtflock[dask]",
+            "--scheduler/--dask-local need Dask: install avtflock[dask]",
+        ),
+        (
+            "scheduler='tcp://host:8786': cannot connect (timed out)",
+            "--scheduler tcp://host:8786: cannot connect (timed out)",
+        ),
+        ("or pass workers=1 to run in this process", "or pass --workers 1 to run in this process"),
+        ('grid."robots.count": value 3 rejected', 'grid."robots.count": value 3 rejected'),
+        ("the cluster has its workers", "the cluster has its workers"),
+    ],
+)
+def test_sweep_errors_name_the_options_as_typed(library, shown):
+    from avtflock.cli._errors import _as_options
+
+    assert _as_options(library) == shown

@@ -12,12 +12,12 @@ import pytest
 from helpers import run_cli
 
 from avtflock.estimation.bounds import range_crlb_rmse
+from avtflock.experiments._compare_data import columns_of
 from avtflock.experiments.compare import (
     ESTIMATORS_DIR,
     NOISE_DIR,
     TIMESERIES_DIR,
     CompareError,
-    _columns_of,
     load_compare,
     run_compare,
     wilson_interval,
@@ -27,6 +27,7 @@ from avtflock.sensing.ranging import GPSSchedule, RangeSensorParams
 from avtflock.sim.metrics import compute_metrics, crlb_series, flock_broken
 from avtflock.sim.results import SimulationResult
 from avtflock.sim.scenario import Scenario
+from avtflock.viz.compare_figures import save_compare_figures
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 # A short paper run: robot 6 never has GPS, robot 3 loses it at 10 s.
@@ -70,13 +71,27 @@ def _csv(path: Path) -> list[dict[str, str]]:
 def test_files_are_written(compared):
     result, _ = compared
     out = result.out_dir
-    for name in ("compare.md", "compare.csv", "rmse_vs_noise.csv"):
-        assert (out / name).is_file() and (out / name) in result.files
-    for name in ("error_vs_time.png", "rmse_vs_noise.png"):
-        assert (out / name).read_bytes().startswith(PNG_MAGIC)
+    names = ("compare.md", "compare.csv", "rmse_vs_noise.csv")
+    assert result.files == tuple(out / name for name in names)  # no figure: drawn apart
+    assert all((out / name).is_file() for name in names)
     assert len(list((out / ESTIMATORS_DIR / "runs").glob("*.json"))) == 2 * 2
     assert len(list((out / NOISE_DIR / "runs").glob("*.json"))) == 2 * 2 * 2
     assert len(list((out / TIMESERIES_DIR).glob("*.npz"))) == 2 * 2
+
+
+def test_save_compare_figures_writes_both_pngs(compared):
+    result, _ = compared
+    data = result.figure_data
+    assert data.robot_ids == (3, 6) and list(data.errors) == list(data.rmse) == ["raw", "avt"]
+    assert data.errors["avt"].shape == (data.t.size, 2) and data.crlb.shape == (data.t.size, 2)
+    assert data.noise_levels == (0.02, 0.05) and data.rmse["raw"][0].shape == (2, 2)
+    assert data.rmse_crlb is not None and data.rmse_posterior_crlb is not None
+    assert "mean over seeds 0, 1 (of 2 seeds)" in data.error_title
+    out = result.out_dir
+    paths = save_compare_figures(result)
+    assert paths == [out / "error_vs_time.png", out / "rmse_vs_noise.png"]
+    for path in paths:
+        assert path.read_bytes().startswith(PNG_MAGIC)
 
 
 def test_table_rows_and_columns(compared):
@@ -180,6 +195,9 @@ def test_resume_runs_nothing_then_only_what_is_missing(compared):
     assert again.n_run == 0 and again.n_skipped == result.plan.total
     assert {p: p.stat().st_mtime_ns for p in runs} == stamps
     assert again.table == result.table
+    # The figures of a resumed comparison are those of the first one (the cached series).
+    for kind, err in result.figure_data.errors.items():
+        np.testing.assert_array_equal(again.figure_data.errors[kind], err)
     # Lose one sweep run and one time series (as after a crash): exactly those run again.
     runs[0].unlink()
     next((out / TIMESERIES_DIR).glob("*.npz")).unlink()
@@ -237,7 +255,7 @@ def test_load_compare_defaults():
 def test_series_of_a_robot_with_gps_all_along_are_nan():
     # With random GPS events the denied robots differ between seeds.
     data = {"t": np.arange(3.0), "ids": np.array([2, 5]), "error": np.arange(6.0).reshape(3, 2)}
-    got = _columns_of(data, "error", [5, 7, 2])
+    got = columns_of(data, "error", [5, 7, 2])
     np.testing.assert_array_equal(got[:, 0], [1.0, 3.0, 5.0])
     assert np.isnan(got[:, 1]).all()
     np.testing.assert_array_equal(got[:, 2], [0.0, 2.0, 4.0])
@@ -292,8 +310,13 @@ def test_cli_compare_runs_and_prints_the_table(tmp_path):
     assert p.returncode == 0, p.stderr
     assert "RMSE robot 3 [m]" in p.stdout and "flock broken" in p.stdout
     assert "raw" in p.stdout and "avt" in p.stdout
-    assert (tmp_path / "cmp" / "compare.md").is_file()
-    assert (tmp_path / "cmp" / "rmse_vs_noise.png").is_file()
+    names = ["compare.md", "compare.csv", "rmse_vs_noise.csv", "error_vs_time.png"]
+    names.append("rmse_vs_noise.png")
+    assert f"cmp: {', '.join(names)}" in " ".join(p.stdout.split()), p.stdout
+    for name in names:
+        assert (tmp_path / "cmp" / name).is_file(), name
+    for name in ("error_vs_time.png", "rmse_vs_noise.png"):
+        assert (tmp_path / "cmp" / name).read_bytes().startswith(PNG_MAGIC)
 
 
 # ---------------------------------------------------------------- flock_broken, crlb_series

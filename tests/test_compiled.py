@@ -1,4 +1,10 @@
-"""The compiled (numba) engine path equals the reference NumPy path, config by config."""
+"""The compiled step loop: the invariants of a run in every configuration (dynamics,
+sensing, estimation modes, saturation), deterministic, chunking-invariant,
+thread-count-invariant, cell lists equal to all pairs, filter state carried across chunks.
+
+The kernels it composes are checked one by one in their own test files (against hand
+values and independent implementations); the golden file pins whole runs.
+"""
 
 from __future__ import annotations
 
@@ -8,6 +14,7 @@ import pytest
 import avtflock
 
 pytest.importorskip("numba")
+
 
 CONFIGS = {
     "paper-avt": ("paper", {}),
@@ -107,23 +114,36 @@ CONFIGS = {
 
 
 @pytest.mark.parametrize("config", sorted(CONFIGS))
-def test_numba_equals_numpy(config):
+def test_configuration_keeps_the_invariants_of_a_run(config):
+    """Every configuration (integrators, obstacles, dropout, GPS noise and events, every
+    estimator and refinement): the state stays finite; the applied inputs are the saturated
+    Λ⁻¹(θ)·command (eq. (16)); a GPS robot's belief is its fix and its mode GPS; a reading is
+    recorded only for a GPS-denied robot, within range, and no more than max_anchors of them;
+    raw filtered ranges are the readings; the run is deterministic."""
     name, overrides = CONFIGS[config]
     sc = avtflock.load_scenario(name, {"simulation.duration": 12.0, **overrides})
-    ref = avtflock.simulate(sc, seed=5, backend="numpy")
-    fast = avtflock.simulate(sc, seed=5, backend="numba")
-    assert fast.metrics["backend"] == "numba" and ref.metrics["backend"] == "numpy"
-    _assert_equal_runs(ref, fast)
-
-
-def _assert_equal_runs(ref, fast) -> None:
-    """Every recorded series equal: integers and flags exactly, floats to 1e-9."""
-    for key, a in ref.series().items():
-        b = fast.series()[key]
-        if a.dtype.kind in "bi":
-            np.testing.assert_array_equal(a, b, err_msg=key)
-        else:
-            np.testing.assert_allclose(a, b, rtol=0, atol=1e-9, equal_nan=True, err_msg=key)
+    r = avtflock.simulate(sc, seed=5)
+    for key in ("q_true", "theta", "q_belief", "command", "inputs", "q_ref"):
+        assert np.isfinite(r.series()[key]).all(), key
+    uni = r.scenario.unicycle if hasattr(r.scenario, "unicycle") else r.scenario.robots
+    th = r.theta
+    v = np.cos(th) * r.command[..., 0] + np.sin(th) * r.command[..., 1]
+    w = (np.cos(th) * r.command[..., 1] - np.sin(th) * r.command[..., 0]) / uni.offset
+    np.testing.assert_allclose(r.inputs[..., 0], np.clip(v, -uni.speed_max, uni.speed_max))
+    np.testing.assert_allclose(r.inputs[..., 1], np.clip(w, -uni.omega_max, uni.omega_max))
+    gps = r.gps
+    assert ((r.mode == 0) == gps).all()
+    measured = np.isfinite(r.range_measured)
+    assert not measured[gps].any()  # GPS robots do not range
+    dist = np.linalg.norm(r.q_true[:, :, None, :] - r.q_true[:, None, :, :], axis=-1)
+    rng = sc.range_sensor if hasattr(sc, "range_sensor") else sc.sensors.range
+    assert (dist[measured] <= rng.max_range + 1e-12).all()
+    assert (measured.sum(axis=2) <= rng.max_anchors).all()
+    if sc.estimator.kind == "raw":
+        np.testing.assert_array_equal(r.range_filtered[measured], r.range_measured[measured])
+    again = avtflock.simulate(sc, seed=5)
+    for key, arr in r.series().items():
+        np.testing.assert_array_equal(arr, again.series()[key], err_msg=key)
 
 
 def test_numba_is_deterministic_and_chunking_invariant(monkeypatch):
@@ -217,7 +237,7 @@ def test_cell_mode_bit_identical_whatever_the_thread_count():
 def test_filter_state_carries_across_chunks_and_gps_regained(monkeypatch, kind):
     """Chunks of 37 steps (the filters' state — chan_buf, cov — crosses 16 chunk boundaries),
     robot 6 starting without GPS and gaining it at 3 s, robot 3 losing it at 6 s: the compiled
-    path equals the NumPy reference, and equals itself run in one chunk."""
+    path equals itself run in one chunk."""
     import dataclasses
 
     import avtflock.sim.engine as engine
@@ -235,9 +255,7 @@ def test_filter_state_carries_across_chunks_and_gps_regained(monkeypatch, kind):
     sc = dataclasses.replace(sc, gps_schedule=GPSSchedule(start, until))
     whole = avtflock.simulate(sc, seed=3, backend="numba")
     monkeypatch.setattr(engine, "CHUNK_STEPS", 37)
-    ref = avtflock.simulate(sc, seed=3, backend="numpy")
     fast = avtflock.simulate(sc, seed=3, backend="numba")
-    assert ref.gps[:, 5].any() and not ref.gps[0, 5] and not ref.gps[-1, 2]
+    assert fast.gps[:, 5].any() and not fast.gps[0, 5] and not fast.gps[-1, 2]
     for key, b in fast.series().items():
         np.testing.assert_array_equal(b, whole.series()[key], err_msg=key)
-    _assert_equal_runs(ref, fast)

@@ -98,22 +98,47 @@ def test_gps_loss_switches_mode_and_controller_sees_beliefs_only():
     assert np.abs(r.q_belief[after, 2] - r.q_true[after, 2]).max() > 0
 
 
-def test_commands_are_computed_from_beliefs_not_truth():
-    """Recompute the (stateless, K_i = 0) PI command from the recorded beliefs: it matches the
-    recorded command, while the same law on the true positions does not."""
-    from avtflock.model.flocking import pi_control
+def _pi_commands(sc, positions, q_ref):
+    """The PI command (eq. (21)-(22), K_i = 0, all pairs) of every robot at ``positions``,
+    composed here from the flocking kernels one robot at a time."""
+    from avtflock.model.flocking import (
+        alpha_row,
+        navigation,
+        obstacle_row,
+        pi_alpha_command,
+        shared_obstacle_row,
+    )
 
+    fr = sc.flocking.record()
+    o = sc.obstacles
+    q = np.ascontiguousarray(positions, dtype=float)
+    n = q.shape[0]
+    velocity, integral = np.zeros((n, 2)), np.zeros((n, 2))
+    own = np.array([obstacle_row(q, i, o.circle_centers, o.circle_radii, o.wall_starts,
+                                 o.wall_ends, fr) for i in range(n)])  # fmt: skip
+    out = np.empty((n, 2))
+    for i in range(n):
+        others = np.array([j for j in range(n) if j != i], dtype=np.int64)
+        gx, gy, _, _ = alpha_row(q, velocity, i, others, 0, n - 1, fr)
+        cx, cy = pi_alpha_command(gx, gy, integral, i, sc.dt, fr)
+        bx, by = shared_obstacle_row(own, q, i, others, 0, n - 1, fr)
+        nx, ny = navigation(q[i, 0], q[i, 1], q_ref[0], q_ref[1], fr)
+        out[i] = cx + fr.kp_beta * bx - nx, cy + fr.kp_beta * by - ny
+    return out
+
+
+def test_commands_are_computed_from_beliefs_not_truth():
+    """Recompute the (stateless, K_i = 0) PI command from the recorded beliefs with the
+    flocking kernels: it matches the recorded command, while the same law on the true
+    positions does not."""
     sc = avtflock.load_scenario(
         "paper",
         {"simulation.duration": 20.0, "flocking.pi.ki_alpha": 0.0, "sensors.gps.noise_std": 0.02},
     )
     r = avtflock.simulate(sc, seed=2)
-    zero = np.zeros((sc.n_robots, 2))
     for k in range(0, r.t.size, 20):
-        from_belief, _ = pi_control(
-            sc.flocking, sc.obstacles, r.q_belief[k], zero, r.q_ref[k], sc.dt
-        )
-        from_truth, _ = pi_control(sc.flocking, sc.obstacles, r.q_true[k], zero, r.q_ref[k], sc.dt)
+        from_belief = _pi_commands(sc, r.q_belief[k], r.q_ref[k])
+        from_truth = _pi_commands(sc, r.q_true[k], r.q_ref[k])
         np.testing.assert_allclose(r.command[k], from_belief, atol=1e-9)
         assert np.abs(from_truth - r.command[k]).max() > 1e-6
 
@@ -163,8 +188,7 @@ def test_dead_reckoning_with_too_few_anchors():
     np.testing.assert_allclose(r.q_belief[:, 2], r.q_true[:, 2], atol=1e-9)
 
 
-@pytest.mark.parametrize("backend", ["numpy", "numba"])
-def test_dead_reckoning_drifts_like_a_random_walk_with_odometry_noise(backend):
+def test_dead_reckoning_drifts_like_a_random_walk_with_odometry_noise():
     """With odometry noise σ_v the dead-reckoned point drifts; after T s its error is of the
     order σ_v·√(dt·T) per axis (a random walk of T/dt steps of σ_v·dt) — here ≈ 0.009 m."""
     sc = avtflock.load_scenario(
@@ -174,7 +198,7 @@ def test_dead_reckoning_drifts_like_a_random_walk_with_odometry_noise(backend):
     )  # fmt: skip
     errors = []
     for seed in range(8):
-        r = avtflock.simulate(sc, seed=seed, backend=backend)
+        r = avtflock.simulate(sc, seed=seed)
         errors.append(np.linalg.norm(r.q_belief[-1, 2] - r.q_true[-1, 2]))
     walk = 0.02 * np.sqrt(sc.dt * sc.duration)
     rms = float(np.sqrt(np.mean(np.square(errors))))
@@ -199,3 +223,10 @@ def test_pair_statistics_kdtree_equals_dense(monkeypatch):
     monkeypatch.setattr(metrics, "DENSE_METRICS_MAX_ROBOTS", 10_000)
     dense = metrics._pair_statistics(q, 0.6, 0.41)
     assert big == pytest.approx(dense, rel=1e-12)
+
+
+def test_the_numpy_backend_is_gone_with_a_pointer_to_the_debug_path():
+    sc = avtflock.load_scenario("paper", {"simulation.duration": 1.0})
+    with pytest.raises(ValueError, match="NUMBA_DISABLE_JIT"):
+        avtflock.simulate(sc, backend="numpy")
+    assert avtflock.simulate(sc, backend="numba").metrics["backend"] == "numba"

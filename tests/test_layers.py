@@ -87,7 +87,24 @@ def test_every_unit_has_a_layer():
 
 def test_the_tree_has_the_layers_and_nothing_flat_beyond_them():
     flat = sorted(p.stem for p in SRC.glob("*.py"))
-    assert flat == sorted(["__init__", "_jit", "cli", "errors"])
+    assert flat == sorted(["__init__", "_jit", "errors"])
+    packages = sorted(p.parent.name for p in SRC.glob("*/__init__.py"))
+    assert packages == sorted(set(LAYERS) - {"__init__", "_jit", "errors"} | DATA)
+
+
+def test_private_modules_start_with_an_underscore_and_public_ones_are_documented():
+    """Every module has a docstring (the first thing a reader sees); a private module (_x)
+    is not imported from outside its own package, except by tests."""
+    for path in _modules():
+        assert ast.get_docstring(ast.parse(path.read_text())) or path.name == "__init__.py", (
+            f"{_id(path)} has no module docstring"
+        )
+    for path in _modules():
+        own = path.relative_to(SRC).parts[0]
+        for name in _imports(path):
+            parts = name.split(".")
+            if len(parts) >= 3 and parts[2].startswith("_") and parts[1] != own:
+                raise AssertionError(f"{_id(path)} imports the private module {name}")
 
 
 @pytest.mark.parametrize("path", _modules(), ids=_id)
@@ -119,8 +136,8 @@ def test_matplotlib_only_in_viz_and_parsing_only_in_cli(path: Path):
     if _unit(path) not in MATPLOTLIB_OK:
         assert not any(i.startswith("matplotlib") for i in imports), _id(path)
     if _unit(path) != "cli":
-        assert not any(i.split(".")[0] in {"typer", "argparse", "click"} for i in imports), (
-            _id(path)
+        assert not any(i.split(".")[0] in {"typer", "argparse", "click"} for i in imports), _id(
+            path
         )
 
 

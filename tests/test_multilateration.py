@@ -1,4 +1,7 @@
-"""Tests for avtflock.estimation.multilateration (paper eq. 18-20, NOTES.md §3)."""
+"""Tests for avtflock.estimation.multilateration (paper eq. 18-20, NOTES.md §3): the compiled
+kernels behind multilaterate / multilaterate_batch / multilateration_condition /
+refine_positions / range_residual_cost against numpy.linalg.lstsq, NumPy's SVD condition number
+and scipy.optimize.least_squares, plus hand values, properties and input checks."""
 
 from __future__ import annotations
 
@@ -13,6 +16,8 @@ from avtflock.estimation.multilateration import (
     multilaterate,
     multilaterate_batch,
     multilateration_condition,
+    range_residual_cost,
+    refine_positions,
 )
 
 coord = st.floats(-50.0, 50.0, allow_nan=False, allow_infinity=False)
@@ -55,6 +60,14 @@ def solve_unshifted(anchors: np.ndarray, ranges: np.ndarray, *, seed_sign: bool)
         delta = x1**2 + y1**2 - d1**2
         y = delta - xi**2 - yi**2 + di**2
     return np.linalg.lstsq(x, y, rcond=None)[0]
+
+
+def eq18_system(anchors: np.ndarray, ranges: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """X, Y of eq. (18)-(20) (NOTES.md signs) in coordinates shifted to the first anchor:
+    |p − a_j|² − |p − a_1|² = d_j² − d_1² gives −2 s_j · (p − a_1) = d_j² − d_1² − |s_j|²,
+    s_j = a_j − a_1."""
+    s = anchors[1:] - anchors[0]
+    return -2.0 * s, ranges[1:] ** 2 - ranges[0] ** 2 - np.sum(s**2, axis=1)
 
 
 # --- hand-checked values ---------------------------------------------------------------------
@@ -103,6 +116,42 @@ def test_origin_shift_is_same_solution(scene: tuple[np.ndarray, np.ndarray]) -> 
 
 
 # --- properties ------------------------------------------------------------------------------
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    scenes(), arrays(float, (8,), elements=st.floats(-1.0, 1.0)), st.sampled_from([1e-3, 0.1, 3.0])
+)
+def test_noisy_ranges_equal_numpy_lstsq(scene, noise, sigma) -> None:
+    """With noise (a least-squares residual), multilaterate == numpy.linalg.lstsq (SVD) on the
+    eq. (18)-(20) system, to the perturbation bound of a backward-stable solver: ε·cond(X)²
+    times the scene size, times scale / spread for the cancellation in Y."""
+    anchors, point = scene
+    assume(multilateration_condition(anchors) < 1e3)
+    assume(well_spread(anchors, point))
+    ranges = np.abs(true_ranges(anchors, point) + sigma * noise[: len(anchors)])
+    x, y = eq18_system(anchors, ranges)
+    want = np.linalg.lstsq(x, y, rcond=None)[0] + anchors[0]
+    cond = np.linalg.cond(x)
+    scale = scene_scale(anchors, point)
+    spread = float(np.ptp(anchors, axis=0).max())
+    got = multilaterate(anchors, ranges)
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-13 * cond**2 * scale**2 / spread)
+
+
+@settings(max_examples=300, deadline=None)
+@given(scenes())
+def test_condition_equals_numpy_svd(scene) -> None:
+    """multilateration_condition == numpy.linalg.cond(X) (ratio of X's singular values by SVD),
+    to ε·cond; near-singular X (cond > 1e10 by SVD) is reported as ≥ 1e9."""
+    anchors, _ = scene
+    x, _ = eq18_system(anchors, np.zeros(len(anchors)))
+    want = np.linalg.cond(x)
+    got = multilateration_condition(anchors)
+    if not want < 1e10:
+        assert got >= 1e9
+        return
+    assert got == pytest.approx(want, rel=1e-12 * want)
 
 
 @settings(max_examples=200, deadline=None)
@@ -189,7 +238,9 @@ def test_max_condition_threshold_is_used() -> None:
 @pytest.mark.parametrize("m", [0, 1, 2])
 def test_too_few_anchors_raise(m: int) -> None:
     anchors = np.array([[0.0, 0.0], [1.0, 0.0]])[:m]
-    with pytest.raises(DegenerateGeometryError, match=f"need at least 3 anchors, got {m}"):
+    with pytest.raises(
+        DegenerateGeometryError, match=f"need at least 3 anchors to fix a 2-D position, got {m}"
+    ):
         multilaterate(anchors.reshape(m, 2), np.ones(m))
 
 
@@ -205,8 +256,8 @@ def test_degenerate_is_value_error() -> None:
         (np.eye(3, 2), np.ones(4), "ranges must have shape"),
         (np.eye(3, 2), np.ones((3, 1)), "ranges must have shape"),
         (np.array([[0, 0], [1, 0], [0, np.nan]]), np.ones(3), "anchors must be finite"),
-        (np.eye(3, 2), np.array([1.0, np.inf, 1.0]), "ranges must be finite"),
-        (np.eye(3, 2), np.array([1.0, -0.1, 1.0]), "ranges must be >= 0"),
+        (np.eye(3, 2), np.array([1.0, np.inf, 1.0]), "ranges must be finite and >= 0"),
+        (np.eye(3, 2), np.array([1.0, -0.1, 1.0]), "ranges must be finite and >= 0"),
     ],
 )
 def test_invalid_inputs(anchors, ranges, match: str) -> None:
@@ -371,11 +422,13 @@ def _refine_problem(seed: int, outlier: float = 0.0):
 
 @pytest.mark.parametrize("seed", range(6))
 @pytest.mark.parametrize(
-    ("loss", "scale", "outlier"), [("linear", None, 0.0), ("huber", 0.05, 1.0)]
+    ("loss", "scale", "outlier"),
+    [("linear", None, 0.0), ("huber", 0.05, 1.0), ("huber", 0.3, 1.0)],
 )
 def test_refinement_finds_scipy_least_squares_minimiser(seed, loss, scale, outlier):
-    """The vectorised Gauss–Newton / IRLS step converges to scipy.optimize.least_squares'
-    minimiser of Σ ρ(‖x − a_j‖ − r_j) (plain or Huber loss with f_scale = huber_scale)."""
+    """The Gauss–Newton / IRLS kernel (refine_row) converges to scipy.optimize.least_squares'
+    minimiser of Σ ρ(‖x − a_j‖ − r_j) (plain or Huber loss with f_scale = huber_scale), and
+    range_residual_cost is scipy's cost there (0.5 Σ ρ of scipy's loss, scaled by f_scale²)."""
     from scipy.optimize import least_squares
 
     from avtflock.estimation.multilateration import refine_positions
@@ -388,6 +441,69 @@ def test_refinement_finds_scipy_least_squares_minimiser(seed, loss, scale, outli
         start[0], loss=loss, f_scale=scale or 1.0, xtol=1e-14, ftol=1e-14, gtol=1e-14,
     )  # fmt: skip
     np.testing.assert_allclose(mine[0], ref.x, atol=1e-7)
+    at_ref = range_residual_cost(ref.x[None], anchors, ranges[None], valid, scale)[0]
+    assert at_ref == pytest.approx(ref.cost, rel=1e-12)
+    assert range_residual_cost(mine, anchors, ranges[None], valid, scale)[0] <= ref.cost * (
+        1 + 1e-9
+    )
+
+
+@pytest.mark.parametrize(("loss", "scale"), [("linear", None), ("huber", 0.05), ("huber", 0.3)])
+def test_refinement_rows_masks_and_per_robot_anchors_equal_scipy(loss, scale):
+    """refine_positions over rows with their own anchors (N, M, 2) and validity masks (invalid
+    ranges NaN: ignored) == scipy.optimize.least_squares on each row's valid anchors; a row
+    with a NaN position comes back as it is."""
+    from scipy.optimize import least_squares
+
+    rng = np.random.default_rng(9)
+    n, m = 8, 7
+    anchors = rng.uniform(-4.0, 4.0, size=(n, m, 2))
+    truth = rng.uniform(-1.0, 1.0, size=(n, 2))
+    ranges = np.linalg.norm(anchors - truth[:, None, :], axis=-1)
+    ranges += 0.05 * rng.standard_normal((n, m))
+    ranges[:, 0] += 1.0  # an outlier in every row
+    valid = rng.random((n, m)) < 0.6
+    valid[:, :4] = True
+    start = truth + 0.1 * rng.standard_normal((n, 2))
+    start[3] = np.nan
+    got = refine_positions(
+        start, anchors, np.where(valid, ranges, np.nan), valid, iterations=60, huber_scale=scale
+    )
+    assert np.isnan(got[3]).all()
+    for i in set(range(n)) - {3}:
+        a, r = anchors[i, valid[i]], ranges[i, valid[i]]
+        ref = least_squares(
+            lambda x, a=a, r=r: np.linalg.norm(a - x, axis=1) - r,
+            start[i], loss=loss, f_scale=scale or 1.0, xtol=1e-14, ftol=1e-14, gtol=1e-14,
+        )  # fmt: skip
+        np.testing.assert_allclose(got[i], ref.x, atol=1e-7, err_msg=str(i))
+
+
+@settings(max_examples=100, deadline=None)
+@given(
+    arrays(float, (4, 5, 2), elements=coord),
+    arrays(float, (4, 2), elements=coord),
+    arrays(float, (4, 5), elements=st.floats(0.0, 100.0)),
+    arrays(bool, (4, 5)),
+    st.one_of(st.none(), st.floats(1e-3, 10.0)),
+)
+def test_residual_cost_equals_numpy(anchors, positions, ranges, valid, scale):
+    """range_residual_cost == Σ over the valid anchors of ρ(‖x − a_j‖ − r_j) written with
+    NumPy: e²/2, or Huber's e²/2 for |e| ≤ s and s(|e| − s/2) beyond; per-robot (N, M, 2) or
+    shared (M, 2) anchors; invalid ranges (NaN here) ignored."""
+
+    def want(a: np.ndarray) -> np.ndarray:
+        e = np.linalg.norm(positions[:, None, :] - a, axis=-1) - ranges
+        rho = 0.5 * e**2
+        if scale is not None:
+            rho = np.where(np.abs(e) <= scale, rho, scale * (np.abs(e) - 0.5 * scale))
+        return np.sum(np.where(valid, rho, 0.0), axis=1)
+
+    masked = np.where(valid, ranges, np.nan)
+    got = range_residual_cost(positions, anchors, masked, valid, scale)
+    np.testing.assert_allclose(got, want(anchors), rtol=1e-12, atol=1e-12)
+    shared = range_residual_cost(positions, anchors[0], masked, valid, scale)
+    np.testing.assert_allclose(shared, want(anchors[0][None]), rtol=1e-12, atol=1e-12)
 
 
 def test_refinement_keeps_noise_free_exact_point_and_helps_with_an_outlier():

@@ -1,4 +1,5 @@
-"""Tests for avtflock.viz.plots (figures of paper Fig. 4-9 from a SimulationResult)."""
+"""Tests for the figures of avtflock.viz: run_figures and error_figure (paper Fig. 4-9 from a
+SimulationResult), compare_figures, and the helpers they share (_figure_common)."""
 
 from __future__ import annotations
 
@@ -20,7 +21,8 @@ from avtflock.sim.engine import simulate
 from avtflock.sim.metrics import crlb_series
 from avtflock.sim.results import MODE_DEAD_RECKONING, SimulationResult
 from avtflock.sim.scenario import EstimatorParams, InitialConditions, Scenario
-from avtflock.viz import plots
+from avtflock.viz import _figure_common as figure_common
+from avtflock.viz import compare_figures, error_figure, run_figures
 
 N = 6
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -79,35 +81,35 @@ def _by_gid(ax, gid: str) -> list:
 
 @pytest.mark.parametrize("n", [1, 2, 7, 3999, 4000, 4001, 20_000, 123_457])
 def test_thin_keeps_ends_and_bounds_count(n: int) -> None:
-    idx = plots._thin(n)
+    idx = figure_common.thin(n)
     assert idx[0] == 0 and idx[-1] == n - 1
     assert np.all(np.diff(idx) > 0)
-    assert idx.size <= plots.MAX_POINTS + 1
-    if n <= plots.MAX_POINTS:
+    assert idx.size <= run_figures.MAX_POINTS + 1
+    if n <= run_figures.MAX_POINTS:
         np.testing.assert_array_equal(idx, np.arange(n))
 
 
 def test_gps_loss_times(result: SimulationResult) -> None:
     # Robot 3 (index 2) loses GPS at 10 s; robot 6 never had it, so no loss event.
-    assert plots.gps_loss_times(result) == [(2, pytest.approx(10.0))]
-    np.testing.assert_array_equal(plots.denied_robots(result), [2, 5])
+    assert run_figures.gps_loss_times(result) == [(2, pytest.approx(10.0))]
+    np.testing.assert_array_equal(run_figures.denied_robots(result), [2, 5])
 
 
 def test_choose_links_covers_each_denied_robot(result: SimulationResult) -> None:
-    links = plots.choose_links(result, max_links=4)
+    links = run_figures.choose_links(result, max_links=4)
     assert len(links) == 4
     assert {i for i, _ in links} == {2, 5}
     valid = np.isfinite(result.range_measured).sum(axis=0)
     for i, j in links:
         assert valid[i, j] > 0 and not result.gps[:, i].all() and i != j
     # Ties (every link of robot 3 has the same count) go to the lowest robot id.
-    assert plots.choose_links(result, max_links=1) == [(2, 0)]
-    assert plots.choose_links(result, max_links=0) == []
+    assert run_figures.choose_links(result, max_links=1) == [(2, 0)]
+    assert run_figures.choose_links(result, max_links=0) == []
 
 
 def test_robot_colors_distinct() -> None:
     for n in (1, 6, 10, 25):
-        colors = plots.robot_colors(n)
+        colors = run_figures.robot_colors(n)
         assert len(colors) == n and len(set(colors)) == n
 
 
@@ -115,7 +117,7 @@ def test_robot_colors_distinct() -> None:
 
 
 def test_trajectories_artists(result: SimulationResult) -> None:
-    ax = plots.plot_trajectories(result)
+    ax = run_figures.plot_trajectories(result)
     assert len(_by_gid(ax, "trajectory")) == N
     assert len(_by_gid(ax, "belief")) == 2  # robots 3 and 6
     assert len(_by_gid(ax, "reference")) == 1
@@ -138,7 +140,7 @@ def test_trajectories_artists(result: SimulationResult) -> None:
 
 
 def test_trajectories_belief_only_while_denied(result: SimulationResult) -> None:
-    ax = plots.plot_trajectories(result)
+    ax = run_figures.plot_trajectories(result)
     belief = _by_gid(ax, "belief")
     robot3 = belief[0].get_xydata()
     before = result.t < 10.0 - 1e-9
@@ -147,7 +149,7 @@ def test_trajectories_belief_only_while_denied(result: SimulationResult) -> None
 
 
 def test_reference_breaks_at_segment_switch(result: SimulationResult) -> None:
-    ax = plots.plot_trajectories(result)
+    ax = run_figures.plot_trajectories(result)
     ref = _by_gid(ax, "reference")[0].get_xydata()
     assert np.isnan(ref).any(axis=1).sum() == 1  # one break, at the 15 s switch
 
@@ -163,7 +165,7 @@ def test_trajectories_walls_and_given_ax(result: SimulationResult) -> None:
         result, scenario=dataclasses.replace(result.scenario, obstacles=walls)
     )
     fig, ax = plt.subplots()
-    out = plots.plot_trajectories(res, ax=ax)
+    out = run_figures.plot_trajectories(res, ax=ax)
     assert out is ax
     assert len(_by_gid(ax, "obstacle")) == 2
     (wall,) = _by_gid(ax, "wall")
@@ -174,7 +176,7 @@ def test_trajectories_walls_and_given_ax(result: SimulationResult) -> None:
 
 
 def test_positions_vs_time_artists(result: SimulationResult) -> None:
-    ax_x, ax_y = plots.plot_positions_vs_time(result)
+    ax_x, ax_y = run_figures.plot_positions_vs_time(result)
     for k, ax in enumerate((ax_x, ax_y)):
         lines = _by_gid(ax, "trajectory")
         assert len(lines) == N
@@ -190,24 +192,24 @@ def test_positions_vs_time_artists(result: SimulationResult) -> None:
 def test_positions_vs_time_needs_two_axes(result: SimulationResult) -> None:
     _, ax = plt.subplots()
     with pytest.raises(ValueError, match="2 axes"):
-        plots.plot_positions_vs_time(result, axes=[ax])
+        run_figures.plot_positions_vs_time(result, axes=[ax])
 
 
 # --- Fig. 6 ----------------------------------------------------------------------------------
 
 
 def test_ranges_panels(result: SimulationResult) -> None:
-    axes = plots.plot_ranges(result)
+    axes = run_figures.plot_ranges(result)
     assert len(axes) == 4
     titles = [ax.get_title() for ax in axes]
-    assert titles == [f"robot {i + 1} → robot {j + 1}" for i, j in plots.choose_links(result)]
+    assert titles == [f"robot {i + 1} → robot {j + 1}" for i, j in run_figures.choose_links(result)]
     for ax in axes:
         for gid in ("measured", "filtered", "true"):
             assert len(_by_gid(ax, gid)) == 1
 
 
 def test_ranges_explicit_links_and_true_range(result: SimulationResult) -> None:
-    axes = plots.plot_ranges(result, links=[(6, 1), (3, 2)])
+    axes = run_figures.plot_ranges(result, links=[(6, 1), (3, 2)])
     assert [ax.get_title() for ax in axes] == ["robot 6 → robot 1", "robot 3 → robot 2"]
     # Each panel spans the time its link has readings: robot 3 only after its GPS loss.
     assert axes[0].get_xlim() == pytest.approx((0.0, 20.0))
@@ -218,13 +220,13 @@ def test_ranges_explicit_links_and_true_range(result: SimulationResult) -> None:
     measured = _by_gid(axes[0], "measured")[0].get_ydata()
     np.testing.assert_array_equal(measured, result.range_measured[:, 5, 0])
     with pytest.raises(ValueError, match="1-based"):
-        plots.plot_ranges(result, links=[(0, 1)])
+        run_figures.plot_ranges(result, links=[(0, 1)])
 
 
 def test_ranges_max_links_and_given_axes(result: SimulationResult) -> None:
-    assert len(plots.plot_ranges(result, max_links=1)) == 1
+    assert len(run_figures.plot_ranges(result, max_links=1)) == 1
     fig, axs = plt.subplots(1, 3)
-    used = plots.plot_ranges(result, axes=list(axs), max_links=2)
+    used = run_figures.plot_ranges(result, axes=list(axs), max_links=2)
     assert len(used) == 2 and not axs[2].get_visible()
 
 
@@ -232,7 +234,7 @@ def test_ranges_max_links_and_given_axes(result: SimulationResult) -> None:
 
 
 def test_interrobot_distances_artists(result: SimulationResult) -> None:
-    ax = plots.plot_interrobot_distances(result)
+    ax = run_figures.plot_interrobot_distances(result)
     pairs = _by_gid(ax, "pair")
     assert len(pairs) == N * (N - 1) // 2
     np.testing.assert_allclose(
@@ -249,7 +251,7 @@ def test_interrobot_distances_artists(result: SimulationResult) -> None:
 
 
 def test_estimation_error_only_while_denied(result: SimulationResult) -> None:
-    ax = plots.plot_estimation_error(result)
+    ax = error_figure.plot_estimation_error(result)
     lines = _by_gid(ax, "error")
     assert len(lines) == 2
     rms = _by_gid(ax, "error_rms")
@@ -262,7 +264,7 @@ def test_estimation_error_only_while_denied(result: SimulationResult) -> None:
 
 
 def test_estimation_error_without_rms(result: SimulationResult) -> None:
-    ax = plots.plot_estimation_error(result, window=0)
+    ax = error_figure.plot_estimation_error(result, window=0)
     assert _by_gid(ax, "error_rms") == []
     assert [ln.get_label() for ln in _by_gid(ax, "error")] == ["robot 3", "robot 6"]
 
@@ -273,7 +275,7 @@ def test_moving_rms_matches_loop() -> None:
     x[rng.uniform(size=200) < 0.3] = np.nan
     x[:20] = np.nan
     width = 9
-    got = plots._moving_rms(x, width)
+    got = error_figure._moving_rms(x, width)
     half = width // 2
     for k in range(x.size):
         win = x[max(0, k - half) : k + half + 1]
@@ -288,7 +290,7 @@ def test_estimation_error_marks_dead_reckoning(result: SimulationResult) -> None
     mode = np.array(result.mode)
     mode[50:60, 5] = MODE_DEAD_RECKONING
     res = dataclasses.replace(result, mode=mode)
-    ax = plots.plot_estimation_error(res)
+    ax = error_figure.plot_estimation_error(res)
     (marks,) = _by_gid(ax, "dead_reckoning")
     np.testing.assert_allclose(marks.get_offsets()[:, 0], result.t[50:60])
 
@@ -298,10 +300,10 @@ def test_estimation_error_draws_the_posterior_crlb(result: SimulationResult) -> 
     from avtflock.sim.metrics import posterior_crlb_series
 
     # without odometry noise the bound is 0 (exact dead reckoning) and is not drawn
-    assert _by_gid(plots.plot_estimation_error(result), "posterior_crlb") == []
+    assert _by_gid(error_figure.plot_estimation_error(result), "posterior_crlb") == []
     noisy = dataclasses.replace(result.scenario, odometry=OdometryParams(0.02, 0.02))
     result = dataclasses.replace(result, scenario=noisy)
-    ax = plots.plot_estimation_error(result)
+    ax = error_figure.plot_estimation_error(result)
     lines = _by_gid(ax, "posterior_crlb")
     assert len(lines) == 2  # robots 3 and 6
     expected = posterior_crlb_series(result)
@@ -313,7 +315,7 @@ def test_estimation_error_draws_the_posterior_crlb(result: SimulationResult) -> 
 
 
 def test_estimation_error_draws_the_crlb(result: SimulationResult) -> None:
-    ax = plots.plot_estimation_error(result)
+    ax = error_figure.plot_estimation_error(result)
     bounds = _by_gid(ax, "crlb")
     assert len(bounds) == 2  # robots 3 and 6
     expected = crlb_series(result)
@@ -330,7 +332,7 @@ def test_moving_mean_matches_loop() -> None:
     rng = np.random.default_rng(4)
     x = rng.normal(size=100)
     x[rng.uniform(size=100) < 0.3] = np.nan
-    got = plots._moving_mean(x, 7)
+    got = figure_common.moving_mean(x, 7)
     for k in range(x.size):
         win = x[max(0, k - 3) : k + 4]
         win = win[np.isfinite(win)]
@@ -349,7 +351,7 @@ def test_error_vs_time_panels_lines_and_bound() -> None:
     err[:50, 0] = np.nan  # robot 3 has GPS at first
     errors = {"raw": err, "avt": err / 3}
     crlb = np.full((200, 2), 0.04)
-    axes = plots.plot_error_vs_time(t, errors, [3, 6], crlb, window=0)
+    axes = compare_figures.plot_error_vs_time(t, errors, [3, 6], crlb, window=0)
     assert [ax.get_title() for ax in axes] == ["robot 3", "robot 6"]
     lines = _by_gid(axes[0], "error_vs_time")
     assert [ln.get_label() for ln in lines] == ["raw", "avt"]
@@ -360,13 +362,15 @@ def test_error_vs_time_panels_lines_and_bound() -> None:
     assert lines[0].get_color() != lines[1].get_color()
     assert axes[0].get_yscale() == "log"
     # Smoothed: a constant stays constant; too few axes is an error.
-    smooth = plots.plot_error_vs_time(t, errors, [3, 6], None, window=2.0)
+    smooth = compare_figures.plot_error_vs_time(t, errors, [3, 6], None, window=2.0)
     assert _by_gid(smooth[0], "crlb") == []
     np.testing.assert_allclose(_by_gid(smooth[1], "error_vs_time")[0].get_ydata(), 0.05)
     with pytest.raises(ValueError, match="needs 2 axes"):
-        plots.plot_error_vs_time(t, errors, [3, 6], axes=[axes[0]])
+        compare_figures.plot_error_vs_time(t, errors, [3, 6], axes=[axes[0]])
     posterior = np.full((200, 2), 0.004)
-    withp = plots.plot_error_vs_time(t, errors, [3, 6], crlb, window=0, posterior=posterior)
+    withp = compare_figures.plot_error_vs_time(
+        t, errors, [3, 6], crlb, window=0, posterior=posterior
+    )
     (pline,) = _by_gid(withp[0], "posterior_crlb")
     np.testing.assert_allclose(pline.get_ydata(), 0.004)
     assert pline.get_label() == "posterior CRLB"
@@ -378,7 +382,7 @@ def test_rmse_vs_noise_error_bars_and_bound(tmp_path: Path) -> None:
     ci = np.array([[0.002], [np.nan], [0.02]])
     rmse = {"raw": (3 * mean, ci), "avt": (mean, ci)}
     crlb = (2 * mean, np.zeros_like(mean))
-    (ax,) = plots.plot_rmse_vs_noise(sigma, rmse, [6], crlb)
+    (ax,) = compare_figures.plot_rmse_vs_noise(sigma, rmse, [6], crlb)
     lines = _by_gid(ax, "rmse_vs_noise")
     assert len(lines) == 2
     assert [c.get_label() for c in ax.containers] == ["raw", "avt", "CRLB"]
@@ -390,13 +394,13 @@ def test_rmse_vs_noise_error_bars_and_bound(tmp_path: Path) -> None:
     assert ax.get_xscale() == ax.get_yscale() == "log"
     lo, hi = ax.get_ylim()
     assert lo <= 0.008 and hi >= 0.21
-    (axp,) = plots.plot_rmse_vs_noise(sigma, rmse, [6], crlb, posterior=(mean / 5, ci))
+    (axp,) = compare_figures.plot_rmse_vs_noise(sigma, rmse, [6], crlb, posterior=(mean / 5, ci))
     assert [c.get_label() for c in axp.containers] == ["raw", "avt", "CRLB", "posterior CRLB"]
     (pline,) = _by_gid(axp, "posterior_crlb")
     np.testing.assert_allclose(pline.get_ydata(), mean[:, 0] / 5)
-    path = plots.save_rmse_vs_noise(tmp_path / "r.png", sigma, rmse, [6], crlb, title="t")
+    path = compare_figures.save_rmse_vs_noise(tmp_path / "r.png", sigma, rmse, [6], crlb, title="t")
     assert path.read_bytes()[:8] == PNG_MAGIC
-    path = plots.save_error_vs_time(
+    path = compare_figures.save_error_vs_time(
         tmp_path / "e.png", np.arange(5.0), {"avt": np.ones((5, 0))}, [], None
     )
     assert path.read_bytes()[:8] == PNG_MAGIC  # no GPS-denied robot: an empty panel
@@ -405,9 +409,9 @@ def test_rmse_vs_noise_error_bars_and_bound(tmp_path: Path) -> None:
 def test_estimator_colors_are_fixed() -> None:
     from avtflock.sim.scenario import ESTIMATOR_KINDS
 
-    colors = [plots.estimator_color(k) for k in ESTIMATOR_KINDS]
+    colors = [compare_figures.estimator_color(k) for k in ESTIMATOR_KINDS]
     assert len(set(colors)) == len(colors)
-    assert plots.estimator_color("nonsense") == (0.5, 0.5, 0.5, 1.0)
+    assert compare_figures.estimator_color("nonsense") == (0.5, 0.5, 0.5, 1.0)
 
 
 # --- no GPS-denied robot, no obstacle --------------------------------------------------------
@@ -418,23 +422,23 @@ def _texts(ax) -> list[str]:
 
 
 def test_all_gps_run(result_all_gps: SimulationResult) -> None:
-    ax = plots.plot_trajectories(result_all_gps)
+    ax = run_figures.plot_trajectories(result_all_gps)
     assert len(_by_gid(ax, "trajectory")) == N
     assert _by_gid(ax, "belief") == [] and _by_gid(ax, "obstacle") == []
-    ax_x, _ = plots.plot_positions_vs_time(result_all_gps)
+    ax_x, _ = run_figures.plot_positions_vs_time(result_all_gps)
     assert _by_gid(ax_x, "gps_loss") == [] and _by_gid(ax_x, "segment_start") == []
-    (ax,) = plots.plot_ranges(result_all_gps)
+    (ax,) = run_figures.plot_ranges(result_all_gps)
     assert _texts(ax) == ["no GPS-denied robot"]
-    ax = plots.plot_estimation_error(result_all_gps)
+    ax = error_figure.plot_estimation_error(result_all_gps)
     assert _texts(ax) == ["no GPS-denied robot"]
-    assert len(_by_gid(plots.plot_interrobot_distances(result_all_gps), "pair")) == 15
+    assert len(_by_gid(run_figures.plot_interrobot_distances(result_all_gps), "pair")) == 15
 
 
 # --- saving ----------------------------------------------------------------------------------
 
 
 def _check_pngs(paths: list[Path], out: Path) -> None:
-    assert [p.name for p in paths] == list(plots.FIGURE_FILES)
+    assert [p.name for p in paths] == list(run_figures.FIGURE_FILES)
     for p in paths:
         assert p.parent == out and p.stat().st_size > 2_000
         assert p.read_bytes()[:8] == PNG_MAGIC
@@ -445,19 +449,19 @@ def test_save_figures(result: SimulationResult, tmp_path: Path) -> None:
     plt.close("all")
     backend = matplotlib.get_backend()
     out = tmp_path / "run" / "sub"
-    paths = plots.save_figures(result, out)
+    paths = run_figures.save_figures(result, out)
     _check_pngs(paths, out)
     assert plt.get_fignums() == []
     assert matplotlib.get_backend() == backend
     # Saving again overwrites in place (str path accepted too).
-    assert plots.save_figures(result, str(out)) == paths
+    assert run_figures.save_figures(result, str(out)) == paths
     _check_pngs(paths, out)
     assert plt.get_fignums() == []
 
 
 def test_save_figures_all_gps(result_all_gps: SimulationResult, tmp_path: Path) -> None:
     plt.close("all")
-    _check_pngs(plots.save_figures(result_all_gps, tmp_path), tmp_path)
+    _check_pngs(run_figures.save_figures(result_all_gps, tmp_path), tmp_path)
     assert plt.get_fignums() == []
 
 
@@ -482,12 +486,12 @@ def test_save_figures_long_run_is_fast(result: SimulationResult, tmp_path: Path)
     kw["t"] = np.linspace(0.0, result.t[-1], kw["q_true"].shape[0])
     big = dataclasses.replace(result, **kw)
     start = time.perf_counter()
-    paths = plots.save_figures(big, tmp_path)
+    paths = run_figures.save_figures(big, tmp_path)
     elapsed = time.perf_counter() - start
     assert len(paths) == 5
     assert elapsed < 10.0  # budget 5 s on an idle machine; slack for loaded CI
-    ax = plots.plot_interrobot_distances(big)
-    assert all(ln.get_xdata().size <= plots.MAX_POINTS + 1 for ln in _by_gid(ax, "pair"))
+    ax = run_figures.plot_interrobot_distances(big)
+    assert all(ln.get_xdata().size <= run_figures.MAX_POINTS + 1 for ln in _by_gid(ax, "pair"))
 
 
 # --- large swarms ----------------------------------------------------------------------------
@@ -513,14 +517,14 @@ def _legend_texts(ax) -> list[str]:
 
 def test_large_swarm_figures_have_no_per_robot_legend(swarm_result: SimulationResult) -> None:
     res = swarm_result
-    assert res.n_robots > plots.MAX_DRAWN_ROBOTS
-    assert len(plots.gps_loss_times(res)) > plots.MAX_LEGEND_ROBOTS
-    assert plots.denied_robots(res).size > plots.MAX_LEGEND_ROBOTS
+    assert res.n_robots > run_figures.MAX_DRAWN_ROBOTS
+    assert len(run_figures.gps_loss_times(res)) > run_figures.MAX_LEGEND_ROBOTS
+    assert run_figures.denied_robots(res).size > run_figures.MAX_LEGEND_ROBOTS
     axes = [
-        plots.plot_trajectories(res),
-        *plots.plot_positions_vs_time(res),
-        plots.plot_interrobot_distances(res),
-        plots.plot_estimation_error(res),
+        run_figures.plot_trajectories(res),
+        *run_figures.plot_positions_vs_time(res),
+        run_figures.plot_interrobot_distances(res),
+        error_figure.plot_estimation_error(res),
     ]
     for ax in axes:
         texts = _legend_texts(ax)
@@ -534,12 +538,12 @@ def test_large_swarm_figures_have_no_per_robot_legend(swarm_result: SimulationRe
     assert "GPS losses (" in " ".join(_legend_texts(pos_x))
     # one collection of the robots drawn, every robot's start and end
     (paths,) = _by_gid(traj, "trajectory")
-    assert len(paths.get_segments()) == plots.MAX_DRAWN_ROBOTS
+    assert len(paths.get_segments()) == run_figures.MAX_DRAWN_ROBOTS
     np.testing.assert_allclose(paths.get_segments()[0], res.q_true[:, 0])
     np.testing.assert_allclose(paths.get_segments()[-1], res.q_true[:, -1])
     assert _by_gid(traj, "start")[0].get_xdata().size == res.n_robots
     (curves,) = _by_gid(pos_x, "trajectory")
-    assert len(curves.get_segments()) == plots.MAX_DRAWN_ROBOTS
+    assert len(curves.get_segments()) == run_figures.MAX_DRAWN_ROBOTS
     # estimation error: statistics over the robots without GPS, no per-robot line
     err = axes[-1]
     assert _by_gid(err, "error") == [] and _by_gid(err, "error_rms") == []
@@ -553,8 +557,11 @@ def test_large_swarm_figures_have_no_per_robot_legend(swarm_result: SimulationRe
 
 def test_few_robots_keep_their_legend(result: SimulationResult) -> None:
     # the paper's figures (6 robots) are unchanged: one legend entry per robot
-    assert sum(t.startswith("robot ") for t in _legend_texts(plots.plot_trajectories(result))) == N
-    ax_x, _ = plots.plot_positions_vs_time(result)
+    assert (
+        sum(t.startswith("robot ") for t in _legend_texts(run_figures.plot_trajectories(result)))
+        == N
+    )
+    ax_x, _ = run_figures.plot_positions_vs_time(result)
     assert [t for t in _legend_texts(ax_x) if t.startswith("robot ")][:N] == [
         f"robot {i + 1}" for i in range(N)
     ]
@@ -562,12 +569,12 @@ def test_few_robots_keep_their_legend(result: SimulationResult) -> None:
 
 
 def test_shown_robots_and_colors() -> None:
-    np.testing.assert_array_equal(plots.shown_robots(5), np.arange(5))
-    ids = plots.shown_robots(10_000, 200)
+    np.testing.assert_array_equal(run_figures.shown_robots(5), np.arange(5))
+    ids = run_figures.shown_robots(10_000, 200)
     assert ids.size == 200 and ids[0] == 0 and ids[-1] == 9_999 and np.all(np.diff(ids) > 0)
-    np.testing.assert_array_equal(plots.shown_robots(np.array([3, 8, 9]), 2), [3, 9])
-    assert plots.count_text(100_000) == "100 000"
-    colors = plots.robot_colors(100_000)  # vectorised: fast for huge swarms
+    np.testing.assert_array_equal(run_figures.shown_robots(np.array([3, 8, 9]), 2), [3, 9])
+    assert run_figures.count_text(100_000) == "100 000"
+    colors = run_figures.robot_colors(100_000)  # vectorised: fast for huge swarms
     assert len(colors) == 100_000 and len(colors[0]) == 4
 
 
@@ -576,7 +583,9 @@ def test_save_figures_of_a_large_swarm_is_fast(
 ) -> None:
     calls: list[tuple[int, int]] = []
     start = time.perf_counter()
-    paths = plots.save_figures(swarm_result, tmp_path, progress=lambda k, n: calls.append((k, n)))
+    paths = run_figures.save_figures(
+        swarm_result, tmp_path, progress=lambda k, n: calls.append((k, n))
+    )
     elapsed = time.perf_counter() - start
     _check_pngs(paths, tmp_path)
     assert calls == [(k, 5) for k in range(1, 6)]  # one tick per figure
@@ -589,20 +598,20 @@ def test_compare_figure_title_is_not_clipped(monkeypatch, tmp_path: Path) -> Non
         "CRLB dashed, posterior CRLB dotted (means over the same runs)"
     )
     seen = []
-    save = plots._save
+    save = compare_figures.save_png
 
     def spy(fig, path):
         save(fig, path)  # draws: the layout and the wrapped title are final
         renderer = fig.canvas.get_renderer()
         seen.append((fig._suptitle.get_window_extent(renderer), fig.bbox, fig._suptitle))
 
-    monkeypatch.setattr(plots, "_save", spy)
+    monkeypatch.setattr(compare_figures, "save_png", spy)
     t = np.arange(100.0)
     for ids in ([6], [3, 6]):  # one panel: narrower than the title
         errors = {"avt": np.ones((100, len(ids))), "raw": 2 * np.ones((100, len(ids)))}
-        plots.save_error_vs_time(tmp_path / "e.png", t, errors, ids, None, title)
+        compare_figures.save_error_vs_time(tmp_path / "e.png", t, errors, ids, None, title)
     mean = np.array([[0.01], [0.02]])
-    plots.save_rmse_vs_noise(tmp_path / "r.png", [0.02, 0.05], {"avt": (mean, mean)}, [6],
+    compare_figures.save_rmse_vs_noise(tmp_path / "r.png", [0.02, 0.05], {"avt": (mean, mean)}, [6],
                              title=title)  # fmt: skip
     assert len(seen) == 3
     for box, fig_box, text in seen:

@@ -1,5 +1,7 @@
-"""Range-level filters (moving mean, moving median, constant-velocity Kalman) on synthetic range
-sequences with known answers: constant, ramp, step; plus hand values and a filterpy oracle."""
+"""Range-level filters (moving mean, moving median, constant-velocity Kalman): the compiled
+per-channel kernels against independent oracles (NumPy's mean and median over the last W
+readings, FilterPy's KalmanFilter), hand values, and synthetic range sequences with known
+answers: constant, ramp, step."""
 
 from __future__ import annotations
 
@@ -7,46 +9,70 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from numba import njit
 
 from avtflock.estimation.rangefilters import (
     KF_SLOTS,
     RangeKFParams,
-    kf_reset,
+    RangeKFRecord,
+    kf_start,
     kf_update,
-    kf_value,
     moving_mean,
     moving_median,
-    moving_reset,
     moving_slots,
+    moving_start,
     moving_update,
 )
 
 SIGMA = 0.05  # m, range noise of the synthetic sequences
 DT = 0.02  # s, reading interval (the paper scenario's step)
-TRIALS = 400  # independent channels filtered at once (the kernels are vectorised)
+TRIALS = 400  # independent channels filtered per sequence
+
+
+@njit
+def _filter_kf(z, dt, kr):
+    """Each column of z (K, T) through its own KF channel (kf_start, then kf_update)."""
+    out = np.empty_like(z)
+    s = np.empty(KF_SLOTS)
+    for c in range(z.shape[1]):
+        out[0, c] = kf_start(s, z[0, c], kr)
+        for k in range(1, z.shape[0]):
+            out[k, c] = kf_update(s, z[k, c], dt, kr)
+    return out
+
+
+@njit
+def _filter_moving(z, window, median):
+    """Each column of z (K, T) through its own moving mean / median channel."""
+    out = np.empty_like(z)
+    s = np.empty(window + 1)
+    for c in range(z.shape[1]):
+        for k in range(z.shape[0]):
+            if k == 0:
+                moving_start(s, z[k, c])
+            else:
+                moving_update(s, z[k, c])
+            out[k, c] = moving_median(s) if median else moving_mean(s)
+    return out
 
 
 def _run(kind: str, truth: np.ndarray, window: int = 10, q: float = 0.01, seed: int = 0):
-    """Filter ``TRIALS`` noisy copies of ``truth`` (K,) at once; returns the outputs (K, TRIALS)."""
+    """Filter ``TRIALS`` noisy copies of ``truth`` (K,); returns the outputs (K, TRIALS)."""
     rng = np.random.default_rng(seed)
     z = truth[:, None] + SIGMA * rng.standard_normal((truth.size, TRIALS))
-    on = np.ones(TRIALS, dtype=bool)
-    out = np.empty_like(z)
     if kind == "kf":
         p = RangeKFParams(process_noise=q, measurement_variance=SIGMA**2)
-        buf = kf_reset(p, np.zeros((TRIALS, KF_SLOTS)), on, z[0])
-        out[0] = kf_value(buf)
-        for k in range(1, truth.size):
-            buf = kf_update(p, buf, on, z[k], np.full(TRIALS, DT))
-            out[k] = kf_value(buf)
-        return out
-    value = moving_mean if kind == "mean" else moving_median
-    buf = moving_reset(np.full((TRIALS, moving_slots(window)), np.nan), on, z[0])
-    out[0] = value(buf)
-    for k in range(1, truth.size):
-        buf = moving_update(buf, on, z[k])
-        out[k] = value(buf)
-    return out
+        return _filter_kf(z, DT, p.record())
+    return _filter_moving(z, window, kind == "median")
+
+
+def _ring(readings, window: int) -> np.ndarray:
+    """A moving-window channel state after ``readings`` (moving_start, then moving_update)."""
+    s = np.empty(moving_slots(window))
+    moving_start(s, readings[0])
+    for v in readings[1:]:
+        moving_update(s, v)
+    return s
 
 
 def _rmse(x: np.ndarray) -> float:
@@ -57,40 +83,66 @@ def _rmse(x: np.ndarray) -> float:
 
 
 def test_moving_ring_hand_values():
-    buf = moving_reset(np.full((1, moving_slots(3)), np.nan), np.array([True]), np.array([1.0]))
-    assert moving_mean(buf)[0] == 1.0 and moving_median(buf)[0] == 1.0
+    s = _ring([1.0], 3)
+    np.testing.assert_array_equal(s, [1.0, np.nan, np.nan, 1.0])  # ring (NaN: empty) + count
+    assert moving_mean(s) == 1.0 and moving_median(s) == 1.0
     for v in (2.0, 3.0):
-        buf = moving_update(buf, np.array([True]), np.array([v]))
-    assert moving_mean(buf)[0] == pytest.approx(2.0)
-    buf = moving_update(buf, np.array([True]), np.array([10.0]))  # overwrites the 1.0
-    np.testing.assert_array_equal(buf[0], [10.0, 2.0, 3.0, 4.0])  # ring + count
-    assert moving_mean(buf)[0] == pytest.approx(5.0)
-    assert moving_median(buf)[0] == 3.0
-    buf = moving_update(buf, np.array([False]), np.array([99.0]))  # inactive: unchanged
-    np.testing.assert_array_equal(buf[0], [10.0, 2.0, 3.0, 4.0])
+        moving_update(s, v)
+    assert moving_mean(s) == pytest.approx(2.0)
+    moving_update(s, 10.0)  # overwrites the 1.0
+    np.testing.assert_array_equal(s, [10.0, 2.0, 3.0, 4.0])  # ring + count
+    assert moving_mean(s) == pytest.approx(5.0)
+    assert moving_median(s) == 3.0
+    moving_start(s, 7.0)  # a restart forgets the old readings
+    np.testing.assert_array_equal(s, [7.0, np.nan, np.nan, 1.0])
+    assert moving_mean(s) == 7.0 and moving_median(s) == 7.0
 
 
 def test_median_of_even_count_is_mean_of_middle_two():
-    buf = moving_reset(np.full((1, moving_slots(4)), np.nan), np.array([True]), np.array([4.0]))
-    buf = moving_update(buf, np.array([True]), np.array([1.0]))
-    assert moving_median(buf)[0] == 2.5
-    assert np.isnan(moving_mean(np.full((1, 5), np.nan))[0])  # never started
+    s = _ring([4.0, 1.0], 4)
+    assert moving_median(s) == 2.5
+    assert moving_median(_ring([4.0, 1.0, 3.0, 1.0], 4)) == 2.0  # a tie in the middle
+
+
+_TIES = st.sampled_from([1.0, 2.0, 2.5, 3.0])  # few values: many ties
 
 
 @given(
-    st.lists(st.floats(0.0, 10.0), min_size=1, max_size=30),
-    st.integers(1, 8),
+    st.lists(st.one_of(_TIES, st.floats(0.0, 10.0)), min_size=1, max_size=30),
+    st.integers(1, 12),
+    st.integers(0, 30),
 )
-@settings(max_examples=60, deadline=None)
-def test_moving_filters_equal_numpy_over_the_last_window(readings, window):
-    z = np.array(readings)
-    on = np.array([True])
-    buf = moving_reset(np.full((1, moving_slots(window)), np.nan), on, z[:1])
-    for v in z[1:]:
-        buf = moving_update(buf, on, np.array([v]))
-    last = z[-window:]
-    assert moving_mean(buf)[0] == pytest.approx(np.mean(last), rel=1e-12, abs=1e-12)
-    assert moving_median(buf)[0] == pytest.approx(np.median(last), rel=1e-12, abs=1e-12)
+@settings(max_examples=200, deadline=None)
+def test_moving_filters_equal_numpy_over_the_last_window(readings, window, restart_at):
+    """moving_mean / moving_median == numpy's mean / median of the last W readings since the
+    channel (re)started (the restart at ``restart_at``, if inside the sequence, forgets the
+    readings before it); the median exactly (0.5·(a + b) and (a + b)/2 are the same double)."""
+    s = _ring(readings, window)
+    restart_at = restart_at % len(readings)
+    if restart_at:
+        moving_start(s, readings[restart_at])
+        for v in readings[restart_at + 1 :]:
+            moving_update(s, v)
+    since = np.array(readings[restart_at:])
+    last = since[-window:]
+    assert s[window] == since.size  # readings since the start
+    assert moving_mean(s) == pytest.approx(np.mean(last), rel=1e-12, abs=1e-12)
+    assert moving_median(s) == np.median(last)
+
+
+@given(st.lists(_TIES, min_size=1, max_size=30), st.integers(1, 12))
+@settings(max_examples=100, deadline=None)
+def test_moving_median_with_ties_only(readings, window):
+    assert moving_median(_ring(readings, window)) == np.median(np.array(readings)[-window:])
+
+
+def test_kf_start_state():
+    p = RangeKFParams(process_noise=0.03, measurement_variance=0.01, initial_rate_std=0.2)
+    kr = p.record()
+    assert isinstance(kr, RangeKFRecord) and kr == (0.03, 0.01, 0.2)
+    s = np.full(KF_SLOTS, np.nan)
+    assert kf_start(s, 1.5, kr) == 1.5
+    np.testing.assert_array_equal(s, [1.5, 0.0, 0.01, 0.0, 0.2**2])
 
 
 def test_kf_first_update_hand_computed():
@@ -101,35 +153,44 @@ def test_kf_first_update_hand_computed():
     P = [[0.25 · 0.03, 0.25 · 0.025], [·, 0.04 − 0.625 · 0.025]].
     """
     p = RangeKFParams(process_noise=0.03, measurement_variance=0.01, initial_rate_std=0.1)
-    buf = kf_reset(p, np.zeros((1, KF_SLOTS)), np.array([True]), np.array([1.0]))
-    np.testing.assert_allclose(buf[0], [1.0, 0.0, 0.01, 0.0, 0.01])
-    buf = kf_update(p, buf, np.array([True]), np.array([1.1]), np.array([1.0]))
-    np.testing.assert_allclose(buf[0], [1.075, 0.0625, 0.0075, 0.00625, 0.024375], rtol=1e-12)
+    s = np.empty(KF_SLOTS)
+    kf_start(s, 1.0, p.record())
+    np.testing.assert_allclose(s, [1.0, 0.0, 0.01, 0.0, 0.01])
+    r = kf_update(s, 1.1, 1.0, p.record())
+    np.testing.assert_allclose(s, [1.075, 0.0625, 0.0075, 0.00625, 0.024375], rtol=1e-12)
+    assert r == s[0]
 
 
-def test_kf_equals_filterpy():
-    """The vectorised closed form equals filterpy's KalmanFilter (continuous white noise Q)."""
+@pytest.mark.parametrize(
+    ("q", "r", "rate_std", "seed"),
+    [(0.05, SIGMA**2, 0.3, 3), (0.01, 0.0025, 0.0, 4), (2.0, 1e-4, 1.0, 5), (1e-4, 0.04, 0.3, 6)],
+)
+def test_kf_equals_filterpy(q, r, rate_std, seed):
+    """kf_start / kf_update equal filterpy's KalmanFilter with the same model: x = [r, ṙ],
+    F = [[1, Δt], [0, 1]], Q = Q_continuous_white_noise(Δt, q), H = [1, 0], R; random Δt."""
     from filterpy.common import Q_continuous_white_noise
     from filterpy.kalman import KalmanFilter
 
-    p = RangeKFParams(process_noise=0.05, measurement_variance=SIGMA**2, initial_rate_std=0.3)
-    rng = np.random.default_rng(3)
+    kr = RangeKFParams(process_noise=q, measurement_variance=r, initial_rate_std=rate_std).record()
+    rng = np.random.default_rng(seed)
     dts = rng.uniform(0.01, 0.2, size=60)
-    z = 2.0 + 0.1 * np.r_[0.0, np.cumsum(dts)] + SIGMA * rng.standard_normal(61)
-    buf = kf_reset(p, np.zeros((1, KF_SLOTS)), np.array([True]), z[:1])
+    z = 2.0 + 0.1 * np.r_[0.0, np.cumsum(dts)] + np.sqrt(r) * rng.standard_normal(61)
+    s = np.empty(KF_SLOTS)
+    kf_start(s, z[0], kr)
     kf = KalmanFilter(dim_x=2, dim_z=1)
     kf.x = np.array([z[0], 0.0])
-    kf.P = np.diag([SIGMA**2, 0.3**2])
+    kf.P = np.diag([r, rate_std**2])
     kf.H = np.array([[1.0, 0.0]])
-    kf.R = np.array([[SIGMA**2]])
+    kf.R = np.array([[r]])
     for k, dt in enumerate(dts, start=1):
-        buf = kf_update(p, buf, np.array([True]), z[k : k + 1], np.array([dt]))
+        out = kf_update(s, z[k], dt, kr)
         kf.F = np.array([[1.0, dt], [0.0, 1.0]])
-        kf.Q = Q_continuous_white_noise(dim=2, dt=dt, spectral_density=0.05)
+        kf.Q = Q_continuous_white_noise(dim=2, dt=dt, spectral_density=q)
         kf.predict()
         kf.update(z[k])
-        np.testing.assert_allclose(buf[0, :2], kf.x, rtol=1e-10, atol=1e-12)
-        np.testing.assert_allclose(buf[0, 2:], kf.P[[0, 0, 1], [0, 1, 1]], rtol=1e-9, atol=1e-14)
+        assert out == s[0]
+        np.testing.assert_allclose(s[:2], kf.x, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(s[2:], kf.P[[0, 0, 1], [0, 1, 1]], rtol=1e-9, atol=1e-14)
 
 
 # --- synthetic sequences with known answers ----------------------------------------------

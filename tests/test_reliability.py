@@ -14,6 +14,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from avtflock import cli
+from avtflock.cli import _commands
 from avtflock.io.config import (
     ScenarioError,
     ScenarioWarning,
@@ -66,7 +67,7 @@ def test_every_exception_is_one_line_with_its_exit_code(
 
     monkeypatch.setenv("AVTFLOCK_LOG_DIR", str(tmp_path / "logs"))
     monkeypatch.delenv("AVTFLOCK_DEBUG", raising=False)
-    monkeypatch.setattr(cli, "to_toml", explode)  # `show` calls it after loading
+    monkeypatch.setattr(_commands, "to_toml", explode)  # `show` calls it after loading
     got, err = _main(monkeypatch, capsys, "show", "paper")
     lines = [ln for ln in err.splitlines() if ln.strip()]
     assert got == code, err
@@ -86,7 +87,7 @@ def test_debug_environment_variable_reraises(monkeypatch, capsys):
         raise RuntimeError("boom")
 
     monkeypatch.setenv("AVTFLOCK_DEBUG", "1")
-    monkeypatch.setattr(cli, "to_toml", explode)
+    monkeypatch.setattr(_commands, "to_toml", explode)
     monkeypatch.setattr(sys, "argv", ["avtflock", "show", "paper"])
     with pytest.raises(RuntimeError, match="boom"):
         cli.main()
@@ -125,10 +126,10 @@ def test_cli_refuses_a_huge_run_in_one_line_fast(tmp_path):
 
 
 def test_long_runs_are_announced_with_the_key_to_change(capsys):
-    cli._warn_if_long(load_scenario("paper", {"simulation.dt": 1e-5}))  # 9.5e7 steps
+    _commands._warn_if_long(load_scenario("paper", {"simulation.dt": 1e-5}))  # 9.5e7 steps
     err = capsys.readouterr().err
     assert "warning:" in err and "simulation.dt" in err and "95,000,000 steps" in err
-    cli._warn_if_long(load_scenario("paper"))
+    _commands._warn_if_long(load_scenario("paper"))
     assert capsys.readouterr().err == ""
 
 
@@ -272,7 +273,7 @@ def test_changed_keys_are_the_overrides():
 
 
 def test_figure_titles_show_the_overrides(tmp_path):
-    from avtflock.viz.plots import save_figures
+    from avtflock.viz.run_figures import save_figures
 
     cfg = load_config("paper", {"simulation.duration": 20.0, "simulation.settle_time": 5.0})
     result = simulate(build_scenario(cfg))
@@ -296,7 +297,7 @@ def test_figure_titles_show_the_overrides(tmp_path):
 
 def test_an_unguarded_script_is_told_to_add_the_main_guard(tmp_path, monkeypatch):
     import __main__
-    from avtflock.experiments import sweep
+    from avtflock.experiments import _executors
 
     script = tmp_path / "script.py"
     script.write_text(
@@ -305,9 +306,9 @@ def test_an_unguarded_script_is_told_to_add_the_main_guard(tmp_path, monkeypatch
         "res = run_compare('paper', ['avt', 'raw'], seeds=5)\n"
     )
     monkeypatch.setattr(__main__, "__file__", str(script), raising=False)
-    assert sweep._unguarded_main_call()
+    assert _executors._unguarded_main_call()
     script.write_text(
         "from avtflock.experiments.compare import run_compare\n"
         "if __name__ == '__main__':\n    run_compare('paper', ['avt', 'raw'], seeds=5)\n"
     )
-    assert not sweep._unguarded_main_call()
+    assert not _executors._unguarded_main_call()

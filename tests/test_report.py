@@ -18,8 +18,9 @@ from helpers import invoke, one_error_line, small_swarm
 from avtflock.io.config import load_scenario
 from avtflock.io.rundir import load_run, save_run
 from avtflock.sim.engine import simulate
-from avtflock.viz import report
-from avtflock.viz.plots import FIGURE_FILES, save_figures
+from avtflock.sim.metrics import METRIC_MEANINGS
+from avtflock.viz import html_blocks, report, trajectory_view
+from avtflock.viz.run_figures import FIGURE_FILES, save_figures
 
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMIUM_ARGS = [
@@ -85,7 +86,7 @@ _one_error_line = one_error_line
 
 
 def test_html_page_from_title_and_sections():
-    page = report.html_page(
+    page = html_blocks.html_page(
         "A <b> & c", [("Part one", "<p id='x'>body</p>"), ("Part one", "<i>two</i>")]
     )
     assert page.startswith("<!DOCTYPE html>")
@@ -96,11 +97,11 @@ def test_html_page_from_title_and_sections():
     for i in ids:
         assert f'href="#{i}"' in page
     assert "<script" not in page  # no plotly unless asked for
-    assert "Plotly" in report.html_page("t", [], plotly=True)
+    assert "Plotly" in html_blocks.html_page("t", [], plotly=True)
 
 
 def test_table_and_values():
-    t = report.table_html([["a", "1"]], ["k", "v"], classes=["", "value"], table_id="tt")
+    t = html_blocks.table_html([["a", "1"]], ["k", "v"], classes=["", "value"], table_id="tt")
     assert t.startswith('<table id="tt">') and '<td class="value">1</td>' in t
     assert report.format_value({"3": 0.123456, "6": None}) == "robot 3: 0.1235, robot 6: —"
     assert report.format_value(None) == "—" and report.format_value(2) == "2"
@@ -109,8 +110,8 @@ def test_table_and_values():
 def test_every_metric_key_has_a_meaning(run_dir):
     metrics = load_run(run_dir).metrics
     measured = [k for k in metrics if k not in report.RUN_KEYS]
-    assert measured and all(k in report.METRIC_MEANINGS for k in measured)
-    for label, meaning in report.METRIC_MEANINGS.values():
+    assert measured and all(k in METRIC_MEANINGS for k in measured)
+    for label, meaning in METRIC_MEANINGS.values():
         assert label and meaning.endswith(".") and meaning.count(". ") == 0  # one sentence
 
 
@@ -126,7 +127,7 @@ def test_report_is_self_contained(run_dir):
     assert not re.search(r"""(src|href)\s*=\s*["']?(https?:)?//""", html_only)
     images = re.findall(r'<img alt="[^"]*" src="data:image/png;base64,[A-Za-z0-9+/=]+"', page)
     assert len(images) == len(FIGURE_FILES) == html_only.count("<img")
-    assert report.escape((run_dir / "scenario.toml").read_text()) in page  # the full TOML
+    assert html_blocks.escape((run_dir / "scenario.toml").read_text()) in page  # the full TOML
     assert "[sensors.gps]" in page
     for key in ("position_rmse_m", "lattice_deviation", "connected_fraction"):
         assert key in page
@@ -141,20 +142,20 @@ def test_report_without_gps_denied_robot_or_obstacles(plain_run_dir):
     )
     assert not any((plain_run_dir / f).exists() for f in FIGURE_FILES)
     assert "never have GPS</td><td>none" in page
-    fig = report.trajectory_figure(load_run(plain_run_dir))
+    fig = trajectory_view.trajectory_figure(load_run(plain_run_dir))
     assert all(len(fr.data[3].x) == 0 for fr in fig.frames)  # no estimate to draw
 
 
 def test_trajectory_figure_frames_follow_the_run(run_dir):
     result = load_run(run_dir)
-    fig = report.trajectory_figure(result, max_frames=50)
+    fig = trajectory_view.trajectory_figure(result, max_frames=50)
     assert len(fig.frames) == 50
     assert len(fig.layout.sliders[0].steps) == 50
     idx = np.linspace(0, result.t.size - 1, 50).round().astype(int)
     for fr, k in zip(fig.frames, idx, strict=True):
         np.testing.assert_allclose(fr.data[2].x, result.q_true[k, :, 0], atol=1e-4)
         assert fr.name == f"{result.t[k]:.1f}"
-    assert len(report.trajectory_figure(result).frames) <= report.MAX_FRAMES
+    assert len(trajectory_view.trajectory_figure(result).frames) <= trajectory_view.MAX_FRAMES
 
 
 def test_run_command_writes_and_lists_report(tmp_path):
@@ -269,7 +270,7 @@ def test_browser_loads_page_with_metrics_and_no_errors(report_page, run_dir):
 def test_browser_time_slider_moves_the_robots(report_page, run_dir):
     page, errors, _ = report_page
     result = load_run(run_dir)
-    fig = report.trajectory_figure(result)
+    fig = trajectory_view.trajectory_figure(result)
     frames_idx = [int(np.argmin(np.abs(result.t - float(fr.name)))) for fr in fig.frames]
     before = page.evaluate(_ROBOTS_X)
     np.testing.assert_allclose(before, result.q_true[0, :, 0], atol=1e-4)
@@ -360,18 +361,22 @@ def test_large_swarm_report_is_decimated_and_says_so(swarm_report):
     page = path.read_text()
     assert result.n_robots == 300 and result.t.size == 101
     frames = _embedded(page, "Plotly.addFrames(")
-    n_frames = report.MAX_VIEW_POINTS // report.MAX_VIEW_ROBOTS  # 75 < 101 samples
+    n_frames = (
+        trajectory_view.MAX_VIEW_POINTS // trajectory_view.MAX_VIEW_ROBOTS
+    )  # 75 < 101 samples
     assert len(frames) == n_frames
     shown = [len(fr["data"][2]["x"]) for fr in frames]
-    assert shown == [report.MAX_VIEW_ROBOTS] * n_frames
-    assert sum(shown) <= report.MAX_VIEW_POINTS
-    robots, idx = report.view_sampling(result)
+    assert shown == [trajectory_view.MAX_VIEW_ROBOTS] * n_frames
+    assert sum(shown) <= trajectory_view.MAX_VIEW_POINTS
+    robots, idx = trajectory_view.view_sampling(result)
     np.testing.assert_allclose(frames[-1]["data"][2]["x"], result.q_true[-1, robots, 0], atol=1e-4)
-    assert len(frames[0]["data"][2]["hovertext"]) == report.MAX_VIEW_ROBOTS
+    assert len(frames[0]["data"][2]["hovertext"]) == trajectory_view.MAX_VIEW_ROBOTS
     data = _embedded(page, "Plotly.newPlot(")
     (paths,) = [tr for tr in data if tr.get("name", "").startswith("true paths")]
-    assert sum(v is None for v in paths["x"]) == report.MAX_VIEW_ROBOTS  # one gap per robot
-    assert len(paths["x"]) <= report.MAX_PATH_POINTS + report.MAX_VIEW_ROBOTS
+    assert (
+        sum(v is None for v in paths["x"]) == trajectory_view.MAX_VIEW_ROBOTS
+    )  # one gap per robot
+    assert len(paths["x"]) <= trajectory_view.MAX_PATH_POINTS + trajectory_view.MAX_VIEW_ROBOTS
     note = re.search(r"<p id='view-note'><b>([^<]*)</b>", page).group(1)
     assert note.startswith(
         "Showing 200 of 300 robots (about every 2nd id) at 75 of 101 recorded samples "
@@ -383,7 +388,7 @@ def test_large_swarm_report_is_decimated_and_says_so(swarm_report):
 
 def test_write_report_calls_progress(swarm_report, plain_run_dir, tmp_path):
     _, _, calls = swarm_report
-    total = report.MAX_VIEW_POINTS // report.MAX_VIEW_ROBOTS  # one tick per frame
+    total = trajectory_view.MAX_VIEW_POINTS // trajectory_view.MAX_VIEW_ROBOTS  # one tick per frame
     assert calls == [(k, total) for k in range(1, total + 1)]
     # figures missing from the run directory are drawn first: five more ticks
     seen: list[tuple[int, int]] = []
@@ -391,18 +396,18 @@ def test_write_report_calls_progress(swarm_report, plain_run_dir, tmp_path):
     report.write_report(
         result, plain_run_dir, tmp_path / "r.html", progress=lambda *a: seen.append(a)
     )
-    n_frames = report.view_sampling(result)[1].size
+    n_frames = trajectory_view.view_sampling(result)[1].size
     assert seen == [(k, 5 + n_frames) for k in range(1, 6 + n_frames)]
 
 
 def test_small_runs_show_everything(run_dir):
     result = load_run(run_dir)  # 6 robots, 121 samples
-    robots, frames = report.view_sampling(result)
+    robots, frames = trajectory_view.view_sampling(result)
     assert robots.size == result.n_robots and frames.size == result.t.size
-    assert report.view_note(result, robots, frames) == ""
+    assert trajectory_view.view_note(result, robots, frames) == ""
     assert "view-note" not in (run_dir / "report.html").read_text()
-    _, fewer = report.view_sampling(result, max_frames=50)  # a long run's slider
-    assert report.view_note(result, robots, fewer) == (
+    _, fewer = trajectory_view.view_sampling(result, max_frames=50)  # a long run's slider
+    assert trajectory_view.view_note(result, robots, fewer) == (
         "Showing all 6 robots at 50 of 121 recorded samples (about every 2nd sample), to keep "
         "this page small; every robot and sample is in timeseries.npz (avtflock export writes "
         "them as CSV)."
@@ -423,8 +428,8 @@ def test_browser_large_swarm_page(browser, swarm_report):
     _, path, _ = swarm_report
     page, errors, blocked = _open(browser, path)
     try:
-        assert len(page.evaluate(_ROBOTS_X)) == report.MAX_VIEW_ROBOTS
-        assert len(page.evaluate(_ROBOT_MARKERS)) == report.MAX_VIEW_ROBOTS
+        assert len(page.evaluate(_ROBOTS_X)) == trajectory_view.MAX_VIEW_ROBOTS
+        assert len(page.evaluate(_ROBOT_MARKERS)) == trajectory_view.MAX_VIEW_ROBOTS
         assert "Showing 200 of 300 robots" in page.locator("#view-note").inner_text()
         page.wait_for_timeout(200)
         assert errors == [] and blocked == []

@@ -1,4 +1,8 @@
-"""Tests for avtflock.sensing.ranging (range sensor, GPS, GPS schedules; paper §4, §5)."""
+"""Tests for avtflock.sensing.ranging (range sensor, GPS, odometry, GPS schedules; paper §4, §5).
+
+The readings are kernels of one robot (or one pair) whose noise is a counter-based draw of
+(step, robot, peer); the statistics below loop over those counters.
+"""
 
 from __future__ import annotations
 
@@ -8,50 +12,55 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from hypothesis.extra.numpy import arrays
 
+from avtflock.sensing.noise import (
+    STREAM_DROPOUT,
+    STREAM_RANGE_NOISE,
+    counter_normal,
+    counter_uniform,
+    stream_key,
+)
 from avtflock.sensing.ranging import (
     GPSParams,
     GPSSchedule,
+    OdometryParams,
     RangeSensorParams,
-    measure_ranges,
-    pairwise_ranges,
-    range_readings,
-    read_gps,
+    SensorRecord,
+    gps_fix,
+    odometry_reading,
+    range_reading,
+    select_nearest,
+    sensor_record,
 )
 
-positions_strategy = st.integers(0, 8).flatmap(
-    lambda n: arrays(float, (n, 2), elements=st.floats(-20, 20))
-)
+KEY = np.uint64(stream_key(0))
 
 
-# --- pairwise_ranges -------------------------------------------------------------------------
+def _record(
+    noise_std: float = 0.0,
+    dropout: float = 0.0,
+    gps_std: float = 0.0,
+    v_std: float = 0.0,
+    omega_std: float = 0.0,
+    max_anchors: int = 8,
+) -> SensorRecord:
+    return sensor_record(
+        RangeSensorParams(noise_std=noise_std, dropout=dropout, max_anchors=max_anchors),
+        GPSParams(noise_std=gps_std),
+        OdometryParams(v_noise_std=v_std, omega_noise_std=omega_std),
+    )
 
 
-def test_pairwise_ranges_hand_checked() -> None:
-    positions = np.array([[0.0, 0.0], [3.0, 4.0], [0.0, -1.0]])
-    expected = np.array([[0.0, 5.0, 1.0], [5.0, 0.0, math.sqrt(9 + 25)], [1.0, math.sqrt(34), 0]])
-    np.testing.assert_allclose(pairwise_ranges(positions), expected, rtol=1e-15)
-
-
-@settings(max_examples=100, deadline=None)
-@given(positions_strategy)
-def test_pairwise_ranges_matches_loop(positions: np.ndarray) -> None:
-    d = pairwise_ranges(positions)
-    n = len(positions)
-    assert d.shape == (n, n)
-    loop = np.array(
-        [[math.dist(positions[i], positions[j]) for j in range(n)] for i in range(n)]
-    ).reshape(n, n)
-    np.testing.assert_allclose(d, loop, rtol=1e-12, atol=1e-12)
-    np.testing.assert_array_equal(d, d.T)
-    np.testing.assert_array_equal(np.diag(d), 0.0)
-
-
-@pytest.mark.parametrize("bad", [np.zeros((3, 3)), np.zeros(4), np.array([[0.0, np.nan]])])
-def test_pairwise_ranges_validation(bad: np.ndarray) -> None:
-    with pytest.raises(ValueError, match="positions must"):
-        pairwise_ranges(bad)
+def _select(
+    cand_j: list[int], cand_d: list[float], max_anchors: int, preferred: list[bool] | None = None
+) -> list[bool]:
+    """select_nearest on Python lists; ``preferred`` is indexed by robot (default: none)."""
+    n_robots = max(cand_j, default=0) + 1
+    pref = np.zeros(n_robots, bool) if preferred is None else np.array(preferred, bool)
+    selected = np.zeros(len(cand_j), bool)
+    j, d = np.array(cand_j, np.int64), np.array(cand_d, float)
+    select_nearest(j, d, len(cand_j), max_anchors, pref, selected)
+    return selected.tolist()
 
 
 # --- RangeSensorParams -----------------------------------------------------------------------
@@ -77,147 +86,185 @@ def test_range_params_validation_names_field(kwargs: dict, field: str) -> None:
         RangeSensorParams(**kwargs)
 
 
+@pytest.mark.parametrize("bad", [0, -1, True, 1.5, "2"])
+def test_range_params_max_anchors_validation(bad) -> None:
+    with pytest.raises(ValueError, match="max_anchors"):
+        RangeSensorParams(max_anchors=bad)
+
+
 def test_range_params_defaults_and_frozen() -> None:
     p = RangeSensorParams()
-    assert (p.noise_std, p.max_range, p.dropout) == (0.05, 5.0, 0.0)
+    assert (p.noise_std, p.max_range, p.dropout, p.max_anchors) == (0.05, 5.0, 0.0, 8)
     assert RangeSensorParams(max_range=math.inf).max_range == math.inf
     with pytest.raises(AttributeError):
         p.noise_std = 1.0  # type: ignore[misc]
 
 
-# --- measure_ranges --------------------------------------------------------------------------
-
-
-def test_noise_free_readings_equal_true_ranges() -> None:
-    positions = np.array([[0.0, 0.0], [3.0, 4.0], [1.0, 0.0]])
-    ranges, valid = measure_ranges(
-        RangeSensorParams(noise_std=0.0, max_range=10.0), positions, np.random.default_rng(0)
+def test_sensor_record_flattens_params() -> None:
+    rec = sensor_record(
+        RangeSensorParams(noise_std=0.1, max_range=3.0, dropout=0.2, max_anchors=4),
+        GPSParams(noise_std=0.3),
+        OdometryParams(v_noise_std=0.01, omega_noise_std=0.02),
     )
-    expected_valid = ~np.eye(3, dtype=bool)
-    np.testing.assert_array_equal(valid, expected_valid)
-    np.testing.assert_allclose(ranges[valid], pairwise_ranges(positions)[valid])
-    assert np.isnan(ranges[~valid]).all()
+    assert rec == SensorRecord(
+        range_noise_std=0.1, max_range=3.0, dropout=0.2, max_anchors=4, gps_noise_std=0.3,
+        odometry_v_std=0.01, odometry_omega_std=0.02,
+    )  # fmt: skip
+    assert isinstance(rec.max_anchors, int) and isinstance(rec.max_range, float)
+
+
+# --- select_nearest --------------------------------------------------------------------------
+
+
+def test_max_anchors_keeps_the_nearest() -> None:
+    # Robot 0's partners 1..5 at distances 3, 1, 5, 2, 4 (robot 2 nearest, then robot 4).
+    selected = _select([1, 2, 3, 4, 5], [3.0, 1.0, 5.0, 2.0, 4.0], max_anchors=2)
+    assert selected == [False, True, False, True, False]
+
+
+def test_select_nearest_ties_broken_by_index() -> None:
+    # three candidates at the same distance, listed out of index order: the lower indices win
+    assert _select([7, 3, 5], [1.0, 1.0, 1.0], max_anchors=2) == [False, True, True]
+    # a tie at the boundary only: 4 (d 0.5) first, then 2 beats 6 at d = 1
+    assert _select([6, 4, 2], [1.0, 0.5, 1.0], max_anchors=2) == [False, True, True]
+
+
+def test_preferred_partners_are_selected_first() -> None:
+    """max_anchors = 2 of three candidates: the far preferred one beats the nearer other."""
+    cand_j, cand_d = [1, 2, 3], [1.0, 2.0, 3.0]
+    assert _select(cand_j, cand_d, 2) == [True, True, False]  # the two nearest
+    # both preferred, though farther
+    assert _select(cand_j, cand_d, 2, [False, False, True, True]) == [False, True, True]
+    # the preferred, then the nearest
+    assert _select(cand_j, cand_d, 2, [False, False, False, True]) == [True, False, True]
+
+
+@pytest.mark.parametrize("max_anchors", [3, 4, 100])
+def test_select_nearest_keeps_all_when_few_candidates(max_anchors: int) -> None:
+    # ncand ≤ max_anchors: every candidate, preferred or not, however far
+    preferred = [True, False, False, False, False, True]
+    assert _select([5, 1, 3], [9.0, 1.0, 4.0], max_anchors, preferred) == [True, True, True]
+
+
+def test_select_nearest_reads_and_writes_only_the_first_ncand() -> None:
+    cand_j = np.array([1, 2, 3, 99], np.int64)  # entry 3 is stale: beyond ncand
+    cand_d = np.array([2.0, 1.0, 3.0, -1.0])
+    selected = np.array([False, False, False, True])
+    select_nearest(cand_j, cand_d, 3, 1, np.zeros(4, bool), selected)
+    assert selected.tolist() == [False, True, False, True]
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.integers(1, 12).flatmap(
+        lambda n: st.tuples(
+            st.permutations(list(range(n))),
+            st.lists(st.integers(0, 4), min_size=n, max_size=n),  # few values: many ties
+            st.lists(st.booleans(), min_size=n, max_size=n),
+            st.integers(0, n),
+        )
+    ),
+    st.integers(1, 6),
+)
+def test_select_nearest_equals_sorted_reference(case, max_anchors: int) -> None:
+    order, dist, pref, ncand = case
+    cand_j, cand_d = order[:ncand], [float(d) for d in dist[:ncand]]
+    # reference: sort by (not preferred, distance, index), keep the first max_anchors
+    ranked = sorted(range(ncand), key=lambda a: (not pref[cand_j[a]], cand_d[a], cand_j[a]))
+    keep = set(ranked[:max_anchors])
+    expected = [a in keep for a in range(ncand)]
+    assert _select(cand_j, cand_d, max_anchors, pref) == expected
+    assert sum(expected) == min(ncand, max_anchors)
+
+
+# --- range_reading ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("distance", [0.0, 1e-9, 0.41, 5.0, 1e3])
+def test_noise_free_reading_is_the_true_distance(distance: float) -> None:
+    sr = _record(noise_std=0.0)
+    for k, i, j in [(0, 0, 1), (17, 3, 2), (10**6, 5, 9)]:
+        assert range_reading(KEY, k, i, j, distance, sr) == distance
 
 
 def test_noise_statistics() -> None:
-    # Pairs far apart so that the clip at 0 has no effect (5 m vs sigma 0.05 m).
+    # Pairs 5 m apart so that the clip at 0 has no effect (5 m vs sigma 0.05 m).
     sigma = 0.05
-    positions = np.array([[0.0, 0.0], [5.0, 0.0], [0.0, 5.0], [5.0, 5.0]])
-    params = RangeSensorParams(noise_std=sigma, max_range=10.0)
-    rng = np.random.default_rng(123)
-    k = 5000
-    samples = np.stack([measure_ranges(params, positions, rng)[0] for _ in range(k)])
-    off = ~np.eye(4, dtype=bool)
-    errors = samples[:, off] - pairwise_ranges(positions)[off]  # (k, 12)
+    sr = _record(noise_std=sigma)
+    pairs = [(i, j) for i in range(4) for j in range(4) if i != j]
+    k = 2000
+    errors = np.array(
+        [[range_reading(KEY, step, i, j, 5.0, sr) - 5.0 for i, j in pairs] for step in range(k)]
+    )  # (k, 12)
     # Mean: standard error sigma / sqrt(k); allow 5 standard errors per pair.
     assert np.all(np.abs(errors.mean(axis=0)) < 5 * sigma / math.sqrt(k))
     # Std: standard error of s is about sigma / sqrt(2 (k - 1)).
     assert np.all(np.abs(errors.std(axis=0, ddof=1) - sigma) < 5 * sigma / math.sqrt(2 * (k - 1)))
     # Readings of (i, j) and (j, i) are independent measurements.
-    corr = np.corrcoef(errors[:, 0], samples[:, 1, 0] - 5.0)[0, 1]
+    corr = np.corrcoef(errors[:, pairs.index((0, 1))], errors[:, pairs.index((1, 0))])[0, 1]
     assert abs(corr) < 5 / math.sqrt(k)
 
 
 def test_readings_clipped_at_zero() -> None:
-    positions = np.array([[0.0, 0.0], [0.001, 0.0]])
-    params = RangeSensorParams(noise_std=1.0)
-    rng = np.random.default_rng(5)
-    many = np.stack([measure_ranges(params, positions, rng)[0][0, 1] for _ in range(200)])
+    sr = _record(noise_std=1.0)
+    many = np.array([range_reading(KEY, k, 0, 1, 0.001, sr) for k in range(2000)])
     assert np.all(many >= 0.0)
     assert np.mean(many == 0.0) > 0.3  # about half the draws fall below zero before the clip
 
 
-def test_max_range_mask() -> None:
-    positions = np.array([[0.0, 0.0], [2.0, 0.0], [5.0, 0.0], [5.0001, 0.0]])
-    ranges, valid = measure_ranges(
-        RangeSensorParams(noise_std=0.5, max_range=5.0), positions, np.random.default_rng(0)
+@settings(max_examples=200, deadline=None)
+@given(
+    st.integers(0, 2**31 - 1),
+    st.integers(0, 50),
+    st.integers(0, 50),
+    st.floats(0.0, 100.0),
+    st.floats(0.0, 10.0),
+    st.floats(0.0, 0.99),
+)
+def test_reading_non_negative_or_nan(
+    k: int, i: int, j: int, distance: float, sigma: float, dropout: float
+) -> None:
+    r = range_reading(KEY, k, i, j, distance, _record(noise_std=sigma, dropout=dropout))
+    assert math.isnan(r) or r >= 0.0
+    if dropout == 0.0:
+        assert not math.isnan(r)
+
+
+def test_dropout_0999_loses_almost_every_reading() -> None:
+    sr = _record(noise_std=0.05, dropout=0.999)
+    readings = np.array(
+        [range_reading(KEY, k, i, j, 1.0, sr) for k in range(200) for i in range(4) for j in (5, 6)]
     )
-    true = pairwise_ranges(positions)
-    expected = (true <= 5.0) & ~np.eye(4, dtype=bool)
-    np.testing.assert_array_equal(valid, expected)
-    assert valid[0, 2] and not valid[0, 3]  # exactly at max_range counts, just beyond does not
-    assert np.isnan(ranges[~valid]).all() and np.isfinite(ranges[valid]).all()
+    lost = np.isnan(readings)
+    assert lost.size == 1600
+    assert lost.sum() >= 1590  # expected 1598.4
+    assert np.all(readings[~lost] >= 0.0)
 
 
 @pytest.mark.parametrize("p", [0.1, 0.5])
 def test_dropout_fraction(p: float) -> None:
-    n = 60
-    rng = np.random.default_rng(7)
-    positions = rng.uniform(0, 1, (n, 2))
-    params = RangeSensorParams(dropout=p, max_range=10.0, max_anchors=n)
-    k = 10
-    kept = sum(np.count_nonzero(measure_ranges(params, positions, rng)[1]) for _ in range(k))
-    trials = k * n * (n - 1)
-    lost = 1 - kept / trials
-    assert abs(lost - p) < 5 * math.sqrt(p * (1 - p) / trials)
+    sr = _record(noise_std=0.05, dropout=p)
+    trials = 20_000
+    lost = sum(math.isnan(range_reading(KEY, k, k % 7, 7 + k % 5, 1.0, sr)) for k in range(trials))
+    assert abs(lost / trials - p) < 5 * math.sqrt(p * (1 - p) / trials)
 
 
-def test_requested_mask_and_diagonal() -> None:
-    rng = np.random.default_rng(3)
-    positions = rng.uniform(0, 2, (5, 2))
-    requested = rng.random((5, 5)) < 0.5
-    np.fill_diagonal(requested, True)  # even when requested, i == i is never a reading
-    ranges, valid = measure_ranges(RangeSensorParams(), positions, rng, requested)
-    np.testing.assert_array_equal(valid, requested & ~np.eye(5, dtype=bool))
-    assert not np.diag(valid).any() and np.isnan(np.diag(ranges)).all()
-
-
-@settings(max_examples=50, deadline=None)
-@given(
-    st.integers(0, 7).flatmap(
-        lambda n: st.tuples(
-            arrays(float, (n, 2), elements=st.floats(-4, 4)),
-            arrays(bool, (n, n)),
-        )
-    ),
-    st.integers(0, 2**32 - 1),
-    st.floats(0.0, 0.9),
-)
-def test_same_seed_same_draws_whatever_requested(data, seed: int, dropout: float) -> None:
-    positions, requested = data
-    n = len(positions)
-    params = RangeSensorParams(noise_std=0.1, dropout=dropout)
-    rng_all = np.random.default_rng(seed)
-    rng_some = np.random.default_rng(seed)
-    r_all, v_all = measure_ranges(params, positions, rng_all)
-    r_some, v_some = measure_ranges(params, positions, rng_some, requested)
-    both = v_all & requested
-    np.testing.assert_array_equal(v_some, both)
-    np.testing.assert_array_equal(r_some[both], r_all[both])
-    # Each call consumed exactly one (N, N) normal block and one (N, N) uniform block.
-    ref = np.random.default_rng(seed)
-    ref.standard_normal((n, n))
-    ref.random((n, n))
-    assert rng_all.bit_generator.state == ref.bit_generator.state
-    assert rng_some.bit_generator.state == ref.bit_generator.state
-
-
-def test_stream_independent_of_dropout_and_noise_level() -> None:
-    positions = np.random.default_rng(0).uniform(0, 3, (6, 2))
-    after = []
-    for params in (
-        RangeSensorParams(noise_std=0.0, dropout=0.0),
-        RangeSensorParams(noise_std=0.2, dropout=0.5),
-    ):
-        rng = np.random.default_rng(42)
-        measure_ranges(params, positions, rng)
-        after.append(rng.random(3))
-    ref = np.random.default_rng(42)
-    ref.standard_normal((6, 6))
-    ref.random((6, 6))
-    np.testing.assert_array_equal(after[0], after[1])
-    np.testing.assert_array_equal(after[0], ref.random(3))
-
-
-def test_measure_ranges_validation() -> None:
-    rng = np.random.default_rng(0)
-    positions = np.zeros((3, 2))
-    with pytest.raises(ValueError, match="requested must have shape"):
-        measure_ranges(RangeSensorParams(), positions, rng, np.ones((3, 2), bool))
-    with pytest.raises(ValueError, match="requested must be a boolean"):
-        measure_ranges(RangeSensorParams(), positions, rng, np.ones((3, 3)))
-    with pytest.raises(ValueError, match="positions must"):
-        measure_ranges(RangeSensorParams(), np.zeros((3, 3)), rng)
+def test_reading_draws_independent_of_dropout_and_noise_level() -> None:
+    """The noise of reading (k, i, j) is σ·z with z = counter_normal(key, STREAM_RANGE_NOISE,
+    k, i, j), whatever σ; it is dropped when counter_uniform(key, STREAM_DROPOUT, k, i, j) <
+    dropout; so changing the dropout or the noise level changes no other draw."""
+    d = 10.0
+    for k, i, j in [(0, 0, 1), (1, 1, 0), (5, 2, 7), (123456, 40, 3)]:
+        z = counter_normal(KEY, STREAM_RANGE_NOISE, k, i, j)
+        low = range_reading(KEY, k, i, j, d, _record(noise_std=0.1))
+        high = range_reading(KEY, k, i, j, d, _record(noise_std=0.2))
+        assert low == pytest.approx(d + 0.1 * z, rel=1e-15)
+        assert (high - d) == pytest.approx(2.0 * (low - d), rel=1e-12)
+        with_dropout = range_reading(KEY, k, i, j, d, _record(noise_std=0.1, dropout=0.5))
+        if counter_uniform(KEY, STREAM_DROPOUT, k, i, j) < 0.5:
+            assert math.isnan(with_dropout)
+        else:
+            assert with_dropout == low
 
 
 # --- GPS -------------------------------------------------------------------------------------
@@ -229,37 +276,72 @@ def test_gps_params_validation(bad) -> None:
         GPSParams(noise_std=bad)
 
 
-def test_read_gps_exact_and_nan_rows() -> None:
-    positions = np.array([[1.0, 2.0], [3.0, 4.0], [5.0, 6.0]])
-    available = np.array([True, False, True])
-    fixes = read_gps(GPSParams(), positions, available, np.random.default_rng(0))
-    np.testing.assert_array_equal(fixes[available], positions[available])
-    assert np.isnan(fixes[1]).all()
+def test_gps_fix_exact_without_noise() -> None:
+    sr = _record(gps_std=0.0)
+    for k, i, (x, y) in [(0, 0, (1.0, 2.0)), (9, 1, (3.0, 4.0)), (10**7, 2, (-5.5, 1e-3))]:
+        assert gps_fix(KEY, k, i, x, y, sr) == (x, y)
 
 
-def test_read_gps_noise_statistics_and_stream() -> None:
+def test_gps_fix_noise_statistics() -> None:
     sigma = 0.3
+    sr = _record(gps_std=sigma)
     positions = np.array([[1.0, 2.0], [3.0, 4.0]])
-    rng = np.random.default_rng(9)
     k = 4000
-    fixes = np.stack(
-        [read_gps(GPSParams(sigma), positions, np.array([True, True]), rng) for _ in range(k)]
-    )
+    fixes = np.array(
+        [[gps_fix(KEY, step, i, *positions[i], sr) for i in range(2)] for step in range(k)]
+    )  # (k, 2 robots, 2 axes)
     err = fixes - positions
     assert np.all(np.abs(err.mean(axis=0)) < 5 * sigma / math.sqrt(k))
     assert np.all(np.abs(err.std(axis=0, ddof=1) - sigma) < 5 * sigma / math.sqrt(2 * (k - 1)))
-    # Availability does not change the draws.
-    a = read_gps(GPSParams(sigma), positions, np.array([True, True]), np.random.default_rng(1))
-    b = read_gps(GPSParams(sigma), positions, np.array([False, True]), np.random.default_rng(1))
-    np.testing.assert_array_equal(a[1], b[1])
+    # x and y noise, and the noise of two robots, are independent
+    flat = err.reshape(k, 4)
+    corr = np.corrcoef(flat.T)
+    assert np.all(np.abs(corr[np.triu_indices(4, 1)]) < 5 / math.sqrt(k))
 
 
-def test_read_gps_validation() -> None:
-    rng = np.random.default_rng(0)
-    with pytest.raises(ValueError, match="available must have shape"):
-        read_gps(GPSParams(), np.zeros((3, 2)), np.ones(2, bool), rng)
-    with pytest.raises(ValueError, match="available must be a boolean"):
-        read_gps(GPSParams(), np.zeros((3, 2)), np.ones(3), rng)
+# --- Odometry --------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        ({"v_noise_std": -0.1}, "v_noise_std"),
+        ({"v_noise_std": math.nan}, "v_noise_std"),
+        ({"omega_noise_std": math.inf}, "omega_noise_std"),
+        ({"omega_noise_std": "0.1"}, "omega_noise_std"),
+    ],
+)
+def test_odometry_params_validation(kwargs: dict, field: str) -> None:
+    with pytest.raises(ValueError, match=field):
+        OdometryParams(**kwargs)
+
+
+def test_odometry_exact_without_noise() -> None:
+    sr = _record()
+    for k, i, v, w in [(0, 0, 0.5, -0.1), (3, 7, -1.0, 3.0), (10**6, 2, 0.0, 0.0)]:
+        assert odometry_reading(KEY, k, i, v, w, sr) == (v, w)
+
+
+def test_odometry_noise_depends_on_step_and_robot_and_is_standard_normal() -> None:
+    """Robot i's odometry noise at step k differs between steps, robots and between v and ω,
+    does not depend on the inputs, and is N(0, σ²)."""
+    sr = _record(v_std=1.0, omega_std=1.0)
+    base = odometry_reading(KEY, 17, 3, 0.0, 0.0, sr)
+    assert odometry_reading(KEY, 18, 3, 0.0, 0.0, sr) != base
+    assert odometry_reading(KEY, 17, 4, 0.0, 0.0, sr) != base
+    assert base[0] != base[1]
+    v, w = odometry_reading(KEY, 17, 3, 0.7, -2.0, sr)
+    assert (v - 0.7, w + 2.0) == pytest.approx(base, rel=1e-12, abs=1e-15)
+    z = np.array(
+        [odometry_reading(KEY, k, i, 0.0, 0.0, sr) for k in range(100) for i in range(200)]
+    )
+    assert z.shape == (20_000, 2)
+    flat = z.ravel()
+    assert abs(flat.mean()) < 0.02 and abs(flat.std() - 1.0) < 0.02
+    assert abs(np.corrcoef(z[:, 0], z[:, 1])[0, 1]) < 5 / math.sqrt(len(z))
+    # the levels scale the same draws: σ_v = 0.2, σ_ω = 0.05
+    scaled = odometry_reading(KEY, 17, 3, 0.0, 0.0, _record(v_std=0.2, omega_std=0.05))
+    assert scaled == pytest.approx((0.2 * base[0], 0.05 * base[1]), rel=1e-15)
 
 
 # --- GPSSchedule -----------------------------------------------------------------------------
@@ -357,38 +439,3 @@ def test_from_events_matches_per_robot_rule(case) -> None:
     avail = GPSSchedule.from_events(n, never=sorted(never), lost_at=lost).available(t)
     expected = [i not in never and (i not in lost or t < lost[i]) for i in range(n)]
     assert avail.tolist() == expected
-
-
-def test_max_anchors_keeps_the_nearest() -> None:
-    # Robot 0 at the origin, partners at distances 1..5 along x (given in shuffled order).
-    positions = np.array([[0.0, 0.0], [3.0, 0.0], [1.0, 0.0], [5.0, 0.0], [2.0, 0.0], [4.0, 0.0]])
-    params = RangeSensorParams(noise_std=0.0, max_range=10.0, max_anchors=2)
-    requested = np.zeros((6, 6), dtype=bool)
-    requested[0, 1:] = True
-    z = np.zeros((6, 6))
-    u = np.ones((6, 6))
-    ranges, valid = range_readings(params, positions, z, u, requested)
-    assert set(np.flatnonzero(valid[0])) == {2, 4}  # the two nearest: distances 1 and 2
-    np.testing.assert_array_equal(ranges[0, [2, 4]], [1.0, 2.0])
-    assert not valid[1:].any()
-    with pytest.raises(ValueError, match="max_anchors"):
-        RangeSensorParams(max_anchors=0)
-
-
-def test_preferred_partners_are_selected_first():
-    """max_anchors = 2 of three candidates: the far preferred one beats the nearer other."""
-    from avtflock.sensing.ranging import RangeSensorParams, range_readings
-
-    q = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [3.0, 0.0]])
-    params = RangeSensorParams(noise_std=0.0, max_range=10.0, max_anchors=2)
-    zeros = np.zeros((4, 4))
-    requested = np.zeros((4, 4), dtype=bool)
-    requested[0, 1:] = True
-    _, plain = range_readings(params, q, zeros, np.ones((4, 4)), requested)
-    assert plain[0].tolist() == [False, True, True, False]  # the two nearest
-    preferred = np.array([False, False, True, True])
-    _, pref = range_readings(params, q, zeros, np.ones((4, 4)), requested, preferred=preferred)
-    assert pref[0].tolist() == [False, False, True, True]  # both preferred, though farther
-    preferred = np.array([False, False, False, True])
-    _, one = range_readings(params, q, zeros, np.ones((4, 4)), requested, preferred=preferred)
-    assert one[0].tolist() == [False, True, False, True]  # the preferred, then the nearest

@@ -20,6 +20,7 @@ from pathlib import Path
 import pytest
 from helpers import SRC, run_cli
 
+from avtflock.experiments import _executors
 from avtflock.experiments import sweep as sw
 from avtflock.experiments.sweep import (
     SweepError,
@@ -134,7 +135,7 @@ def test_rerunning_a_finished_sweep_runs_nothing(reference, sweep_file, monkeypa
     def no_run(*args, **kwargs):
         raise AssertionError("a finished run was run again")
 
-    monkeypatch.setattr(sw, "_run_one", no_run)
+    monkeypatch.setattr(_executors, "_run_one", no_run)
     seen = []
     again = run_sweep(
         sweep_file, reference.out_dir, workers=1, progress=lambda d, t: seen.append(d)
@@ -244,14 +245,14 @@ def test_ctrl_c_cancels_and_says_how_many_are_done(sweep_file, tmp_path):
 
 
 def test_a_failing_run_stops_the_sweep_and_keeps_the_others(sweep_file, tmp_path, monkeypatch):
-    real = sw._run_one
+    real = _executors._run_one
 
     def flaky(scenario_toml: str, seed: int):
         if seed == 2:
             raise RuntimeError("boom")
         return real(scenario_toml, seed)
 
-    monkeypatch.setattr(sw, "_run_one", flaky)
+    monkeypatch.setattr(_executors, "_run_one", flaky)
     with pytest.raises(SweepRunError, match=r"seed 2\) failed: RuntimeError: boom"):
         run_sweep(sweep_file, tmp_path, workers=1)
     assert len(list((tmp_path / "runs").glob("*.json"))) == 2  # seeds 0 and 1 of point 1
@@ -259,14 +260,14 @@ def test_a_failing_run_stops_the_sweep_and_keeps_the_others(sweep_file, tmp_path
 
 
 def test_keyboard_interrupt_in_process_becomes_sweep_interrupted(sweep_file, tmp_path, monkeypatch):
-    real = sw._run_one
+    real = _executors._run_one
 
     def interrupted(scenario_toml: str, seed: int):
         if seed == 1:
             raise KeyboardInterrupt
         return real(scenario_toml, seed)
 
-    monkeypatch.setattr(sw, "_run_one", interrupted)
+    monkeypatch.setattr(_executors, "_run_one", interrupted)
     with pytest.raises(SweepInterrupted) as info:
         run_sweep(sweep_file, tmp_path, workers=1)
     assert (info.value.done, info.value.total) == (1, 20)
@@ -354,16 +355,33 @@ def test_without_dask_the_dask_options_exit_2(sweep_file, tmp_path):
         timeout=120,
     )
     assert p.returncode == 2, p.stderr
-    assert "install avtflock[dask]" in p.stderr
+    assert "error: --scheduler/--dask-local need Dask: install avtflock[dask]" in p.stderr
     assert len(p.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "o" / "runs").exists()
 
 
 def test_option_conflicts(sweep_file, tmp_path):
-    with pytest.raises(SweepError, match="exclude each other"):
+    # The library names its parameters, never command-line options.
+    with pytest.raises(SweepError, match="^scheduler= and dask_local=True exclude each other$"):
         run_sweep(sweep_file, tmp_path, scheduler="tcp://127.0.0.1:1", dask_local=True)
-    with pytest.raises(SweepError, match="--workers: not used with --scheduler"):
+    with pytest.raises(SweepError, match="^workers: not used with scheduler= "):
         run_sweep(sweep_file, tmp_path, scheduler="tcp://127.0.0.1:1", workers=2)
+    with pytest.raises(SweepError, match=r"^workers: need at least 1 \(got 0\)$"):
+        run_sweep(sweep_file, tmp_path, workers=0)
+
+
+def test_option_conflicts_are_reported_with_the_options_as_typed(sweep_file, tmp_path):
+    from helpers import invoke, one_error_line
+
+    out = str(tmp_path / "o")
+    line = one_error_line(
+        invoke("sweep", str(sweep_file), "--out", out, "--scheduler", "tcp://x:1", "--dask-local")
+    )
+    assert line == "error: --scheduler and --dask-local exclude each other"
+    line = one_error_line(
+        invoke("sweep", str(sweep_file), "--out", out, "--scheduler", "tcp://x:1", "--workers", "2")
+    )
+    assert line == "error: --workers: not used with --scheduler (the cluster has its workers)"
 
 
 def test_plan_and_relative_scenario_path(tmp_path):
@@ -448,11 +466,11 @@ def test_plot_sweep_draws_one_line_per_other_key(reference, tmp_path):
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    from avtflock.viz import plots
+    from avtflock.viz import sweep_figures
 
     fig = Figure()
     FigureCanvasAgg(fig)
-    ax = plots.plot_sweep(reference, "position_rmse_all_m", ax=fig.subplots())
+    ax = sweep_figures.plot_sweep(reference, "position_rmse_all_m", ax=fig.subplots())
     lines = [c.lines[0] for c in ax.containers]  # errorbar: data line, caps, bars
     assert len(lines) == 2  # robots.count = 6 and 7
     assert all(line.get_gid() == "sweep" for line in lines)
@@ -460,8 +478,8 @@ def test_plot_sweep_draws_one_line_per_other_key(reference, tmp_path):
     x = sorted(lines[0].get_xdata())
     assert x[0] == pytest.approx(0.02, abs=1e-3) and x[1] == pytest.approx(0.05, abs=1e-3)
     with pytest.raises(ValueError, match="not an aggregated metric"):
-        plots.plot_sweep(reference, "nope", ax=ax)
-    paths = plots.save_sweep_figures(reference, tmp_path, metrics=["position_rmse_m.6"])
+        sweep_figures.plot_sweep(reference, "nope", ax=ax)
+    paths = sweep_figures.save_sweep_figures(reference, tmp_path, metrics=["position_rmse_m.6"])
     assert [p.name for p in paths] == ["position_rmse_m.6.png"]
 
 
@@ -469,7 +487,7 @@ def test_plot_sweep_categorical_first_key():
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    from avtflock.viz import plots
+    from avtflock.viz import sweep_figures
 
     agg = [
         {"estimator.kind": kind, "metric": "m", "n": 3, "mean": mean, "std": 0.1, "ci95": 0.2}
@@ -489,5 +507,5 @@ def test_plot_sweep_categorical_first_key():
     )
     fig = Figure()
     FigureCanvasAgg(fig)
-    ax = plots.plot_sweep(result, "m", ax=fig.subplots())
+    ax = sweep_figures.plot_sweep(result, "m", ax=fig.subplots())
     assert [t.get_text() for t in ax.get_xticklabels()] == ["avt", "raw"]

@@ -1,7 +1,8 @@
 """Tests for the unicycle and its offset point (seed paper §4.1, eq. (13)-(17)).
 
-Families: hand values (offset point, kinematics), property (Λ(θ)Λ⁻¹(θ)u = u), saturation,
-convergence order of Euler and RK4 on an exact circle, parameter validation.
+Families: hand values (offset point, kinematics), property (Λ(θ)Λ⁻¹(θ)u = u without
+saturation), saturation of ``offset_inputs``, convergence order of Euler and RK4 on an exact
+circle (``integrate_row``), parameter validation and the compiled record.
 """
 
 from __future__ import annotations
@@ -15,13 +16,31 @@ from hypothesis import strategies as st
 
 from avtflock.model.unicycle import (
     UnicycleParams,
-    integrate_pose,
-    inverse_offset_map,
+    UnicycleRecord,
+    integrate_row,
+    offset_inputs,
     offset_point,
     offset_velocity,
-    saturate_inputs,
     unicycle_rhs,
 )
+
+
+def _unsaturated(offset: float) -> UnicycleRecord:
+    return UnicycleRecord(offset=offset, omega_max=math.inf, speed_max=math.inf, rk4=False)
+
+
+def _step(pose: np.ndarray, inputs: np.ndarray, dt: float, integrator: str) -> np.ndarray:
+    """One step of every robot (a copy; integrate_row works in place, row by row)."""
+    out = np.array(pose, dtype=float)
+    inp = np.ascontiguousarray(inputs, dtype=float)
+    for i in range(out.shape[0]):
+        integrate_row(out, inp, i, dt, integrator == "rk4")
+    return out
+
+
+def _offset_points(pose: np.ndarray, offset: float) -> np.ndarray:
+    return np.array([offset_point(x, y, th, offset) for x, y, th in pose])
+
 
 # ---------------------------------------------------------------------------
 # Offset point and kinematics
@@ -45,30 +64,27 @@ def test_offset_point_hand_values() -> None:
             [0.01 * math.sqrt(2) / 2, 0.01 * math.sqrt(2) / 2],
         ]
     )
-    out = offset_point(poses, 0.01)
+    out = _offset_points(poses, 0.01)
     assert out.shape == (4, 2)
     np.testing.assert_allclose(out, expected, rtol=0, atol=1e-15)
-    # the input pose is not modified
-    assert poses[0, 0] == 0.0
 
 
 def test_offset_point_negative_offset_is_behind() -> None:
     # l = −0.5, θ = 0: the point is 0.5 m behind the axle
-    np.testing.assert_allclose(offset_point(np.array([[2.0, 3.0, 0.0]]), -0.5), [[1.5, 3.0]])
+    np.testing.assert_allclose(offset_point(2.0, 3.0, 0.0, -0.5), [1.5, 3.0])
 
 
 def test_unicycle_rhs_hand_values() -> None:
-    pose = np.array([[5.0, -1.0, math.pi / 2], [0.0, 0.0, math.pi / 3]])
-    inputs = np.array([[2.0, -0.3], [1.0, 0.7]])
     # θ = π/2: [2·0, 2·1, −0.3]; θ = π/3: [cos π/3, sin π/3, 0.7] = [0.5, √3/2, 0.7]
-    expected = np.array([[0.0, 2.0, -0.3], [0.5, math.sqrt(3) / 2, 0.7]])
-    np.testing.assert_allclose(unicycle_rhs(pose, inputs), expected, atol=1e-15)
+    np.testing.assert_allclose(unicycle_rhs(math.pi / 2, 2.0, -0.3), [0.0, 2.0, -0.3], atol=1e-15)
+    np.testing.assert_allclose(
+        unicycle_rhs(math.pi / 3, 1.0, 0.7), [0.5, math.sqrt(3) / 2, 0.7], atol=1e-15
+    )
 
 
 def test_offset_velocity_hand_value() -> None:
     # θ = 0, v = 1, ω = 2, l = 0.1: Λ(0) = [[1, 0], [0, 0.1]] ⇒ q̇_l = (1, 0.2)
-    out = offset_velocity(np.array([0.0]), np.array([[1.0, 2.0]]), 0.1)
-    np.testing.assert_allclose(out, [[1.0, 0.2]])
+    np.testing.assert_allclose(offset_velocity(0.0, 1.0, 2.0, 0.1), [1.0, 0.2])
 
 
 def test_offset_velocity_is_derivative_of_offset_point() -> None:
@@ -76,16 +92,24 @@ def test_offset_velocity_is_derivative_of_offset_point() -> None:
     pose = np.array([[0.3, -0.2, 0.9], [1.0, 1.0, -2.5]])
     inputs = np.array([[0.7, 1.3], [-0.4, 0.2]])
     dt = 1e-6
-    forward = integrate_pose(pose, inputs, dt, "rk4")
-    backward = integrate_pose(pose, inputs, -dt, "rk4")
-    fd = (offset_point(forward, 0.2) - offset_point(backward, 0.2)) / (2 * dt)
-    np.testing.assert_allclose(offset_velocity(pose[:, 2], inputs, 0.2), fd, atol=1e-8)
+    forward = _step(pose, inputs, dt, "rk4")
+    backward = _step(pose, inputs, -dt, "rk4")
+    fd = (_offset_points(forward, 0.2) - _offset_points(backward, 0.2)) / (2 * dt)
+    analytic = np.array(
+        [offset_velocity(p[2], u[0], u[1], 0.2) for p, u in zip(pose, inputs, strict=True)]
+    )
+    np.testing.assert_allclose(analytic, fd, atol=1e-8)
 
 
-def test_inverse_offset_map_hand_value() -> None:
+def test_offset_inputs_hand_value() -> None:
     # θ = π/2, u = (1, 0), l = 0.01: v = cos·1 + sin·0 = 0, ω = (cos·0 − sin·1)/0.01 = −100
-    out = inverse_offset_map(np.array([math.pi / 2]), np.array([[1.0, 0.0]]), 0.01)
-    np.testing.assert_allclose(out, [[0.0, -100.0]], atol=1e-12)
+    np.testing.assert_allclose(
+        offset_inputs(math.pi / 2, 1.0, 0.0, _unsaturated(0.01)), [0.0, -100.0], atol=1e-12
+    )
+    # with Table 1's ω_max = π the turn rate saturates
+    v, w = offset_inputs(math.pi / 2, 1.0, 0.0, UnicycleParams().record())
+    assert v == pytest.approx(0.0, abs=1e-12)
+    assert w == -math.pi
 
 
 angles = st.floats(min_value=-10.0, max_value=10.0)
@@ -96,34 +120,34 @@ offsets = st.one_of(st.floats(min_value=0.001, max_value=2.0), st.floats(-2.0, -
 @settings(max_examples=200, deadline=None)
 @given(theta=angles, ux=speeds, uy=speeds, offset=offsets)
 def test_lambda_inverse_round_trip(theta: float, ux: float, uy: float, offset: float) -> None:
-    th = np.array([theta])
-    u = np.array([[ux, uy]])
-    inputs = inverse_offset_map(th, u, offset)
+    ur = _unsaturated(offset)
+    v, w = offset_inputs(theta, ux, uy, ur)
     # Λ(θ)Λ⁻¹(θ)u = u
-    np.testing.assert_allclose(offset_velocity(th, inputs, offset), u, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(offset_velocity(theta, v, w, offset), [ux, uy], rtol=1e-9, atol=1e-9)
     # and Λ⁻¹(θ)Λ(θ)[v, ω] = [v, ω]
-    vw = np.array([[ux, uy]])
-    back = inverse_offset_map(th, offset_velocity(th, vw, offset), offset)
-    np.testing.assert_allclose(back, vw, rtol=1e-9, atol=1e-9)
+    back = offset_inputs(theta, *offset_velocity(theta, ux, uy, offset), ur)
+    np.testing.assert_allclose(back, [ux, uy], rtol=1e-9, atol=1e-9)
 
 
 # ---------------------------------------------------------------------------
-# Saturation
+# Saturation (offset_inputs)
 # ---------------------------------------------------------------------------
+# At θ = 0 and l = 1, Λ⁻¹(0) = I: offset_inputs returns u itself, saturated.
 
 
-def test_saturate_inputs_clamps_omega() -> None:
-    params = UnicycleParams(omega_max=math.pi)
-    inputs = np.array([[0.5, 100.0], [0.5, -100.0], [0.5, 1.0], [-7.0, -math.pi]])
-    out = saturate_inputs(inputs, params)
+def test_offset_inputs_clamp_omega() -> None:
+    ur = UnicycleParams(offset=1.0, omega_max=math.pi).record()
+    inputs = [(0.5, 100.0), (0.5, -100.0), (0.5, 1.0), (-7.0, -math.pi)]
+    out = np.array([offset_inputs(0.0, v, w, ur) for v, w in inputs])
     np.testing.assert_array_equal(out[:, 1], [math.pi, -math.pi, 1.0, -math.pi])
     # v untouched without a speed limit (default inf)
-    np.testing.assert_array_equal(out[:, 0], inputs[:, 0])
+    np.testing.assert_array_equal(out[:, 0], [v for v, _ in inputs])
 
 
-def test_saturate_inputs_clamps_speed() -> None:
-    params = UnicycleParams(omega_max=1.0, speed_max=0.3)
-    out = saturate_inputs(np.array([[2.0, 0.5], [-2.0, -2.0], [0.1, 0.0]]), params)
+def test_offset_inputs_clamp_speed() -> None:
+    ur = UnicycleParams(offset=1.0, omega_max=1.0, speed_max=0.3).record()
+    inputs = [(2.0, 0.5), (-2.0, -2.0), (0.1, 0.0)]
+    out = np.array([offset_inputs(0.0, v, w, ur) for v, w in inputs])
     np.testing.assert_array_equal(out, [[0.3, 0.5], [-0.3, -1.0], [0.1, 0.0]])
 
 
@@ -146,7 +170,7 @@ def _circle_error(dt: float, integrator: str) -> float:
     steps = round(T_END / dt)
     assert steps * dt == pytest.approx(T_END)
     for _ in range(steps):
-        pose = integrate_pose(pose, inputs, dt, integrator)  # type: ignore[arg-type]
+        integrate_row(pose, inputs, 0, dt, integrator == "rk4")
     return float(np.linalg.norm(pose[0, :2] - _exact_circle(T_END)[:2]))
 
 
@@ -155,7 +179,7 @@ def test_circle_radius_is_two() -> None:
     pose = np.zeros((1, 3))
     radii = []
     for _ in range(200):
-        pose = integrate_pose(pose, np.array([[V, OMEGA]]), 0.05, "rk4")
+        integrate_row(pose, np.array([[V, OMEGA]]), 0, 0.05, True)
         radii.append(math.hypot(pose[0, 0], pose[0, 1] - 2.0))
     np.testing.assert_allclose(radii, 2.0, atol=1e-7)
 
@@ -178,26 +202,33 @@ def test_convergence_order(integrator: str, order: float) -> None:
 
 def test_heading_integrated_exactly_with_constant_omega() -> None:
     # θ̇ = ω is constant, so both schemes give θ = ωT exactly (up to rounding).
-    for integrator in ("euler", "rk4"):
+    for rk4 in (False, True):
         pose = np.zeros((1, 3))
         for _ in range(40):
-            pose = integrate_pose(pose, np.array([[V, OMEGA]]), 0.1, integrator)  # type: ignore[arg-type]
+            integrate_row(pose, np.array([[V, OMEGA]]), 0, 0.1, rk4)
         assert pose[0, 2] == pytest.approx(OMEGA * T_END, abs=1e-12)  # 0.5·4 = 2 rad
 
 
 def test_euler_step_hand_value() -> None:
     # (0, 0, π/2), v = 2, ω = 1, dt = 0.1: x += 0.1·2·cos(π/2) = 0, y += 0.2, θ += 0.1
-    out = integrate_pose(np.array([[0.0, 0.0, math.pi / 2]]), np.array([[2.0, 1.0]]), 0.1, "euler")
-    np.testing.assert_allclose(out, [[0.0, 0.2, math.pi / 2 + 0.1]], atol=1e-15)
+    pose = np.array([[0.0, 0.0, math.pi / 2]])
+    integrate_row(pose, np.array([[2.0, 1.0]]), 0, 0.1, False)
+    np.testing.assert_allclose(pose, [[0.0, 0.2, math.pi / 2 + 0.1]], atol=1e-15)
 
 
-def test_integrate_pose_rejects_unknown_integrator() -> None:
-    with pytest.raises(ValueError):
-        integrate_pose(np.zeros((1, 3)), np.array([[1.0, 0.5]]), 0.1, "Euler")  # type: ignore[arg-type]
+def test_integrate_row_moves_only_robot_i() -> None:
+    pose = np.array([[0.0, 0.0, 0.0], [1.0, 2.0, 0.5], [-1.0, 3.0, 2.0]])
+    inputs = np.array([[1.0, 1.0], [2.0, -1.0], [0.5, 0.3]])
+    before = pose.copy()
+    for rk4 in (False, True):
+        integrate_row(pose, inputs, 1, 0.1, rk4)
+        np.testing.assert_array_equal(pose[[0, 2]], before[[0, 2]])
+        np.testing.assert_array_equal(inputs, [[1.0, 1.0], [2.0, -1.0], [0.5, 0.3]])
+    assert not np.array_equal(pose[1], before[1])
 
 
 # ---------------------------------------------------------------------------
-# Parameter validation
+# Parameter validation and record
 # ---------------------------------------------------------------------------
 
 
@@ -207,6 +238,13 @@ def test_params_defaults_table1() -> None:
     assert p.omega_max == math.pi
     assert p.speed_max == math.inf
     assert p.integrator == "euler"
+
+
+def test_record_carries_params_and_integrator_flag() -> None:
+    assert UnicycleParams().record() == (0.01, math.pi, math.inf, False)
+    rec = UnicycleParams(offset=-0.05, omega_max=2.0, speed_max=0.7, integrator="rk4").record()
+    assert isinstance(rec, UnicycleRecord)
+    assert (rec.offset, rec.omega_max, rec.speed_max, rec.rk4) == (-0.05, 2.0, 0.7, True)
 
 
 @pytest.mark.parametrize(

@@ -17,14 +17,17 @@ Seed paper: "Dynamic Position Estimation and Flocking Control in Multi-Robot Sys
 R. Olfati-Saber, IEEE TAC 51(3):401-420, 2006.
 """
 
-from avtflock.estimation.avt import AdaptiveValueTracker, AVTParams, AVTState, Feedback
+from avtflock.estimation.avt import AdaptiveValueTracker, AVTParams, Feedback
 from avtflock.estimation.multilateration import (
     DegenerateGeometryError,
     multilaterate,
     multilaterate_batch,
 )
+from avtflock.estimation.registry import ESTIMATOR_KINDS
+from avtflock.experiments.compare import run_compare
+from avtflock.experiments.sweep import load_sweep, run_sweep
 from avtflock.io.config import ScenarioError, ScenarioWarning, builtin_scenarios, load_scenario
-from avtflock.io.rundir import RunDirectoryError, load_series, save_run
+from avtflock.io.rundir import RunDirectoryError, load_run, load_series, save_run
 from avtflock.io.staging import OutputDirectoryError, RunDirectoryBusyError, run_directory
 from avtflock.sim.engine import simulate
 from avtflock.sim.results import SimulationResult
@@ -32,9 +35,11 @@ from avtflock.sim.scenario import Scenario
 
 __version__ = "0.1.0"
 
+#: The public API (tests/test_api.py keeps it curated): run a scenario, read and write run
+#: directories, sweeps and comparisons, the AVT and multilateration as standalone tools.
 __all__ = [
+    "ESTIMATOR_KINDS",
     "AVTParams",
-    "AVTState",
     "AdaptiveValueTracker",
     "DegenerateGeometryError",
     "Feedback",
@@ -47,11 +52,15 @@ __all__ = [
     "SimulationResult",
     "__version__",
     "builtin_scenarios",
+    "load_run",
     "load_scenario",
     "load_series",
+    "load_sweep",
     "multilaterate",
     "multilaterate_batch",
+    "run_compare",
     "run_directory",
+    "run_sweep",
     "save_run",
     "simulate",
 ]

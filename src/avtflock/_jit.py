@@ -24,12 +24,20 @@ import ast
 import hashlib
 import sys
 import types
+import warnings
 from collections.abc import Callable
 from functools import cache
 from pathlib import Path
 from typing import Any
 
 from numba import njit
+from numba.core.errors import NumbaExperimentalFeatureWarning
+
+# The estimator registry dispatches over a tuple of compiled kernels (numba.literal_unroll):
+# numba calls that its "first-class function type" feature and warns at every compile.
+warnings.filterwarnings(
+    "ignore", message="First-class function type", category=NumbaExperimentalFeatureWarning
+)
 
 #: Hex digits of the source hash in a kernel's name.
 SALT_DIGITS = 12

@@ -1,16 +1,14 @@
 """Adaptive Value Tracking (AVT): a sign-driven search for a moving scalar.
 
 The paper (§4.2, Algorithm 1) runs one AVT per robot pair to smooth noisy range
-measurements before multilateration. This module offers the tracker twice:
+measurements before multilateration. This module holds:
 
-* :class:`AdaptiveValueTracker`, a plain scalar object. It is the reference
-  implementation, written to read like the rule it implements, and it does not
-  use the vectorised code.
-* Pure functions over frozen state (:func:`avt_init`, :func:`avt_reset`,
-  :func:`avt_feedback`, :func:`avt_adjust`, :func:`avt_track`) that advance
-  every channel of an array at once (one channel per robot pair, e.g. shape
-  ``(N, N)``). They give the same numbers, bit for bit, as a loop of scalar
-  trackers; the tests check this.
+* :class:`AdaptiveValueTracker`, a plain scalar object written to read like the
+  rule it implements: the public API and the independent check of the kernels.
+* The kernels the simulator runs (:func:`avt_start`, :func:`avt_update`,
+  :func:`avt_feedback`), compiled with numba, on one channel's scalars with the
+  parameters as an :class:`AVTRecord`; the tests check them bit for bit against
+  the scalar class.
 
 Step rule, from the previous feedback ``p`` and the current feedback ``f``
 (NOTES.md, "Adaptive Value Tracking"):
@@ -52,42 +50,39 @@ References
 from __future__ import annotations
 
 import enum
-import functools
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
-import numpy as np
+from avtflock._jit import kernel
+from avtflock.estimation._plugin import Estimator
 
 __all__ = [
     "DEFAULT_DECREASE_FACTOR",
     "DEFAULT_INCREASE_FACTOR",
     "NO_FEEDBACK",
     "AVTParams",
-    "AVTState",
+    "AVTRecord",
     "AdaptiveValueTracker",
     "Feedback",
-    "avt_adjust",
     "avt_feedback",
-    "avt_init",
-    "avt_reset",
-    "avt_track",
+    "avt_start",
+    "avt_update",
 ]
 
 #: λ_inc of the reference library (NOTES.md): step growth on a repeated direction.
 DEFAULT_INCREASE_FACTOR: float = 2.0
 #: λ_dec of the reference library (NOTES.md): step shrink on a reversal or PRESERVE.
 DEFAULT_DECREASE_FACTOR: float = 3.0
-#: Code in :attr:`AVTState.last_feedback` meaning "no feedback yet". As a value in a
-#: feedback array passed to :func:`avt_adjust` it means "no step on this channel".
+#: Code of a channel's last feedback meaning "no feedback yet".
 NO_FEEDBACK: int = 2
-_NO_FEEDBACK_I8 = np.int8(NO_FEEDBACK)
 
 
 class Feedback(enum.IntEnum):
     """Feedback given to an AVT by its owner (paper §4.2: ↑, ↓, ≈).
 
     The integer values are the direction in which the value moves, and are the
-    codes used by the vectorised functions.
+    codes the kernels use (:func:`avt_feedback`).
     """
 
     DECREASE = -1
@@ -363,8 +358,9 @@ class AdaptiveValueTracker:
         ----------
         measurement : float
             New estimate of the target (e.g. a measured range, m). NaN means
-            "no measurement this step" and leaves the tracker untouched, as the
-            vectorised :func:`avt_track` does.
+            "no measurement this step" and leaves the tracker untouched (the
+            simulator never feeds NaN to :func:`avt_update`: a dropped reading is
+            no reading).
         tolerance : float, default 0.0
             Half-width of the PRESERVE band, >= 0, units of the value. The
             paper's Algorithm 1 is ``tolerance = 0``; with noisy data an error of
@@ -392,13 +388,13 @@ class AdaptiveValueTracker:
 
 
 # ---------------------------------------------------------------------------
-# Vectorised form: pure functions over frozen state
+# The compiled kernels
 # ---------------------------------------------------------------------------
 
 
 @dataclass(frozen=True)
 class AVTParams:
-    """Parameters shared by every channel of a vectorised AVT.
+    """Parameters shared by every AVT channel of a run.
 
     Attributes
     ----------
@@ -460,358 +456,142 @@ class AVTParams:
         )
         _check_tolerance(self.tolerance)
 
-    # A cached_property, not a field: it stays out of dataclasses.fields() (and so out of any
-    # TOML round trip) and is built once per parameter set, not once per time step.
-    @functools.cached_property
-    def _feedback_tables(self) -> tuple[np.ndarray, np.ndarray]:
-        edges = np.array([-self.tolerance, np.nextafter(self.tolerance, np.inf), np.nan])
-        bin_to_code = np.array(
-            [Feedback.INCREASE, Feedback.PRESERVE, Feedback.DECREASE, NO_FEEDBACK], dtype=np.int8
-        )
-        for table in (edges, bin_to_code):
-            table.flags.writeable = False
-        return edges, bin_to_code
-
-    @functools.cached_property
-    def _step_tables(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        return _build_step_tables(
-            self.increase_factor, self.decrease_factor, self.boost_after_preserve
-        )
+    def record(self) -> AVTRecord:
+        """These parameters as the :class:`AVTRecord` the compiled kernels take."""
+        return AVTRecord(
+            self.v_min, self.v_max, self.delta_min, self.delta_max, self.increase_factor,
+            self.decrease_factor, self.boost_after_preserve, self.tolerance,
+        )  # fmt: skip
 
 
-# eq=False: a generated __eq__ would compare arrays and raise on truth value.
-@dataclass(frozen=True, eq=False)
-class AVTState:
-    """State of a bank of AVT channels, all of one shape ``S``.
+class AVTRecord(NamedTuple):
+    """:class:`AVTParams` for the compiled kernels (same names)."""
+
+    v_min: float
+    v_max: float
+    delta_min: float
+    delta_max: float
+    increase_factor: float
+    decrease_factor: float
+    boost_after_preserve: bool
+    tolerance: float
+
+
+@kernel(inline="always")
+def avt_feedback(value: float, measurement: float, tolerance: float) -> int:
+    """Algorithm 1's feedback: INCREASE (+1) if v < m − tol, DECREASE (−1) if v > m + tol,
+    else PRESERVE (0)."""
+    err = value - measurement
+    if err < -tolerance:
+        return 1
+    if err > tolerance:
+        return -1
+    return 0
+
+
+@kernel(inline="always")
+def avt_start(reading: float, ar: AVTRecord) -> tuple[float, float, int]:
+    """A channel's state (v, Δ, p) after its first reading: v = the reading clamped to the
+    search space, Δ = Δ_min, no feedback yet."""
+    return min(max(reading, ar.v_min), ar.v_max), ar.delta_min, NO_FEEDBACK
+
+
+@kernel(inline="always")
+def avt_update(
+    value: float, delta: float, last: int, reading: float, ar: AVTRecord
+) -> tuple[float, float, int]:
+    """One reading on an AVT channel (paper §4.2, Algorithm 1, with the step rule of the
+    module docstring): returns the new (v, Δ, p)."""
+    f = avt_feedback(value, reading, ar.tolerance)
+    mul = 1.0
+    div = 1.0
+    if f == 0:
+        div = ar.decrease_factor
+    elif last == NO_FEEDBACK:
+        pass
+    elif last == 0:
+        if ar.boost_after_preserve:
+            mul = ar.increase_factor
+    elif last == f:
+        mul = ar.increase_factor
+    else:
+        div = ar.decrease_factor
+    d = delta * mul / div
+    d = min(max(d, ar.delta_min), ar.delta_max)
+    v = value + f * d
+    return min(max(v, ar.v_min), ar.v_max), d, f
+
+
+# ---------------------------------------------------------------------------
+# The AVT as a range filter of the simulator (estimator.kind = "avt")
+# ---------------------------------------------------------------------------
+
+#: Upper bound of the AVT's search space beyond the sensor's range, in noise σ.
+V_MAX_NOISE_SIGMAS = 6.0
+
+
+@dataclass(frozen=True)
+class AVTFilterParams:
+    """``[estimator.avt]``: the AVT of every range channel (paper §4.2, Algorithm 1).
 
     Attributes
     ----------
-    value : numpy.ndarray, shape S, float64
-        Proposed values v (units of the tracked quantity, e.g. m).
-    delta : numpy.ndarray, shape S, float64
-        Current steps Δ, in [delta_min, delta_max].
-    last_feedback : numpy.ndarray, shape S, int8
-        Previous feedback per channel: -1, 0, 1 (:class:`Feedback`) or
-        :data:`NO_FEEDBACK` before the first.
+    delta_min, delta_max : float, m — step bounds, 0 < Δ_min < Δ_max (Δ_min is the precision:
+        keep it well below the range noise).
+    increase_factor, decrease_factor : float > 1 — λ_inc, λ_dec.
+    boost_after_preserve : bool — the reference library's variant of the step rule.
+    tolerance : float ≥ 0, m — |error| ≤ tolerance gives PRESERVE.
     """
 
-    value: np.ndarray
-    delta: np.ndarray
-    last_feedback: np.ndarray
+    delta_min: float = 0.001
+    delta_max: float = 0.05
+    increase_factor: float = DEFAULT_INCREASE_FACTOR
+    decrease_factor: float = DEFAULT_DECREASE_FACTOR
+    boost_after_preserve: bool = False
+    tolerance: float = 0.0
 
-
-def _resolve_initial_delta(params: AVTParams, initial_delta: float | None) -> float:
-    if initial_delta is None:
-        return params.delta_max
-    initial_delta = float(initial_delta)
-    _check_initial_delta(initial_delta, params.delta_min, params.delta_max)
-    return initial_delta
-
-
-def avt_init(
-    params: AVTParams, initial: np.ndarray, initial_delta: float | None = None
-) -> AVTState:
-    """Start a bank of AVT channels.
-
-    Parameters
-    ----------
-    params : AVTParams
-    initial : array_like, shape S
-        Starting values, each within [v_min, v_max] (units of the value).
-        Use ``np.full(S, (v_min + v_max) / 2)`` for the scalar class's default.
-    initial_delta : float, optional
-        Starting step of every channel, within [delta_min, delta_max].
-        Default ``delta_max``.
-
-    Returns
-    -------
-    AVTState
-        Fresh arrays of shape S; ``last_feedback`` is :data:`NO_FEEDBACK`.
-
-    Raises
-    ------
-    ValueError
-        If a value of ``initial`` is outside [v_min, v_max] (or NaN), or
-        ``initial_delta`` is outside [delta_min, delta_max].
-
-    References
-    ----------
-    NOTES.md "Adaptive Value Tracking" (state and defaults).
-    """
-    value = np.array(initial, dtype=np.float64)  # copy: never alias the caller's array
-    # Written as `not (ok)` so that NaN counts as outside.
-    bad = ~((value >= params.v_min) & (value <= params.v_max))
-    if bad.any():
-        raise ValueError(
-            f"initial must be within [v_min, v_max] = [{params.v_min!r}, {params.v_max!r}] "
-            f"(got {np.count_nonzero(bad)} value(s) outside or NaN, e.g. {value[bad].flat[0]!r})"
+    def tracker_params(self, sensors) -> AVTParams:
+        """The AVTParams of a channel: values searched in [0, max_range + 6σ] (a range)."""
+        return AVTParams(
+            v_min=0.0,
+            v_max=sensors.max_range + V_MAX_NOISE_SIGMAS * sensors.noise_std,
+            delta_min=self.delta_min,
+            delta_max=self.delta_max,
+            increase_factor=self.increase_factor,
+            decrease_factor=self.decrease_factor,
+            boost_after_preserve=self.boost_after_preserve,
+            tolerance=self.tolerance,
         )
-    delta0 = _resolve_initial_delta(params, initial_delta)
-    return AVTState(
-        value=value,
-        delta=np.full(value.shape, delta0, dtype=np.float64),
-        last_feedback=np.full(value.shape, NO_FEEDBACK, dtype=np.int8),
-    )
 
 
-def avt_reset(
-    params: AVTParams,
-    state: AVTState,
-    mask: np.ndarray,
-    values: np.ndarray,
-    initial_delta: float | None = None,
-) -> AVTState:
-    """Restart the channels selected by ``mask``; leave the others unchanged.
-
-    Used when a pair's tracker must start over (e.g. a robot loses GPS and its
-    range trackers are seeded from the current measurement).
-
-    Parameters
-    ----------
-    params : AVTParams
-    state : AVTState
-        Current state, shape S.
-    mask : array_like of bool, broadcastable to S
-        Channels to restart.
-    values : array_like, broadcastable to S
-        New starting values; clamped into [v_min, v_max]. Only the entries
-        where ``mask`` is True are used and they must not be NaN.
-    initial_delta : float, optional
-        Step of the restarted channels, within [delta_min, delta_max].
-        Default ``delta_max``.
-
-    Returns
-    -------
-    AVTState
-        New state, shape S. Restarted channels have ``last_feedback ==
-        NO_FEEDBACK``. If ``mask`` selects nothing, ``state`` itself is
-        returned (states are never mutated, so sharing is safe).
-
-    Raises
-    ------
-    ValueError
-        If a selected value is NaN, ``initial_delta`` is out of range, or a
-        shape does not broadcast to S.
-
-    References
-    ----------
-    NOTES.md "Adaptive Value Tracking" (state and defaults).
-    """
-    shape = state.value.shape
-    delta0 = _resolve_initial_delta(params, initial_delta)
-    mask = np.asarray(mask, dtype=bool)
-    _check_broadcast("mask", mask.shape, shape)
-    if not mask.any():  # the usual per-step case: nothing to restart
-        return state
-    values = np.asarray(values, dtype=np.float64)
-    _check_broadcast("values", values.shape, shape)
-    if (mask & np.isnan(values)).any():
-        raise ValueError("values must not be NaN where mask is True")
-    start = np.minimum(np.maximum(values, params.v_min), params.v_max)
-    return AVTState(
-        value=np.where(mask, start, state.value),
-        delta=np.where(mask, delta0, state.delta),
-        last_feedback=np.where(mask, _NO_FEEDBACK_I8, state.last_feedback),
-    )
+@kernel
+def avt_channel_start(s, reading: float, p) -> float:
+    """A channel's first reading: state s = [v, Δ, p] from :func:`avt_start`; returns v."""
+    v, d, f = avt_start(reading, p.avt)
+    s[0] = v
+    s[1] = d
+    s[2] = f
+    return v
 
 
-def avt_feedback(params: AVTParams, value: np.ndarray, measurement: np.ndarray) -> np.ndarray:
-    """Feedback of Algorithm 1 for every channel.
-
-    ``error = value − measurement``; ``error < −tol`` → INCREASE (+1),
-    ``error > tol`` → DECREASE (−1), otherwise PRESERVE (0), with
-    ``tol = params.tolerance``.
-
-    Parameters
-    ----------
-    params : AVTParams
-    value : array_like, shape S
-        Current proposed values (e.g. ``state.value``).
-    measurement : array_like, broadcastable with ``value``
-        New measurements of the targets; NaN means "no measurement".
-
-    Returns
-    -------
-    numpy.ndarray, int8, the broadcast shape of the inputs
-        Feedback codes -1, 0, 1; :data:`NO_FEEDBACK` where the measurement is
-        NaN, which :func:`avt_adjust` treats as "no step" (a NaN must not shrink
-        the step as a PRESERVE would).
-
-    References
-    ----------
-    Seed paper Algorithm 1; NOTES.md (tolerance band).
-    """
-    # Bin the error against the band: edges [-tol, next float above tol, NaN] with
-    # side="right" give bin 0 iff error < -tol, 1 iff -tol <= error <= tol, 2 iff
-    # error > tol (±inf included), and 3 iff error is NaN (searchsorted orders NaN last).
-    edges, bin_to_code = params._feedback_tables
-    return bin_to_code[edges.searchsorted(np.subtract(value, measurement), side="right")]
+@kernel
+def avt_channel_update(s, reading: float, dt: float, p) -> float:
+    """One more reading: :func:`avt_update` on the channel's state; returns v."""
+    v, d, f = avt_update(s[0], s[1], int(s[2]), reading, p.avt)
+    s[0] = v
+    s[1] = d
+    s[2] = f
+    return v
 
 
-def _build_step_tables(
-    increase_factor: float, decrease_factor: float, boost_after_preserve: bool
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Tabulate the step rule over every (feedback f, previous feedback p) pair.
-
-    Entry ``4 * f + p`` (Python's negative indices wrap, so the 16 pairs of
-    f, p ∈ {-1, 0, 1, NO_FEEDBACK} land on 16 distinct slots of a length-16
-    table) holds: the multiplier and divisor of Δ, the direction v moves in, and
-    the new previous feedback. ``f == NO_FEEDBACK`` is the identity step.
-    Multiplier and divisor are kept apart so that Δ·λ_inc and Δ/λ_dec are
-    computed exactly as the scalar class computes them (Δ·(1/λ_dec) can differ
-    from Δ/λ_dec in the last bit).
-    """
-    mul = np.ones(16)
-    div = np.ones(16)
-    move = np.zeros(16)
-    last = np.zeros(16, dtype=np.int8)
-    codes = (-1, 0, 1, NO_FEEDBACK)
-    for f in codes:
-        for p in codes:
-            i = 4 * f + p
-            if f == NO_FEEDBACK:
-                last[i] = p
-                continue
-            last[i] = f
-            move[i] = f
-            if f == 0:
-                div[i] = decrease_factor
-            elif p == NO_FEEDBACK:
-                pass
-            elif p == 0:
-                if boost_after_preserve:
-                    mul[i] = increase_factor
-            elif p == f:
-                mul[i] = increase_factor
-            else:
-                div[i] = decrease_factor
-    for table in (mul, div, move, last):
-        table.flags.writeable = False
-    return mul, div, move, last
-
-
-def _check_broadcast(name: str, shape: tuple[int, ...], target: tuple[int, ...]) -> None:
-    if shape == target:  # the per-step case: skip the slower general check
-        return
-    try:
-        ok = np.broadcast_shapes(shape, target) == target
-    except ValueError:
-        ok = False
-    if not ok:
-        raise ValueError(f"{name} must be broadcastable to the state shape {target} (got {shape})")
-
-
-def _adjust(
-    params: AVTParams, state: AVTState, f: np.ndarray, active: np.ndarray | None
-) -> AVTState:
-    # The unchecked kernel shared by avt_adjust and avt_track: f holds valid int8 codes.
-    if active is not None:
-        # An inactive channel is one with no feedback: its table row is the identity.
-        f = np.where(active, f, _NO_FEEDBACK_I8)
-    mul, div, move, last = params._step_tables
-    # intp index: fancy indexing with int8 would convert it once per table.
-    i = (4 * f + state.last_feedback).astype(np.intp)
-    # Δ first (step rule), then v by the new Δ (value rule); both clamped. Identity rows
-    # give Δ·1/1 and v + 0·Δ, which leave an in-range state bit-for-bit unchanged.
-    delta = state.delta * mul[i] / div[i]
-    delta = np.minimum(np.maximum(delta, params.delta_min), params.delta_max)
-    value = state.value + move[i] * delta
-    value = np.minimum(np.maximum(value, params.v_min), params.v_max)
-    return AVTState(value=value, delta=delta, last_feedback=last[i])
-
-
-def avt_adjust(
-    params: AVTParams,
-    state: AVTState,
-    feedback: np.ndarray,
-    active: np.ndarray | None = None,
-) -> AVTState:
-    """Apply one feedback per channel: update Δ, then move v (paper §4.2).
-
-    Same numbers as :meth:`AdaptiveValueTracker.adjust` on each channel.
-
-    Parameters
-    ----------
-    params : AVTParams
-    state : AVTState
-        Current state, shape S. Not modified.
-    feedback : array_like of int, broadcastable to S
-        Codes -1 (DECREASE), 0 (PRESERVE), 1 (INCREASE), or :data:`NO_FEEDBACK`
-        for "no step on this channel" (as :func:`avt_feedback` gives for NaN).
-    active : array_like of bool, broadcastable to S, optional
-        Channels to update; the others (and those with ``NO_FEEDBACK``) keep
-        their state exactly. Default: all.
-
-    Returns
-    -------
-    AVTState
-        New state, shape S (new arrays).
-
-    Raises
-    ------
-    ValueError
-        If ``feedback`` is not an integer array of valid codes, or a shape does
-        not broadcast to S.
-
-    References
-    ----------
-    Seed paper §4.2; NOTES.md "Adaptive Value Tracking" (step and value rules).
-    """
-    f = np.asarray(feedback)
-    shape = state.value.shape
-    if f.dtype.kind not in "iub" or (f.size and (f.min() < -1 or f.max() > NO_FEEDBACK)):
-        raise ValueError(
-            f"feedback must hold integer codes -1, 0, 1 or NO_FEEDBACK={NO_FEEDBACK} "
-            f"(got dtype {f.dtype} with values {np.unique(f)[:8]})"
-        )
-    _check_broadcast("feedback", f.shape, shape)
-    if active is not None:
-        active = np.asarray(active, dtype=bool)
-        _check_broadcast("active", active.shape, shape)
-    # The result has shape S even for a smaller feedback: state.last_feedback enters every array.
-    return _adjust(params, state, f.astype(np.int8, copy=False), active)
-
-
-def avt_track(
-    params: AVTParams,
-    state: AVTState,
-    measurement: np.ndarray,
-    active: np.ndarray | None = None,
-) -> AVTState:
-    """One step of Algorithm 1 on every active channel.
-
-    Equivalent to ``avt_adjust(params, state, avt_feedback(params,
-    state.value, measurement), active)`` and to
-    :meth:`AdaptiveValueTracker.track` with ``params.tolerance`` on each
-    channel.
-
-    Parameters
-    ----------
-    params : AVTParams
-    state : AVTState
-        Current state, shape S. Not modified.
-    measurement : array_like, broadcastable to S
-        New measurement of each channel's target (e.g. ranges, m). NaN means
-        "no measurement": that channel keeps its state.
-    active : array_like of bool, broadcastable to S, optional
-        Channels to update; default all (NaN measurements are still skipped).
-
-    Returns
-    -------
-    AVTState
-        New state, shape S.
-
-    Raises
-    ------
-    ValueError
-        If a shape does not broadcast to S.
-
-    References
-    ----------
-    Seed paper §4.2 and Algorithm 1; NOTES.md "Adaptive Value Tracking".
-    """
-    shape = state.value.shape
-    _check_broadcast("measurement", np.shape(measurement), shape)
-    if active is not None:
-        _check_broadcast("active", np.shape(active), shape)
-    return _adjust(params, state, avt_feedback(params, state.value, measurement), active)
+AVT = Estimator(
+    name="avt",
+    level="range",
+    summary="Adaptive Value Tracker per range channel (paper §4.2, Algorithm 1)",
+    section="avt",
+    params=AVTFilterParams,
+    record=lambda params, sensors: params.tracker_params(sensors).record(),
+    state_size=lambda params: 3,
+    start=avt_channel_start,
+    update=avt_channel_update,
+)

@@ -5,16 +5,18 @@ A GPS-denied robot measures its distance ``d_m`` to ``M`` neighbours ("anchors")
 ``(x - x_1)^2 + (y - y_1)^2 = d_1^2`` from the others removes the quadratic terms and leaves the
 linear system ``X b = Y`` of paper eq. (18)-(20), solved here in the least-squares sense.
 
-Two entry points share the same mathematics but not the same code, so that each checks the
-other in the tests:
+The solver is one compiled kernel, :func:`multilaterate_row` (one robot, a usable-anchor mask,
+no allocation: the step loop calls it), with :func:`refine_row` (Gauss–Newton, plain or Huber
+loss, on the range residuals themselves, :func:`residual_cost`). The Python entry points wrap
+them with input checks:
 
 * :func:`multilaterate` -- one robot, raises :class:`DegenerateGeometryError` when the anchors
   cannot fix a position;
-* :func:`multilaterate_batch` -- all robots at once (the engine's hot path), with a validity
-  mask and an ``ok`` flag instead of exceptions.
+* :func:`multilaterate_batch` -- many robots against shared anchors with a validity mask and an
+  ``ok`` flag instead of exceptions;
+* :func:`refine_positions`, :func:`range_residual_cost` -- the refinement over rows.
 
-:func:`refine_positions` then optionally refines the linear solution by Gauss–Newton (plain or
-Huber loss, :func:`range_residual_cost`) on the range residuals themselves.
+The tests check them against :func:`numpy.linalg.lstsq` and :func:`scipy.optimize.least_squares`.
 
 References
 ----------
@@ -26,14 +28,22 @@ signs of the ``d^2`` terms the wrong way round). A. Savvides, C.-C. Han, M. B. S
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
+
+from avtflock._jit import kernel
 
 __all__ = [
     "DegenerateGeometryError",
     "multilaterate",
     "multilaterate_batch",
     "multilateration_condition",
+    "multilaterate_row",
+    "range_residual_cost",
+    "refine_positions",
+    "refine_row",
+    "residual_cost",
 ]
 
 
@@ -64,133 +74,287 @@ def _check_anchors(anchors: np.ndarray) -> np.ndarray:
     return anchors
 
 
-def _condition_from_singular_values(s: np.ndarray) -> np.ndarray:
-    """cond = s_max / s_min along the last axis; inf where s_min == 0 (rank-deficient X)."""
-    s_max = s[..., 0]
-    s_min = s[..., -1]
-    with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
-        cond = np.where(s_min > 0.0, s_max / np.where(s_min > 0.0, s_min, 1.0), np.inf)
-    return cond
+#: Step halvings tried before a Gauss–Newton step is given up (the cost must decrease).
+MAX_STEP_HALVINGS = 8
+#: Gauss–Newton steps shorter than this (m) are taken without the cost test: near the minimum
+#: the cost change is below rounding, and the test would decide on rounding noise.
+SMALL_STEP = 1e-6
+#: Refinement codes of :class:`MultilaterationRecord`.
+REFINE_CODES = {"none": 0, "gauss-newton": 1, "huber": 2}
 
 
-def _design_matrix(anchors_shifted: np.ndarray) -> np.ndarray:
-    # Eq. (19) with the reference anchor moved to the origin: rows 2(0 - x_i, 0 - y_i).
-    return -2.0 * anchors_shifted[1:]
+class MultilaterationRecord(NamedTuple):
+    """Multilateration and refinement parameters for the compiled kernels."""
+
+    max_condition: float
+    refine: int  # REFINE_CODES
+    refine_iterations: int
+    huber_scale: float
+
+
+@kernel(inline="always")
+def _ml_row(anchors, ranges, ref: int, j: int) -> tuple[float, float, float]:
+    """Row j of eq. (19)-(20) in coordinates shifted to anchor ``ref`` (NOTES.md sign fix)."""
+    sx = anchors[j, 0] - anchors[ref, 0]
+    sy = anchors[j, 1] - anchors[ref, 1]
+    y = -ranges[ref] * ranges[ref] - (sx * sx + sy * sy) + ranges[j] * ranges[j]
+    return -2.0 * sx, -2.0 * sy, y
+
+
+@kernel
+def multilaterate_row(
+    anchors: np.ndarray, ranges: np.ndarray, usable: np.ndarray, max_cond: float
+) -> tuple[bool, float, float, float]:
+    """Least-squares multilateration of one robot, eq. (18)-(20) with NOTES.md's sign fix.
+
+    Returns (ok, x, y, cond). Coordinates are shifted to the first usable anchor. X (M−1 × 2)
+    is factored X = QR by Gram–Schmidt with one re-orthogonalisation ("twice is enough"),
+    streaming over the rows without allocating; cond(X) = cond(R) from R's singular values in
+    closed form; then R b = Qᵀy. No normal equations, no inverse. Not ok (NaN position) with
+    fewer than 3 usable anchors or cond(X) > ``max_cond`` (cond = inf when X is singular).
+    """
+    m = anchors.shape[0]
+    count = 0
+    ref = -1
+    for j in range(m):
+        if usable[j]:
+            if ref < 0:
+                ref = j
+            count += 1
+    if count < 3:
+        return False, np.nan, np.nan, np.inf
+    # column 1: r11 = ‖x1‖, q1 = x1 / r11
+    r11 = 0.0
+    for j in range(m):
+        if usable[j] and j != ref:
+            x1, _, _ = _ml_row(anchors, ranges, ref, j)
+            r11 += x1 * x1
+    r11 = math.sqrt(r11)
+    if not r11 > 0.0:
+        return False, np.nan, np.nan, np.inf
+    # column 2 against q1, twice: v = x2 − (r12 + c) q1
+    r12 = 0.0
+    qy1 = 0.0
+    for j in range(m):
+        if usable[j] and j != ref:
+            x1, x2, y = _ml_row(anchors, ranges, ref, j)
+            r12 += x1 * x2
+            qy1 += x1 * y
+    r12 /= r11
+    qy1 /= r11
+    corr = 0.0
+    for j in range(m):
+        if usable[j] and j != ref:
+            x1, x2, _ = _ml_row(anchors, ranges, ref, j)
+            corr += (x1 / r11) * (x2 - r12 * x1 / r11)
+    r12 += corr
+    r22 = 0.0
+    qy2 = 0.0
+    for j in range(m):
+        if usable[j] and j != ref:
+            x1, x2, y = _ml_row(anchors, ranges, ref, j)
+            v = x2 - r12 * x1 / r11
+            r22 += v * v
+            qy2 += v * y
+    r22 = math.sqrt(r22)
+    total = r11 * r11 + r12 * r12 + r22 * r22
+    det = abs(r11 * r22)
+    s1 = math.sqrt(0.5 * (total + math.sqrt(max(total * total - 4.0 * det * det, 0.0))))
+    s2 = det / s1
+    cond = s1 / s2 if s2 > 0.0 else np.inf
+    if not s2 > 0.0 or s1 / s2 > max_cond:
+        return False, np.nan, np.nan, cond
+    qy2 /= r22
+    by = qy2 / r22
+    bx = (qy1 - r12 * by) / r11
+    return True, bx + anchors[ref, 0], by + anchors[ref, 1], cond
+
+
+@kernel
+def residual_cost(
+    anchors: np.ndarray, ranges: np.ndarray, m: int, x: float, y: float, huber: bool, s: float
+) -> float:
+    """Σ_j ρ(‖x − a_j‖ − r_j) over the first m anchors: ρ(e) = e²/2, or Huber's e²/2 for
+    |e| ≤ s and s·(|e| − s/2) beyond."""
+    total = 0.0
+    for a in range(m):
+        dx = x - anchors[a, 0]
+        dy = y - anchors[a, 1]
+        e = math.sqrt(dx * dx + dy * dy) - ranges[a]
+        if huber and abs(e) > s:
+            total += s * (abs(e) - 0.5 * s)
+        else:
+            total += 0.5 * e * e
+    return total
+
+
+@kernel
+def refine_row(
+    anchors: np.ndarray,
+    ranges: np.ndarray,
+    m: int,
+    x: float,
+    y: float,
+    iterations: int,
+    huber: bool,
+    s: float,
+) -> tuple[float, float]:
+    """Gauss–Newton refinement of one multilaterated position on the range residuals of the
+    first m anchors (Huber: iteratively reweighted, w_j = min(1, s/|e_j|)).
+
+    Each of the ``iterations`` steps solves the 2 × 2 normal equations (Jᵀ W J) δ = −Jᵀ W e in
+    closed form and takes the longest of δ, δ/2, … (at most MAX_STEP_HALVINGS halvings) that
+    lowers :func:`residual_cost`; a singular normal matrix or no lower cost keeps the
+    position; steps shorter than SMALL_STEP are taken as they are (converged).
+    """
+    for _ in range(iterations):
+        a11 = 0.0
+        a12 = 0.0
+        a22 = 0.0
+        g1 = 0.0
+        g2 = 0.0
+        for a in range(m):
+            dx = x - anchors[a, 0]
+            dy = y - anchors[a, 1]
+            h = math.sqrt(dx * dx + dy * dy)
+            if not h > 0.0:
+                continue
+            jx = dx / h
+            jy = dy / h
+            e = h - ranges[a]
+            wgt = min(1.0, s / max(abs(e), 1e-300)) if huber else 1.0
+            a11 += wgt * jx * jx
+            a12 += wgt * jx * jy
+            a22 += wgt * jy * jy
+            g1 += wgt * jx * e
+            g2 += wgt * jy * e
+        det = a11 * a22 - a12 * a12
+        if not det > 1e-12 * (a11 + a22) ** 2:
+            continue
+        sx = -(a22 * g1 - a12 * g2) / det
+        sy = -(a11 * g2 - a12 * g1) / det
+        if not (math.isfinite(sx) and math.isfinite(sy)):
+            continue
+        if math.sqrt(sx * sx + sy * sy) < SMALL_STEP:  # converged: no cost test on rounding
+            x += sx
+            y += sy
+            continue
+        cost = residual_cost(anchors, ranges, m, x, y, huber, s)
+        scale = 1.0
+        for _ in range(MAX_STEP_HALVINGS + 1):
+            tx = x + scale * sx
+            ty = y + scale * sy
+            if residual_cost(anchors, ranges, m, tx, ty, huber, s) < cost:
+                x = tx
+                y = ty
+                break
+            scale *= 0.5
+    return x, y
+
+
+# ----------------------------------------------------------------- Python entry points
+
+
+@kernel
+def _batch(anchors, ranges, valid, max_cond):
+    n = ranges.shape[0]
+    out = np.full((n, 2), np.nan)
+    ok = np.zeros(n, dtype=np.bool_)
+    for i in range(n):
+        good, x, y, _ = multilaterate_row(anchors, ranges[i], valid[i], max_cond)
+        if good:
+            ok[i] = True
+            out[i, 0] = x
+            out[i, 1] = y
+    return out, ok
+
+
+@kernel
+def _valid_row(anchors, ranges, valid, i, a, r) -> int:
+    """Robot i's valid anchors and ranges packed into a, r; returns their count."""
+    k = 0
+    for j in range(ranges.shape[1]):
+        if valid[i, j]:
+            a[k, 0] = anchors[i, j, 0]
+            a[k, 1] = anchors[i, j, 1]
+            r[k] = ranges[i, j]
+            k += 1
+    return k
+
+
+@kernel
+def _refine_all(positions, anchors, ranges, valid, iterations, huber, s):
+    out = positions.copy()
+    a = np.empty((ranges.shape[1], 2))
+    r = np.empty(ranges.shape[1])
+    for i in range(positions.shape[0]):
+        if math.isfinite(out[i, 0]) and math.isfinite(out[i, 1]):
+            k = _valid_row(anchors, ranges, valid, i, a, r)
+            out[i, 0], out[i, 1] = refine_row(a, r, k, out[i, 0], out[i, 1], iterations, huber, s)
+    return out
+
+
+@kernel
+def _costs(positions, anchors, ranges, valid, huber, s):
+    out = np.zeros(positions.shape[0])
+    a = np.empty((ranges.shape[1], 2))
+    r = np.empty(ranges.shape[1])
+    for i in range(positions.shape[0]):
+        k = _valid_row(anchors, ranges, valid, i, a, r)
+        out[i] = residual_cost(a, r, k, positions[i, 0], positions[i, 1], huber, s)
+    return out
 
 
 def multilateration_condition(anchors: np.ndarray) -> float:
-    """Condition number of the multilateration matrix ``X`` of eq. (19).
-
-    Parameters
-    ----------
-    anchors : numpy.ndarray, shape (M, 2)
-        Anchor positions in m. The first anchor is the reference of eq. (19).
-
-    Returns
-    -------
-    float
-        ``s_max / s_min`` of ``X`` (shape ``(M - 1, 2)``), dimensionless and scale-invariant;
-        ``inf`` when ``M < 3`` or the anchors are exactly collinear / coincident. Large values
-        mean range errors are amplified by up to that factor in the position estimate.
-
-    Raises
-    ------
-    ValueError
-        If ``anchors`` is not a finite ``(M, 2)`` array.
-
-    References
-    ----------
-    Paper eq. (19).
-    """
-    anchors = _check_anchors(anchors)
-    if anchors.shape[0] < 3:
+    """Condition number of the multilateration matrix ``X`` of eq. (19) (first anchor: the
+    reference): s_max/s_min of X, dimensionless and scale-invariant; ``inf`` when M < 3 or the
+    anchors are exactly collinear / coincident. Range errors are amplified by up to that
+    factor in the position estimate. ValueError if ``anchors`` is not a finite (M, 2) array."""
+    anchors = np.ascontiguousarray(_check_anchors(anchors))
+    m = anchors.shape[0]
+    if m < 3:
         return math.inf
-    x = _design_matrix(anchors - anchors[0])
-    s = np.linalg.svd(x, compute_uv=False)
-    return float(_condition_from_singular_values(s))
+    _, _, _, cond = multilaterate_row(anchors, np.zeros(m), np.ones(m, dtype=bool), math.inf)
+    return float(cond)
 
 
 def multilaterate(
     anchors: np.ndarray, ranges: np.ndarray, *, max_condition: float = 1e6
 ) -> np.ndarray:
-    """Estimate one robot's position from its ranges to ``M >= 3`` anchors.
-
-    Solves ``X b = Y`` (eq. 18-20, sign-corrected) in the least-squares sense with an SVD-based
-    solver (:func:`numpy.linalg.lstsq`); ``(X^T X)^{-1}`` is never formed, since doing so
-    squares the condition number. The rows of eq. (19)-(20) are
-
-    ``X_i = 2 (x_1 - x_i, y_1 - y_i)``,
-    ``Y_i = delta - x_i^2 - y_i^2 + d_i^2``,  ``delta = x_1^2 + y_1^2 - d_1^2``,  ``i = 2..M``.
-
-    For numerical conditioning the coordinates are first shifted so the reference (first)
-    anchor is at the origin, and the solution is shifted back. This is the same solution
-    mathematically (``X`` depends only on anchor differences and ``Y`` changes by exactly
-    ``X`` times the shift), but it avoids cancellation between large ``x_i^2`` terms when the
-    scene is far from the origin.
-
-    Parameters
-    ----------
-    anchors : numpy.ndarray, shape (M, 2)
-        Known anchor positions in m; ``anchors[0]`` is the reference anchor of eq. (19).
-    ranges : numpy.ndarray, shape (M,)
-        Measured distances in m from the robot to each anchor, ``>= 0``.
-    max_condition : float, keyword-only, default 1e6
-        Largest accepted condition number of ``X`` (dimensionless, ``>= 1``). Above it the
-        geometry is treated as degenerate rather than returning an unreliable point.
-
-    Returns
-    -------
-    numpy.ndarray, shape (2,)
-        Estimated position ``(x, y)`` in m.
+    """Estimate one robot's position (2,) in m from its ranges (M,) to ``M >= 3`` anchors
+    (M, 2): eq. (18)-(20), sign-corrected, solved in the least-squares sense by
+    :func:`multilaterate_row` (coordinates shifted to the first anchor; (XᵀX)⁻¹ never formed).
 
     Raises
     ------
     DegenerateGeometryError
-        If ``M < 3`` or ``cond(X) > max_condition`` (``cond = inf`` for exactly collinear or
-        coincident anchors). The message says which.
+        Fewer than 3 anchors, or cond(X) > ``max_condition`` ((near-)collinear anchors).
     ValueError
-        On shape mismatch, non-finite inputs, negative ranges or invalid ``max_condition``.
-
-    See Also
-    --------
-    multilaterate_batch : the vectorised version for many robots with validity masks.
+        Shapes that do not match, non-finite anchors, negative or non-finite ranges.
 
     References
     ----------
-    Paper §4.3, eq. (18)-(20); NOTES.md §3 sign correction (``+d_i^2`` in ``Y_i``, ``-d_1^2`` in
-    ``delta``); Savvides et al. (2001).
+    Paper §4.3, eq. (18)-(20); NOTES.md item 3 (sign correction); Savvides et al. (2001).
     """
     max_condition = _check_max_condition(max_condition)
-    anchors = _check_anchors(anchors)
-    ranges = np.asarray(ranges, dtype=float)
+    anchors = np.ascontiguousarray(_check_anchors(anchors))
+    ranges = np.ascontiguousarray(np.asarray(ranges, dtype=float))
     if ranges.shape != (anchors.shape[0],):
-        raise ValueError(
-            f"ranges must have shape (M,) = ({anchors.shape[0]},) to match anchors, "
-            f"got {ranges.shape}"
+        raise ValueError(f"ranges must have shape ({anchors.shape[0]},), got {ranges.shape}")
+    if not np.all(np.isfinite(ranges)) or np.any(ranges < 0.0):
+        raise ValueError("ranges must be finite and >= 0")
+    if anchors.shape[0] < 3:
+        raise DegenerateGeometryError(
+            f"need at least 3 anchors to fix a 2-D position, got {anchors.shape[0]}"
         )
-    if not np.all(np.isfinite(ranges)):
-        raise ValueError("ranges must be finite (no NaN or inf)")
-    if np.any(ranges < 0.0):
-        raise ValueError("ranges must be >= 0")
-    m = anchors.shape[0]
-    if m < 3:
-        raise DegenerateGeometryError(f"need at least 3 anchors, got {m}")
-
-    origin = anchors[0]
-    shifted = anchors - origin
-    x = _design_matrix(shifted)
-    d2 = ranges * ranges
-    # Eq. (20) with x_1 = y_1 = 0 after the shift: delta = -d_1^2.
-    y = -d2[0] - np.sum(shifted[1:] ** 2, axis=1) + d2[1:]
-    # rcond=0: never truncate; degenerate cases are rejected below via the condition number.
-    b, _, _, s = np.linalg.lstsq(x, y, rcond=0.0)
-    cond = float(_condition_from_singular_values(s))
-    if not cond <= max_condition:
+    usable = np.ones(anchors.shape[0], dtype=bool)
+    ok, x, y, cond = multilaterate_row(anchors, ranges, usable, max_condition)
+    if not ok:
         raise DegenerateGeometryError(
             f"anchors are (near-)collinear: condition number {cond:.1e} > max_condition "
             f"{max_condition:.0e}"
         )
-    return b + origin
+    return np.array([x, y])
 
 
 def multilaterate_batch(
@@ -201,59 +365,21 @@ def multilaterate_batch(
     max_condition: float = 1e6,
     check: bool = True,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Multilaterate ``N`` robots at once against ``M`` shared anchors with a validity mask.
+    """Multilaterate N robots against M shared anchors (M, 2) with their ranges (N, M) and a
+    validity mask (N, M); row n is solved as ``multilaterate(anchors[valid[n]],
+    ranges[n, valid[n]])`` would (its first valid anchor is the reference).
 
-    Row ``n`` is solved exactly as ``multilaterate(anchors[valid[n]], ranges[n, valid[n]])``
-    would solve it: its first valid anchor is the reference of eq. (19), coordinates are
-    shifted so that anchor is at the origin, and eq. (18)-(20) are solved by least squares.
-    Instead of dropping invalid anchors, their rows of ``X`` and ``Y`` (and the reference's own
-    row) are set to zero, which leaves the least-squares solution and the nonzero singular
-    values unchanged; this keeps every row the same shape ``(M, 2)`` so that one batched SVD
-    solves all robots without a Python loop.
-
-    Parameters
-    ----------
-    anchors : numpy.ndarray, shape (M, 2)
-        Anchor positions in m, shared by all robots. Must be finite.
-    ranges : numpy.ndarray, shape (N, M)
-        ``ranges[n, m]`` is robot ``n``'s measured distance in m to anchor ``m``. Entries where
-        ``valid`` is False are ignored and may be NaN; valid entries must be finite and ``>= 0``.
-    valid : numpy.ndarray of bool, shape (N, M)
-        Which ranges robot ``n`` may use.
-    max_condition : float, keyword-only, default 1e6
-        Largest accepted condition number of each row's ``X`` (dimensionless, ``>= 1``).
-    check : bool, keyword-only, default True
-        Validate the inputs. The engine passes False for inputs it built itself (finite
-        anchors, valid ranges >= 0), since validation costs as much as the solve for small N.
-
-    Returns
-    -------
-    positions : numpy.ndarray, shape (N, 2)
-        Estimated positions in m; rows where ``ok`` is False are NaN.
-    ok : numpy.ndarray of bool, shape (N,)
-        False for rows with fewer than 3 valid anchors or with ``cond(X) > max_condition``.
-
-    Raises
-    ------
-    ValueError
-        On shape mismatch, non-bool ``valid``, non-finite anchors, non-finite or negative valid
-        ranges, or invalid ``max_condition``.
-
-    See Also
-    --------
-    multilaterate : the scalar version, which raises on degenerate geometry.
-
-    References
-    ----------
-    Paper §4.3, eq. (18)-(20); NOTES.md §3 sign correction; Savvides et al. (2001).
+    Returns (positions (N, 2), NaN where not ok; ok (N,) bool: False with fewer than 3 valid
+    anchors or cond(X) > max_condition). Invalid entries of ``ranges`` may be NaN; valid ones
+    must be finite and >= 0 (ValueError, unless ``check`` is False).
     """
     if check:
         max_condition = _check_max_condition(max_condition)
         anchors = _check_anchors(anchors)
     m = anchors.shape[0]
+    ranges = np.asarray(ranges, dtype=float)
+    valid = np.asarray(valid)
     if check:
-        ranges = np.asarray(ranges, dtype=float)
-        valid = np.asarray(valid)
         if ranges.ndim != 2 or ranges.shape[1] != m:
             raise ValueError(f"ranges must have shape (N, M) with M = {m}, got {ranges.shape}")
         if valid.shape != ranges.shape:
@@ -262,53 +388,22 @@ def multilaterate_batch(
             )
         if valid.dtype != np.bool_:
             raise ValueError(f"valid must be a boolean array, got dtype {valid.dtype}")
-    # Only valid entries are inspected, so NaN placeholders elsewhere are allowed.
-    used = np.where(valid, ranges, 0.0)
-    if check:
+        used = np.where(valid, ranges, 0.0)
         if not np.all(np.isfinite(used)):
             raise ValueError("ranges must be finite wherever valid is True")
         if np.any(used < 0.0):
             raise ValueError("ranges must be >= 0 wherever valid is True")
-
-    n = ranges.shape[0]
-    positions = np.full((n, 2), np.nan)
-    ok = np.zeros(n, dtype=bool)
-    if n == 0 or m < 3:
-        return positions, ok
-
-    rows = np.arange(n)
-    ref = np.argmax(valid, axis=1)  # first valid anchor (0 if none; such rows fail below)
-    origin = anchors[ref]  # (N, 2)
-    shifted = anchors[None, :, :] - origin[:, None, :]  # (N, M, 2)
-    d2 = used * used  # (N, M)
-    use_row = valid.copy()
-    use_row[rows, ref] = False  # the reference equation was subtracted from the others
-
-    # Eq. (19)-(20) in shifted coordinates, zero rows for unused equations.
-    x = np.where(use_row[:, :, None], -2.0 * shifted, 0.0)  # (N, M, 2)
-    y = np.where(
-        use_row,
-        -d2[rows, ref][:, None] - np.sum(shifted**2, axis=2) + d2,
-        0.0,
-    )  # (N, M)
-
-    u, s, vt = np.linalg.svd(x, full_matrices=False)  # (N, M, 2), (N, 2), (N, 2, 2)
-    cond = _condition_from_singular_values(s)
-    ok = (np.count_nonzero(valid, axis=1) >= 3) & (cond <= max_condition)
-
-    # b = V diag(1/s) U^T Y; rows that fail get a dummy 1/s and are overwritten with NaN.
-    s_safe = np.where(ok[:, None], s, 1.0)
-    coeffs = np.einsum("nmk,nm->nk", u, y) / s_safe
-    b = np.einsum("nkj,nk->nj", vt, coeffs)
-    positions = np.where(ok[:, None], b + origin, np.nan)
-    return positions, ok
+    a = np.ascontiguousarray(anchors, dtype=float)
+    return _batch(a, np.ascontiguousarray(ranges), np.ascontiguousarray(valid), max_condition)
 
 
-#: Step halvings tried before a Gauss–Newton step is given up (the cost must decrease).
-MAX_STEP_HALVINGS = 8
-#: Gauss–Newton steps shorter than this (m) are taken without the cost test: near the minimum
-#: the cost change is below rounding, and the test would decide on rounding noise.
-SMALL_STEP = 1e-6
+def _per_robot_anchors(anchors: np.ndarray, n: int, m: int) -> np.ndarray:
+    anchors = np.asarray(anchors, dtype=float)
+    if anchors.shape == (m, 2):
+        anchors = np.broadcast_to(anchors, (n, m, 2))
+    if anchors.shape != (n, m, 2):
+        raise ValueError(f"anchors must have shape ({m}, 2) or ({n}, {m}, 2), got {anchors.shape}")
+    return np.ascontiguousarray(anchors)
 
 
 def range_residual_cost(
@@ -318,17 +413,13 @@ def range_residual_cost(
     valid: np.ndarray,
     huber_scale: float | None = None,
 ) -> np.ndarray:
-    """Σ_j ρ(‖x − a_j‖ − r_j) per row: ρ(e) = e²/2, or Huber's e²/2 for |e| ≤ s and
-    s·(|e| − s/2) beyond (``huber_scale`` = s). Shapes as in :func:`refine_positions`."""
-    x = np.asarray(positions, dtype=float)
-    d = x[:, None, :] - anchors
-    e = np.where(valid, np.hypot(d[..., 0], d[..., 1]) - np.where(valid, ranges, 0.0), 0.0)
-    if huber_scale is None:
-        rho = 0.5 * e * e
-    else:
-        a = np.abs(e)
-        rho = np.where(a <= huber_scale, 0.5 * e * e, huber_scale * (a - 0.5 * huber_scale))
-    return np.sum(rho, axis=1)
+    """:func:`residual_cost` per row (N,): positions (N, 2), anchors (M, 2) or (N, M, 2),
+    ranges and valid (N, M); ``huber_scale`` = s for Huber's loss, None for e²/2."""
+    x = np.ascontiguousarray(np.asarray(positions, dtype=float))
+    r = np.ascontiguousarray(np.asarray(ranges, dtype=float))
+    a = _per_robot_anchors(anchors, *r.shape)
+    huber = huber_scale is not None
+    return _costs(x, a, r, np.ascontiguousarray(valid), huber, float(huber_scale or 0.0))
 
 
 def refine_positions(
@@ -340,68 +431,17 @@ def refine_positions(
     iterations: int = 5,
     huber_scale: float | None = None,
 ) -> np.ndarray:
-    """Gauss–Newton refinement of multilaterated positions on the range residuals.
-
-    Minimises Σ_j ρ(‖x − a_j‖ − r_j) over x for every row, starting from ``positions`` (the
-    linear solution of eq. (18)-(20)): ρ(e) = e²/2 (plain nonlinear least squares) or, with
-    ``huber_scale`` = s, Huber's loss (quadratic for |e| ≤ s, linear beyond), by iteratively
-    reweighted Gauss–Newton with weights w_j = min(1, s / |e_j|). Each of the ``iterations``
-    steps solves the 2 × 2 normal equations (Jᵀ W J) δ = −Jᵀ W e in closed form and takes
-    the longest of δ, δ/2, δ/4, … (at most ``MAX_STEP_HALVINGS`` halvings) that lowers the cost
-    (:func:`range_residual_cost`); a row whose normal matrix is singular, or that finds no
-    lower cost, keeps its position. Steps shorter than ``SMALL_STEP`` (converged: a cost
-    change below rounding) are taken as they are.
-    ``scipy.optimize.least_squares`` finds the same minimiser (tested); this form is
-    vectorised over robots and has a twin in :mod:`avtflock.sim._loop`.
-
-    Parameters
-    ----------
-    positions : (N, 2) — starting points; rows with NaN are returned as they are.
-    anchors : (M, 2) shared anchors, or (N, M, 2) per robot.
-    ranges, valid : (N, M) — measured ranges and which of them to use.
-    iterations : int ≥ 1.
-    huber_scale : float > 0 or None (plain least squares).
-    """
-    if iterations < 1:
+    """:func:`refine_row` for every row: positions (N, 2) (rows with NaN returned as they
+    are), anchors (M, 2) or (N, M, 2), ranges and valid (N, M), ``iterations`` ≥ 1,
+    ``huber_scale`` > 0 or None (plain least squares). Returns new positions (N, 2).
+    ``scipy.optimize.least_squares`` finds the same minimiser (tested)."""
+    if int(iterations) < 1:
         raise ValueError(f"iterations must be >= 1, got {iterations}")
     if huber_scale is not None and not huber_scale > 0:
         raise ValueError(f"huber_scale must be > 0, got {huber_scale}")
-    x = np.array(positions, dtype=float)
-    a = np.asarray(anchors, dtype=float)
-    if a.ndim == 2:
-        a = np.broadcast_to(a, (x.shape[0],) + a.shape)
-    r = np.where(valid, ranges, 0.0)
-    for _ in range(iterations):
-        d = x[:, None, :] - a  # (N, M, 2)
-        h = np.hypot(d[..., 0], d[..., 1])
-        use = valid & (h > 0)
-        safe = np.where(use, h, 1.0)
-        jx, jy = d[..., 0] / safe, d[..., 1] / safe
-        e = np.where(use, h - r, 0.0)
-        w = use.astype(float)
-        if huber_scale is not None:
-            w *= np.minimum(1.0, huber_scale / np.maximum(np.abs(e), 1e-300))
-        a11 = np.sum(w * jx * jx, axis=1)
-        a12 = np.sum(w * jx * jy, axis=1)
-        a22 = np.sum(w * jy * jy, axis=1)
-        g1 = np.sum(w * jx * e, axis=1)
-        g2 = np.sum(w * jy * e, axis=1)
-        det = a11 * a22 - a12 * a12
-        pending = det > 1e-12 * (a11 + a22) ** 2
-        with np.errstate(invalid="ignore", divide="ignore"):
-            step = np.column_stack([-(a22 * g1 - a12 * g2) / det, -(a11 * g2 - a12 * g1) / det])
-        pending &= np.isfinite(step).all(axis=1)
-        small = pending & (np.hypot(step[:, 0], step[:, 1]) < SMALL_STEP)
-        pending &= ~small
-        cost = range_residual_cost(x, a, r, valid, huber_scale)
-        new = x.copy()
-        new[small] += step[small]
-        scale = 1.0
-        for _ in range(MAX_STEP_HALVINGS + 1):  # backtracking: first step that lowers the cost
-            trial = x + scale * step
-            better = pending & (range_residual_cost(trial, a, r, valid, huber_scale) < cost)
-            new[better] = trial[better]
-            pending &= ~better
-            scale *= 0.5
-        x = new
-    return x
+    x = np.ascontiguousarray(np.asarray(positions, dtype=float))
+    r = np.ascontiguousarray(np.asarray(ranges, dtype=float))
+    a = _per_robot_anchors(anchors, *r.shape)
+    huber = huber_scale is not None
+    s = float(huber_scale or 0.0)
+    return _refine_all(x, a, r, np.ascontiguousarray(valid), int(iterations), huber, s)

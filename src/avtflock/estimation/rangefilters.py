@@ -1,29 +1,31 @@
 """Per-channel range filters, the rivals of the AVT at the range level: moving mean, moving
 median and a constant-velocity Kalman filter.
 
-Each function acts on arrays of channels of any shape (``(N, C)`` in the engine: robot i's
-channel to anchor j, or to its slot c). A channel's state lives in one float array ``buf`` of
-shape ``(..., B)``:
+The kernels (compiled with numba) act on one channel's state ``s``, a float vector (in the
+engine a row ``buf[i, c]`` of the (N, C, B) channel array: robot i's channel to anchor j, or to
+its slot c), in place:
 
-- moving mean / median (``window`` = W): ``buf[..., :W]`` is a ring of the last W readings
-  (NaN: empty), ``buf[..., W]`` the number of readings since the channel started;
-- Kalman filter: ``buf[..., :5]`` = range r, range rate ṙ, covariance P₀₀, P₀₁, P₁₁.
+- moving mean / median (``window`` = W): ``s[:W]`` is a ring of the last W readings
+  (NaN: empty), ``s[W]`` the number of readings since the channel started;
+- Kalman filter: ``s[:5]`` = range r, range rate ṙ, covariance P₀₀, P₀₁, P₁₁.
 
-Channels restart (``*_reset``) at their first reading and after a silence; otherwise each
-reading updates them (``*_update``). Functions return new arrays and never modify their inputs.
-No I/O, no configuration: pure kernels. :mod:`avtflock.sim._loop` has the same equations per
-channel (tests keep the two equal).
+Channels start (``*_start``) at their first reading and after a silence; otherwise each
+reading updates them (``*_update``). No I/O, no configuration: pure kernels. The independent
+checks (FilterPy's Kalman filter, NumPy's mean and median) are in the tests.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
+from avtflock._jit import kernel
+from avtflock.estimation._plugin import Estimator
+
 FloatArray = NDArray[np.float64]
-BoolArray = NDArray[np.bool_]
 
 #: Float slots per channel of the Kalman filter state.
 KF_SLOTS = 5
@@ -32,50 +34,6 @@ KF_SLOTS = 5
 def moving_slots(window: int) -> int:
     """Float slots per channel of a moving mean / median of ``window`` readings."""
     return window + 1
-
-
-def moving_reset(buf: FloatArray, restart: BoolArray, reading: FloatArray) -> FloatArray:
-    """Start the channels in ``restart`` with one reading (a ring with one entry)."""
-    out = np.array(buf, dtype=float)
-    window = out.shape[-1] - 1
-    fresh = np.full(window + 1, np.nan)
-    fresh[window] = 1.0
-    out[restart] = fresh
-    out[..., 0] = np.where(restart, reading, out[..., 0])
-    return out
-
-
-def moving_update(buf: FloatArray, active: BoolArray, reading: FloatArray) -> FloatArray:
-    """Push ``reading`` into the ring of each ``active`` channel, overwriting the oldest."""
-    out = np.array(buf, dtype=float)
-    window = out.shape[-1] - 1
-    count = out[..., window]
-    slot = np.where(active, count % window, 0).astype(np.intp)
-    ring = out[..., :window]
-    current = np.take_along_axis(ring, slot[..., None], axis=-1)[..., 0]
-    np.put_along_axis(ring, slot[..., None], np.where(active, reading, current)[..., None], -1)
-    out[..., :window] = ring
-    out[..., window] = np.where(active, count + 1.0, count)
-    return out
-
-
-def moving_mean(buf: FloatArray) -> FloatArray:
-    """Mean of the readings in each ring (NaN for a channel that never started)."""
-    window = buf.shape[-1] - 1
-    ring = buf[..., :window]
-    n = np.sum(np.isfinite(ring), axis=-1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(n > 0, np.nansum(ring, axis=-1) / np.maximum(n, 1), np.nan)
-
-
-def moving_median(buf: FloatArray) -> FloatArray:
-    """Median of the readings in each ring (mean of the middle two for an even count)."""
-    window = buf.shape[-1] - 1
-    ring = np.sort(buf[..., :window], axis=-1)  # NaN (empty) sorts last
-    n = np.sum(np.isfinite(ring), axis=-1)
-    lo = np.take_along_axis(ring, np.maximum((n - 1) // 2, 0)[..., None], axis=-1)[..., 0]
-    hi = np.take_along_axis(ring, np.maximum(n // 2, 0)[..., None], axis=-1)[..., 0]
-    return np.where(n > 0, 0.5 * (lo + hi), np.nan)
 
 
 @dataclass(frozen=True)
@@ -119,63 +77,216 @@ class RangeKFParams:
                 f"initial_rate_std must be finite and >= 0, got {self.initial_rate_std}"
             )
 
-
-def kf_reset(
-    params: RangeKFParams, buf: FloatArray, restart: BoolArray, reading: FloatArray
-) -> FloatArray:
-    """Start the channels in ``restart``: r = reading (variance R), ṙ = 0 (initial_rate_std)."""
-    out = np.array(buf, dtype=float)
-    start = np.stack(
-        np.broadcast_arrays(
-            reading,
-            0.0,
-            params.measurement_variance,
-            0.0,
-            params.initial_rate_std**2,
-        ),
-        axis=-1,
-    )
-    out[..., :KF_SLOTS] = np.where(restart[..., None], start, out[..., :KF_SLOTS])
-    return out
+    def record(self) -> RangeKFRecord:
+        """These parameters as the :class:`RangeKFRecord` the compiled kernels take."""
+        return RangeKFRecord(
+            float(self.process_noise), float(self.measurement_variance),
+            float(self.initial_rate_std),
+        )  # fmt: skip
 
 
-def kf_update(
-    params: RangeKFParams,
-    buf: FloatArray,
-    active: BoolArray,
-    reading: FloatArray,
-    elapsed: FloatArray,
-) -> FloatArray:
-    """Predict each ``active`` channel over ``elapsed`` s since its last reading, then update
-    it with ``reading`` (standard Kalman predict / update in closed form for 2 × 2)."""
-    out = np.array(buf, dtype=float)
-    r, rd, p00, p01, p11 = (out[..., s] for s in range(KF_SLOTS))
-    dt = np.where(active, elapsed, 0.0)
-    q = params.process_noise
-    # predict: x ← F x, P ← F P Fᵀ + Q
+class RangeKFRecord(NamedTuple):
+    """:class:`RangeKFParams` for the compiled kernels (same names)."""
+
+    process_noise: float
+    measurement_variance: float
+    initial_rate_std: float
+
+
+@kernel(inline="always")
+def kf_start(s: FloatArray, reading: float, kr: RangeKFRecord) -> float:
+    """Start a channel at its first reading: r = reading (variance R), ṙ = 0 (variance
+    initial_rate_std²); returns r."""
+    s[0] = reading
+    s[1] = 0.0
+    s[2] = kr.measurement_variance
+    s[3] = 0.0
+    s[4] = kr.initial_rate_std * kr.initial_rate_std
+    return reading
+
+
+@kernel(inline="always")
+def kf_update(s: FloatArray, reading: float, dt: float, kr: RangeKFRecord) -> float:
+    """Predict over dt (F, Q of :class:`RangeKFParams`) and update with one reading
+    (Bar-Shalom et al. 2001, §5.2 and §6.2); returns the filtered range."""
+    q = kr.process_noise
+    r, rd, p00, p01, p11 = s[0], s[1], s[2], s[3], s[4]
     r_p = r + dt * rd
     p00_p = p00 + 2.0 * dt * p01 + dt * dt * p11 + q * dt**3 / 3.0
     p01_p = p01 + dt * p11 + q * dt**2 / 2.0
     p11_p = p11 + q * dt
-    # update: K = P Hᵀ / S with H = [1, 0], S = P₀₀ + R
-    s = p00_p + params.measurement_variance
-    k0 = p00_p / s
-    k1 = p01_p / s
+    sv = p00_p + kr.measurement_variance
+    k0 = p00_p / sv
+    k1 = p01_p / sv
     innovation = reading - r_p
-    new = np.stack(
-        [
-            r_p + k0 * innovation,
-            rd + k1 * innovation,
-            (1.0 - k0) * p00_p,
-            (1.0 - k0) * p01_p,
-            p11_p - k1 * p01_p,
-        ],
-        axis=-1,
+    s[0] = r_p + k0 * innovation
+    s[1] = rd + k1 * innovation
+    s[2] = (1.0 - k0) * p00_p
+    s[3] = (1.0 - k0) * p01_p
+    s[4] = p11_p - k1 * p01_p
+    return s[0]
+
+
+@kernel(inline="always")
+def moving_start(s: FloatArray, reading: float) -> None:
+    """Start a moving-window channel (ring of W = len(s) − 1 slots) at its first reading."""
+    w = s.shape[0] - 1
+    for a in range(w):
+        s[a] = np.nan
+    s[0] = reading
+    s[w] = 1.0
+
+
+@kernel(inline="always")
+def moving_update(s: FloatArray, reading: float) -> None:
+    """Put one reading into the ring, over the oldest one once the window is full."""
+    w = s.shape[0] - 1
+    count = s[w]
+    s[int(count % w)] = reading
+    s[w] = count + 1.0
+
+
+@kernel(inline="always")
+def moving_mean(s: FloatArray) -> float:
+    """Mean of the filled slots of the ring."""
+    m = 0
+    total = 0.0
+    for a in range(s.shape[0] - 1):
+        x = s[a]
+        if x == x:
+            total += x
+            m += 1
+    return total / m
+
+
+@kernel
+def moving_median(s: FloatArray) -> float:
+    """Median of the m filled slots of the ring: the mean of the (m−1)//2-th and m//2-th
+    smallest, found by ranking each slot (O(W²): small windows) with ties broken by slot, as
+    a stable sort would."""
+    w = s.shape[0] - 1
+    m = 0
+    for a in range(w):
+        if s[a] == s[a]:
+            m += 1
+    lo_rank = (m - 1) // 2
+    hi_rank = m // 2
+    lo = np.nan
+    hi = np.nan
+    for a in range(w):
+        x = s[a]
+        if x != x:
+            continue
+        below = 0
+        equal_before = 0
+        for b in range(w):
+            y = s[b]
+            if y != y:
+                continue
+            if y < x:
+                below += 1
+            elif y == x and b < a:
+                equal_before += 1
+        rank = below + equal_before
+        if rank == lo_rank:
+            lo = x
+        if rank == hi_rank:
+            hi = x
+    return 0.5 * (lo + hi)
+
+
+# ---------------------------------------------------------------------------
+# As range filters of the simulator (estimator.kind = "mean", "median", "kf")
+# ---------------------------------------------------------------------------
+
+#: Largest moving window (the compiled median ranks its window: O(W²) per reading).
+MAX_WINDOW = 200
+
+
+@dataclass(frozen=True)
+class MovingWindowParams:
+    """``[estimator.moving]``: the moving mean / median of each range channel.
+
+    Attributes
+    ----------
+    window : int, 1 … MAX_WINDOW — readings averaged (the channel's last ``window``).
+    """
+
+    window: int = 10
+
+
+class MovingWindowRecord(NamedTuple):
+    """:class:`MovingWindowParams` for the kernels."""
+
+    window: int
+
+
+@kernel
+def mean_channel_start(s: FloatArray, reading: float, p) -> float:
+    moving_start(s, reading)
+    return moving_mean(s)
+
+
+@kernel
+def mean_channel_update(s: FloatArray, reading: float, dt: float, p) -> float:
+    moving_update(s, reading)
+    return moving_mean(s)
+
+
+@kernel
+def median_channel_start(s: FloatArray, reading: float, p) -> float:
+    moving_start(s, reading)
+    return moving_median(s)
+
+
+@kernel
+def median_channel_update(s: FloatArray, reading: float, dt: float, p) -> float:
+    moving_update(s, reading)
+    return moving_median(s)
+
+
+@kernel
+def kf_channel_start(s: FloatArray, reading: float, p) -> float:
+    return kf_start(s, reading, p.kf)
+
+
+@kernel
+def kf_channel_update(s: FloatArray, reading: float, dt: float, p) -> float:
+    return kf_update(s, reading, dt, p.kf)
+
+
+def _moving_record(params: MovingWindowParams, sensors) -> MovingWindowRecord:
+    return MovingWindowRecord(int(params.window))
+
+
+def _moving_state(params: MovingWindowParams) -> int:
+    return moving_slots(params.window)
+
+
+def _moving(name: str, statistic: str, start, update) -> Estimator:
+    return Estimator(
+        name=name,
+        level="range",
+        summary=f"moving {statistic} of each range channel's last `window` readings",
+        section="moving",
+        params=MovingWindowParams,
+        record=_moving_record,
+        state_size=_moving_state,
+        start=start,
+        update=update,
     )
-    out[..., :KF_SLOTS] = np.where(active[..., None], new, out[..., :KF_SLOTS])
-    return out
 
 
-def kf_value(buf: FloatArray) -> FloatArray:
-    """The filtered range of each channel."""
-    return np.asarray(buf[..., 0], dtype=float)
+MOVING_MEAN = _moving("mean", "mean", mean_channel_start, mean_channel_update)
+MOVING_MEDIAN = _moving("median", "median", median_channel_start, median_channel_update)
+RANGE_KF = Estimator(
+    name="kf",
+    level="range",
+    summary="constant-velocity Kalman filter per range channel",
+    section="kf",
+    params=RangeKFParams,
+    record=lambda params, sensors: params.record(),
+    state_size=lambda params: KF_SLOTS,
+    start=kf_channel_start,
+    update=kf_channel_update,
+)

@@ -1,11 +1,11 @@
 """Estimators side by side (``avtflock compare``): same scenario, same seeds, same noise draws.
 
 Every estimator runs on the same scenario with the same seeds. The range noise of a reading is
-a function of (seed, step, robot, anchor) only (:mod:`avtflock.sensing.noise`), so for one seed every
-estimator sees the same noise draws and the same initial positions; what differs between
-estimators is only what they make of them. Two sweeps (:func:`avtflock.experiments.sweep.run_sweep`, so an
-interrupted comparison resumes where it stopped and never loses a finished run) and a few
-in-process reruns for the time series::
+a function of (seed, step, robot, anchor) only (:mod:`avtflock.sensing.noise`), so for one seed
+every estimator sees the same noise draws and the same initial positions; what differs between
+estimators is only what they make of them. Two sweeps
+(:func:`avtflock.experiments.sweep.run_sweep`, so an interrupted comparison resumes where it
+stopped and never loses a finished run) and a few in-process reruns for the time series::
 
     OUT/
       estimators/       sweep: estimator.kind × seeds (runs/, runs.csv, aggregate.csv, ...)
@@ -19,6 +19,10 @@ in-process reruns for the time series::
       error_vs_time.png position error vs time per estimator, with the CRLB and posterior CRLB
       rmse_vs_noise.png position RMSE vs range noise σ per estimator, with both bounds
 
+:func:`run_compare` writes the tables and ``compare.md`` and computes the numbers of the two
+figures (``CompareResult.figure_data``); it draws nothing. The PNGs are drawn from them by
+:func:`avtflock.viz.compare_figures.save_compare_figures` (as ``avtflock compare`` does).
+
 Statistics over seeds (``compare.csv``): for every metric the mean and the Student-t 95 %
 interval of the mean (``<metric>_mean``, ``_lo``, ``_hi``; no interval with one seed);
 ``flock_broken`` as the fraction of seeds with its Wilson 95 % interval; the cost per step
@@ -31,10 +35,6 @@ process and share the cores, so they are not used).
 from __future__ import annotations
 
 import math
-import tomllib
-import warnings
-import zipfile
-import zlib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -43,6 +43,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from avtflock.experiments._compare_data import (
+    CompareFigureData,
+    figure_data,
+    read_timeseries,
+    run_timeseries,
+    write_timeseries,
+)
 from avtflock.experiments.sweep import (
     ProgressCallback,
     SweepError,
@@ -56,10 +63,7 @@ from avtflock.experiments.sweep import (
     run_sweep,
     write_csv,
 )
-from avtflock.io.config import ScenarioWarning, build_scenario, builtin_scenarios, validate_config
-from avtflock.io.staging import atomic_file
-from avtflock.sim.engine import simulate
-from avtflock.sim.metrics import crlb_series, posterior_crlb_series
+from avtflock.io.config import builtin_scenarios
 from avtflock.sim.scenario import ESTIMATOR_KINDS
 
 ESTIMATOR_KEY = "estimator.kind"
@@ -71,8 +75,6 @@ MAX_ROBOTS_SHOWN = 6
 """Most GPS-denied robots with their own columns and figure panels (the first ones by id)."""
 
 ESTIMATORS_DIR, NOISE_DIR, TIMESERIES_DIR = "estimators", "noise", "timeseries"
-TIMESERIES_FORMAT = "avtflock-compare-timeseries"
-TIMESERIES_FORMAT_VERSION = 2  # 2: with the posterior CRLB
 
 PER_ROBOT_METRICS = (
     ("position_rmse_m", "RMSE robot {} [m]"),
@@ -354,69 +356,14 @@ def _by_point(agg: Sequence[Mapping[str, Any]]) -> list[list[Mapping[str, Any]]]
     return list(groups.values())
 
 
-# ---------------------------------------------------------------- time series
-
-
-def _atomic_npz(path: Path, arrays: Mapping[str, NDArray[Any]]) -> None:
-    with atomic_file(path) as fh:
-        np.savez_compressed(fh, **arrays)
-
-
-def _read_timeseries(path: Path) -> dict[str, NDArray[Any]] | None:
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            if str(data["format"]) != TIMESERIES_FORMAT:
-                return None
-            if int(data["format_version"]) != TIMESERIES_FORMAT_VERSION:
-                return None
-            keys = ("t", "ids", "error", "crlb", "posterior_crlb", "cost_per_step_us")
-            return {k: data[k] for k in keys}
-    except (OSError, KeyError, ValueError, TypeError, EOFError, zipfile.BadZipFile, zlib.error):
-        return None  # missing, truncated or corrupt: rerun it
-
-
-def run_timeseries(run: SweepRun) -> dict[str, NDArray[Any]]:
-    """Rerun one sweep run in this process and keep what the error figure needs.
-
-    Returns ``t`` (T,), ``ids`` (K,) paper ids of the robots without GPS at some sample,
-    ``error`` (T, K) ‖q_belief − q_true‖ (NaN while the robot has GPS), ``crlb`` (T, K)
-    (:func:`avtflock.sim.metrics.crlb_series`, non-finite values as NaN), ``posterior_crlb``
-    (T, K) (:func:`avtflock.sim.metrics.posterior_crlb_series`) and
-    ``cost_per_step_us`` () — the run's ``wall_time_s`` (simulation and metrics) per step, µs.
-    """
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", ScenarioWarning)
-        scenario = build_scenario(validate_config(tomllib.loads(run.scenario_toml)))
-    res = simulate(scenario, seed=run.seed)
-    denied = np.flatnonzero((~res.gps).any(axis=0))
-    err = np.where(res.gps, np.nan, res.position_error)[:, denied]
-    bound = crlb_series(res)[:, denied]
-    posterior = posterior_crlb_series(res)[:, denied]
-    return {
-        "t": np.asarray(res.t, dtype=float),
-        "ids": denied + 1,
-        "error": err,
-        "crlb": np.where(np.isfinite(bound), bound, np.nan),
-        "posterior_crlb": posterior,
-        "cost_per_step_us": np.array(1e6 * res.wall_time_s / max(1, scenario.n_steps)),
-    }
-
-
-def _nanmean(stack: Sequence[NDArray[np.float64]]) -> NDArray[np.float64]:
-    """Mean over the first axis ignoring NaN; NaN where every value is NaN (no warning)."""
-    x = np.stack(stack)
-    ok = np.isfinite(x)
-    count = ok.sum(axis=0)
-    total = np.where(ok, x, 0.0).sum(axis=0)
-    return np.where(count > 0, total / np.maximum(count, 1), np.nan)
-
-
 # ---------------------------------------------------------------- the front door
 
 
 @dataclass(frozen=True)
 class CompareResult:
-    """What a comparison produced (tables as lists of dicts, the two sweeps, the files)."""
+    """What a comparison produced: tables as lists of dicts, the two sweeps, the numbers of
+    the figures (``figure_data``) and the files written (``compare.md``, ``compare.csv``,
+    ``rmse_vs_noise.csv``; the figures are drawn apart, see :func:`run_compare`)."""
 
     out_dir: Path
     plan: ComparePlan
@@ -425,6 +372,7 @@ class CompareResult:
     noise_table: list[dict[str, Any]]
     estimators_sweep: SweepResult
     noise_sweep: SweepResult
+    figure_data: CompareFigureData
     n_run: int
     n_skipped: int
     files: tuple[Path, ...]
@@ -447,7 +395,11 @@ def run_compare(
     workers: int | None = None,
     progress: ProgressCallback | None = None,
 ) -> CompareResult:
-    """Run every estimator on the same scenario and seeds; write tables and figures.
+    """Run every estimator on the same scenario and seeds; write the tables and ``compare.md``.
+
+    The figures are not drawn here: their numbers are in the result's ``figure_data``, and
+    :func:`avtflock.viz.compare_figures.save_compare_figures` writes ``error_vs_time.png`` and
+    ``rmse_vs_noise.png`` from them.
 
     Parameters
     ----------
@@ -474,7 +426,8 @@ def run_compare(
     workers : int, optional
         Worker processes of the sweeps (default: all cores; 1: in this process).
     progress : callable(done, total), optional
-        Over all simulations of the comparison (see :data:`avtflock.experiments.sweep.ProgressCallback`).
+        Over all simulations of the comparison (see
+        :data:`avtflock.experiments.sweep.ProgressCallback`).
 
     Returns
     -------
@@ -516,7 +469,7 @@ def run_compare(
     ]
     done0 = [sum((d / f"{r.run_id}.json").is_file() for r in p.runs) for p, d in stages]
     ts_runs = plan.timeseries_runs
-    ts_cached = {r.run_id: _read_timeseries(ts_dir / f"{r.run_id}.npz") for r in ts_runs}
+    ts_cached = {r.run_id: read_timeseries(ts_dir / f"{r.run_id}.npz") for r in ts_runs}
     done0.append(sum(v is not None for v in ts_cached.values()))
     sizes = [plan.estimators_plan.total, plan.noise_plan.total, len(ts_runs)]
     total = sum(sizes)
@@ -545,12 +498,7 @@ def run_compare(
             data = ts_cached[run.run_id]
             if data is None:
                 data = run_timeseries(run)
-                arrays = {
-                    "format": np.array(TIMESERIES_FORMAT),
-                    "format_version": np.array(TIMESERIES_FORMAT_VERSION),
-                    **data,
-                }
-                _atomic_npz(ts_dir / f"{run.run_id}.npz", arrays)
+                write_timeseries(ts_dir / f"{run.run_id}.npz", data)
                 n_ts_run += 1
                 report(2, done0[2] + n_ts_run)
             series[run.run_id] = data
@@ -568,7 +516,8 @@ def run_compare(
         costs.setdefault(run.point[ESTIMATOR_KEY], []).append(cost)
     table = estimator_table(main, shown, costs)
     ntable = noise_table(noise, shown)
-    files = [write_csv(table, out / "compare.csv"), write_csv(ntable, out / "rmse_vs_noise.csv")]
+    md = out / "compare.md"
+    csvs = (write_csv(table, out / "compare.csv"), write_csv(ntable, out / "rmse_vs_noise.csv"))
     result = CompareResult(
         out_dir=out,
         plan=plan,
@@ -577,15 +526,12 @@ def run_compare(
         noise_table=ntable,
         estimators_sweep=main,
         noise_sweep=noise,
+        figure_data=_figure_data(plan, series, ntable, noise, [int(i) for i in shown]),
         n_run=main.n_run + noise.n_run + n_ts_run,
         n_skipped=main.n_skipped + noise.n_skipped + (len(ts_runs) - n_ts_run),
-        files=(),
+        files=(md, *csvs),
     )
-    files += _figures(result, series)
-    md = out / "compare.md"
     md.write_text(compare_markdown(result))
-    files.insert(0, md)
-    object.__setattr__(result, "files", tuple(files))
     return result
 
 
@@ -596,88 +542,44 @@ def _seed_text(seeds: Sequence[int]) -> str:
     return ("seed " if len(seeds) == 1 else "seeds ") + ", ".join(map(str, seeds))
 
 
-def _columns_of(data: Mapping[str, NDArray[Any]], key: str, ids: Sequence[int]) -> NDArray[Any]:
-    """Columns of robots ``ids`` of a cached series; NaN for a robot that had GPS all along in
-    that run (with random GPS events, the denied robots differ between seeds)."""
-    out = np.full((data["t"].size, len(ids)), np.nan)
-    where = {int(i): j for j, i in enumerate(data["ids"])}
-    for k, i in enumerate(ids):
-        if i in where:
-            out[:, k] = data[key][:, where[i]]
-    return out
-
-
-def _figures(result: CompareResult, series: Mapping[str, Mapping[str, NDArray[Any]]]) -> list[Path]:
-    from avtflock.viz.plots import save_error_vs_time, save_rmse_vs_noise
-
-    plan = result.plan
-    out = result.out_dir
-    ids = [int(i) for i in result.robot_ids]
-    files = []
+def _figure_data(
+    plan: ComparePlan,
+    series: Mapping[str, Mapping[str, NDArray[Any]]],
+    noise_rows: Sequence[Mapping[str, Any]],
+    noise_sweep: SweepResult,
+    ids: Sequence[int],
+) -> CompareFigureData:
+    """The numbers of both figures for robots ``ids``, from the time series (by run id) of
+    the plan's time-series runs, the RMSE-vs-noise table and the noise sweep's runs."""
     # Error vs time: mean over the time-series seeds, per estimator; CRLB: mean over all.
-    errors: dict[str, NDArray[np.float64]] = {}
-    bounds: list[NDArray[np.float64]] = []
-    posteriors: list[NDArray[np.float64]] = []
-    t = np.zeros(0)
-    for kind in plan.estimators:
-        runs = [r for r in plan.timeseries_runs if r.point[ESTIMATOR_KEY] == kind]
-        stack = []
-        for run in runs:
-            data = series[run.run_id]
-            t = data["t"]
-            stack.append(_columns_of(data, "error", ids))
-            bounds.append(_columns_of(data, "crlb", ids))
-            posteriors.append(_columns_of(data, "posterior_crlb", ids))
-        errors[kind] = _nanmean(stack)
-    crlb = _nanmean(bounds) if bounds and np.isfinite(np.stack(bounds)).any() else None
-    posterior = (
-        _nanmean(posteriors) if posteriors and np.isfinite(np.stack(posteriors)).any() else None
-    )
-    n = len(plan.seeds)
-    title = (
-        f"{Path(plan.scenario).stem}: position error of GPS-denied robots, mean over "
-        f"{_seed_text(plan.timeseries_seeds)} (of {n} seed{'s' * (n > 1)}); "
-        "CRLB dashed, posterior CRLB dotted (means over the same runs)"
-    )
-    files.append(
-        save_error_vs_time(
-            out / "error_vs_time.png", t, errors, ids, crlb, title, posterior=posterior
-        )
-    )
-    # RMSE vs noise.
+    runs = {
+        kind: [series[r.run_id] for r in plan.timeseries_runs if r.point[ESTIMATOR_KEY] == kind]
+        for kind in plan.estimators
+    }
     levels = list(plan.noise_levels)
-    rmse = {}
-    for kind in plan.estimators:
-        rows = {r["noise_std_m"]: r for r in result.noise_table if r["estimator"] == kind}
-        mean = np.array(
-            [[rows[s].get(f"position_rmse_m.{i}_mean", np.nan) for i in ids] for s in levels],
-            dtype=float,
-        )
-        ci = np.array(
-            [[rows[s].get(f"position_rmse_m.{i}_ci95", np.nan) for i in ids] for s in levels],
-            dtype=float,
-        )
-        rmse[kind] = (mean, ci)
     # The CRLB depends on the geometry only: pooled over the runs of every estimator.
     pooled_bounds = []
     for metric in ("crlb_rmse_m", "posterior_crlb_rmse_m"):
         cols = [f"{metric}.{i}" for i in ids]
-        pooled = _group_stats(result.noise_sweep.rows, NOISE_KEY, cols)
+        pooled = _group_stats(noise_sweep.rows, NOISE_KEY, cols)
         b_mean = np.array([[pooled[s][c]["mean"] for c in cols] for s in levels], dtype=float)
         b_ci = np.array([[pooled[s][c]["ci95"] for c in cols] for s in levels], dtype=float)
         pooled_bounds.append((b_mean, b_ci) if np.isfinite(b_mean).any() else None)
-    bound, posterior_bound = pooled_bounds
-    ns = len(plan.noise_seeds)
-    title = (
-        f"{Path(plan.scenario).stem}: position RMSE vs range noise, mean ± 95 % CI over "
+    name, n, ns = Path(plan.scenario).stem, len(plan.seeds), len(plan.noise_seeds)
+    error_title = (
+        f"{name}: position error of GPS-denied robots, mean over "
+        f"{_seed_text(plan.timeseries_seeds)} (of {n} seed{'s' * (n > 1)}); "
+        "CRLB dashed, posterior CRLB dotted (means over the same runs)"
+    )
+    rmse_title = (
+        f"{name}: position RMSE vs range noise, mean ± 95 % CI over "
         f"{ns} seed{'s' * (ns > 1)}; CRLB dashed, posterior CRLB dotted (pooled over estimators)"
     )
-    files.append(
-        save_rmse_vs_noise(
-            out / "rmse_vs_noise.png", levels, rmse, ids, bound, title, posterior=posterior_bound
-        )
+    bound, posterior_bound = pooled_bounds
+    titles = (error_title, rmse_title)
+    return figure_data(
+        runs, noise_rows, levels, ids, rmse_bounds=(bound, posterior_bound), titles=titles
     )
-    return files
 
 
 # ---------------------------------------------------------------- Markdown

@@ -1,8 +1,11 @@
 """Flocking laws: the paper's PI form (eq. (21)-(22)) and Olfati-Saber's form (eq. (9)-(12)).
 
-Controllers see only what robots know: ``positions`` here are the robots' own beliefs
+Controllers see only what robots know: the positions here are the robots' own beliefs
 (GPS fixes or estimates) as broadcast to their neighbours, never the true positions.
-All terms are computed for all robots at once over ``(N, N)`` pair arrays.
+The parameters are frozen dataclasses; :meth:`FlockingParams.record` flattens them into a
+:class:`FlockingRecord` (a NamedTuple numba can take). The laws are row kernels compiled with
+numba: one robot ``i`` and its neighbour list, as the step loop (:mod:`avtflock.sim._loop`)
+calls them for every robot.
 
 References
 ----------
@@ -12,25 +15,29 @@ eq. (23)-(25) and §VII; NOTES.md items 1, 4, 5.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
+from avtflock._jit import kernel
 from avtflock.model.geometry import (
     bump,
+    clip,
     phi_alpha,
     phi_beta,
-    sigma_norm_of_distance_sq,
-    sigma_norm_scalar,
+    sigma_gradient_scale,
+    sigma_norm_of_length,
+    sigma_norm_sq,
 )
 from avtflock.model.obstacles import (
-    Obstacles,
-    inside_obstacles,
-    project_on_obstacles,
-    project_velocity_on_obstacles,
+    circle_beta_agent,
+    circle_beta_velocity,
+    wall_beta_agent,
+    wall_beta_velocity,
 )
 
 FloatArray = NDArray[np.float64]
@@ -125,225 +132,271 @@ class FlockingParams:
     @cached_property
     def r_alpha(self) -> float:
         """r_α = ‖r‖_σ."""
-        return float(sigma_norm_scalar(self.r, self.epsilon))
+        return float(sigma_norm_of_length(self.r, self.epsilon))
 
     @cached_property
     def d_alpha(self) -> float:
         """d_α = ‖d‖_σ."""
-        return float(sigma_norm_scalar(self.d, self.epsilon))
+        return float(sigma_norm_of_length(self.d, self.epsilon))
 
     @cached_property
     def d_beta(self) -> float:
         """d_β = ‖d′‖_σ (paper eq. (8))."""
-        return float(sigma_norm_scalar(self.d_obstacle, self.epsilon))
+        return float(sigma_norm_of_length(self.d_obstacle, self.epsilon))
 
-
-@dataclass(frozen=True)
-class ControllerState:
-    """Per-robot controller memory: PI integral (N, 2) and commanded velocity (N, 2)."""
-
-    integral: FloatArray
-    velocity: FloatArray
-
-    @classmethod
-    def zeros(cls, n: int) -> ControllerState:
-        return cls(np.zeros((n, 2)), np.zeros((n, 2)))
-
-
-@dataclass(frozen=True)
-class _Pairs:
-    """Pair quantities shared by the α terms (computed once per step)."""
-
-    z: FloatArray  # (N, N, 2) q_j − q_i
-    sigma: FloatArray  # (N, N) ‖q_j − q_i‖_σ
-    n: FloatArray  # (N, N, 2) σ_ε(q_j − q_i)
-    dist: FloatArray  # (N, N) ‖q_j − q_i‖
-
-
-def _pairs(positions: FloatArray, epsilon: float) -> _Pairs:
-    z = positions[None, :, :] - positions[:, None, :]
-    sq = np.einsum("ijk,ijk->ij", z, z)
-    n = z / np.sqrt(1.0 + epsilon * sq)[..., None]
-    return _Pairs(z=z, sigma=sigma_norm_of_distance_sq(sq, epsilon), n=n, dist=np.sqrt(sq))
-
-
-def alpha_gradient(
-    params: FlockingParams, positions: FloatArray, repulsion: RepulsionDirection = "sigma"
-) -> FloatArray:
-    """Gradient term Σ_j φ_α(‖q_j − q_i‖_σ) n_ij of every robot (paper eq. (10), (21)).
-
-    Parameters
-    ----------
-    params : FlockingParams
-    positions : array (N, 2), m
-    repulsion : "sigma" or "unit", direction used where φ_α < 0 (see `PIGains`).
-
-    Returns
-    -------
-    array (N, 2). Zero for every robot of an exact lattice at spacing d.
-    """
-    return _alpha_gradient(params, _pairs(positions, params.epsilon), repulsion)
-
-
-def _alpha_gradient(
-    params: FlockingParams, pairs: _Pairs, repulsion: RepulsionDirection
-) -> FloatArray:
-    f = phi_alpha(
-        pairs.sigma,
-        r_alpha=params.r_alpha,
-        d_alpha=params.d_alpha,
-        h=params.h,
-        a=params.a,
-        b=params.b,
-    )
-    np.fill_diagonal(f, 0.0)
-    n = pairs.n
-    if repulsion == "unit":
-        unit = pairs.z / np.where(pairs.dist > 0.0, pairs.dist, 1.0)[..., None]
-        n = np.where((f < 0.0)[..., None], unit, n)
-    return np.einsum("ij,ijk->ik", f, n)
-
-
-def _obstacle_terms(
-    params: FlockingParams,
-    obstacles: Obstacles,
-    positions: FloatArray,
-    repulsion: RepulsionDirection = "sigma",
-) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-    """β-agent quantities: (q̂ (N,K,2), gradient Σ_k φ_β n̂_ik (N,2), b_ik (N,K), in-range mask).
-
-    With ``repulsion == "unit"`` the direction n̂_ik is the unit vector towards the β-agent.
-    """
-    qb = project_on_obstacles(obstacles, positions)
-    zb = qb - positions[:, None, :]
-    # A robot inside a circle has its β-agent on the surface *ahead* of it; reflecting it
-    # through the robot makes the repulsion push the robot out instead of further in.
-    zb = np.where(inside_obstacles(obstacles, positions)[..., None], -zb, zb)
-    sq = np.einsum("ikc,ikc->ik", zb, zb)
-    sig = sigma_norm_of_distance_sq(sq, params.epsilon)
-    near = sq < params.r_obstacle**2  # N_i^β, eq. (6)
-    fb = np.where(near, phi_beta(sig, d_beta=params.d_beta, h=params.h), 0.0)
-    if repulsion == "unit":
-        nb = zb / np.maximum(np.sqrt(sq), 1e-12)[..., None]
-    else:
-        nb = zb / np.sqrt(1.0 + params.epsilon * sq)[..., None]
-    grad = np.einsum("ik,ikc->ic", fb, nb)
-    bik = np.where(near, bump(sig / params.d_beta, params.h), 0.0)  # eq. (8)
-    return qb, grad, bik, near
-
-
-def pi_control(
-    params: FlockingParams,
-    obstacles: Obstacles,
-    positions: FloatArray,
-    integral: FloatArray,
-    q_ref: FloatArray,
-    dt: float,
-) -> tuple[FloatArray, FloatArray]:
-    """The paper's PI flocking law u_p = u^α + u^β + u^γ (paper eq. (21)-(22)).
-
-    u^α_i = K_p^α g_i + K_i^α ∫ g_i dt with g_i = Σ_j φ_α(‖q_j − q_i‖_σ) n_ij;
-    u^β_i = K_p^β (Σ_k φ_β n̂_ik + Σ_{j∈N_i^α} Σ_k φ_β n̂_jk);
-    u^γ_i = −sat(K_p^γ (q_i − q_d)).
-
-    Parameters
-    ----------
-    params : FlockingParams (uses ``params.pi``)
-    obstacles : Obstacles
-    positions : array (N, 2), the robots' believed offset-point positions, m
-    integral : array (N, 2), ∫ g dt so far
-    q_ref : array (2,), q_d, m
-    dt : float, s
-
-    Returns
-    -------
-    command : array (N, 2), offset-point velocity command u_p, m/s (eq. (17))
-    integral : array (N, 2), updated (clamped to ``integral_limit``)
-    """
-    g = params.pi
-    pairs = _pairs(positions, params.epsilon)
-    grad = _alpha_gradient(params, pairs, g.repulsion)
-    integral = integral + grad * dt
-    if np.isfinite(g.integral_limit):
-        norm = np.linalg.norm(integral, axis=1, keepdims=True)
-        integral = integral * np.minimum(1.0, g.integral_limit / np.maximum(norm, 1e-300))
-    u = g.kp_alpha * grad + g.ki_alpha * integral
-    if obstacles.count:
-        _, own, _, _ = _obstacle_terms(params, obstacles, positions, g.repulsion)
-        beta = own
-        if g.share_obstacle_terms:
-            adjacency = (pairs.dist < params.r).astype(float)
-            np.fill_diagonal(adjacency, 0.0)
-            beta = own + adjacency @ own
-        u = u + g.kp_beta * beta
-    lim = np.asarray(g.nav_limit, dtype=float)
-    u = u - np.clip(g.kp_gamma * (positions - q_ref[None, :]), -lim, lim)
-    return u, integral
-
-
-def olfati_saber_control(
-    params: FlockingParams,
-    obstacles: Obstacles,
-    positions: FloatArray,
-    velocities: FloatArray,
-    q_ref: FloatArray,
-    v_ref: FloatArray,
-) -> FloatArray:
-    """Olfati-Saber's flocking acceleration u = u^α + u^β + u^γ (paper eq. (9)-(12)).
-
-    u^α_i = c₁^α Σ_j φ_α n_ij + c₂^α Σ_j a_ij (p_j − p_i)                     (eq. (10))
-    u^β_i = c₁^β Σ_k φ_β n̂_ik + c₂^β Σ_k b_ik (p̂_ik − p_i)                    (eq. (11))
-    u^γ_i = −c₁^γ (q_i − q_d) − c₂^γ (p_i − p_d)                               (eq. (12))
-
-    Parameters
-    ----------
-    positions, velocities : arrays (N, 2), believed positions (m) and broadcast velocities (m/s)
-    q_ref, v_ref : arrays (2,)
-
-    Returns
-    -------
-    array (N, 2), acceleration of the offset point, m/s².
-    """
-    g = params.olfati_saber
-    pairs = _pairs(positions, params.epsilon)
-    grad = _alpha_gradient(params, pairs, "sigma")
-    a = bump(pairs.sigma / params.r_alpha, params.h)  # eq. (4)
-    np.fill_diagonal(a, 0.0)
-    consensus = a @ velocities - a.sum(axis=1, keepdims=True) * velocities
-    u = g.c1_alpha * grad + g.c2_alpha * consensus
-    if obstacles.count:
-        _, own, bik, _ = _obstacle_terms(params, obstacles, positions)
-        pb = project_velocity_on_obstacles(obstacles, positions, velocities)
-        u = (
-            u
-            + g.c1_beta * own
-            + g.c2_beta * np.einsum("ik,ikc->ic", bik, pb - velocities[:, None, :])
+    def record(self) -> FlockingRecord:
+        """These parameters as the :class:`FlockingRecord` the compiled kernels take."""
+        pi, os_ = self.pi, self.olfati_saber
+        return FlockingRecord(
+            a=float(self.a),
+            b=float(self.b),
+            epsilon=float(self.epsilon),
+            h=float(self.h),
+            r=float(self.r),
+            r_obstacle=float(self.r_obstacle),
+            r_alpha=self.r_alpha,
+            d_alpha=self.d_alpha,
+            d_beta=self.d_beta,
+            pi_law=self.controller == "pi",
+            unit_repulsion=pi.repulsion == "unit",
+            share_obstacle_terms=bool(pi.share_obstacle_terms),
+            kp_alpha=float(pi.kp_alpha),
+            ki_alpha=float(pi.ki_alpha),
+            kp_beta=float(pi.kp_beta),
+            kp_gamma=float(pi.kp_gamma),
+            nav_x=float(pi.nav_limit[0]),
+            nav_y=float(pi.nav_limit[1]),
+            integral_limit=float(pi.integral_limit),
+            c1_alpha=float(os_.c1_alpha),
+            c2_alpha=float(os_.c2_alpha),
+            c1_beta=float(os_.c1_beta),
+            c2_beta=float(os_.c2_beta),
+            c1_gamma=float(os_.c1_gamma),
+            c2_gamma=float(os_.c2_gamma),
+            speed_limit=float(os_.speed_limit),
         )
-    return (
-        u - g.c1_gamma * (positions - q_ref[None, :]) - g.c2_gamma * (velocities - v_ref[None, :])
-    )
 
 
-def flocking_command(
-    params: FlockingParams,
-    obstacles: Obstacles,
-    state: ControllerState,
-    positions: FloatArray,
-    q_ref: FloatArray,
-    v_ref: FloatArray,
-    dt: float,
-) -> tuple[FloatArray, ControllerState]:
-    """Offset-point velocity command of the selected law, and the updated controller state.
+class FlockingRecord(NamedTuple):
+    """:class:`FlockingParams` flattened for the compiled kernels (same names; the σ-norms
+    r_α, d_α, d_β precomputed; the controller and repulsion choices as flags)."""
 
-    The PI law (eq. (21)) outputs a velocity directly (single integrator, eq. (17)); the
-    Olfati-Saber law outputs an acceleration, integrated here into a commanded velocity.
+    a: float
+    b: float
+    epsilon: float
+    h: float
+    r: float
+    r_obstacle: float
+    r_alpha: float
+    d_alpha: float
+    d_beta: float
+    pi_law: bool
+    unit_repulsion: bool
+    share_obstacle_terms: bool
+    kp_alpha: float
+    ki_alpha: float
+    kp_beta: float
+    kp_gamma: float
+    nav_x: float
+    nav_y: float
+    integral_limit: float
+    c1_alpha: float
+    c2_alpha: float
+    c1_beta: float
+    c2_beta: float
+    c1_gamma: float
+    c2_gamma: float
+    speed_limit: float
+
+
+@kernel
+def alpha_row(
+    belief: FloatArray,
+    velocity: FloatArray,
+    i: int,
+    neighbours: NDArray[np.int64],
+    start: int,
+    stop: int,
+    fr: FlockingRecord,
+) -> tuple[float, float, float, float]:
+    """α terms of robot i over its neighbours ``neighbours[start:stop]`` (in that order).
+
+    Returns (gx, gy, cx, cy): the gradient Σ_j φ_α(‖b_j − b_i‖_σ) n_ij (eq. (10), (21)) and,
+    for Olfati-Saber's law, the velocity consensus Σ_j ρ_h(‖b_j − b_i‖_σ/r_α)(p_j − p_i)
+    (eq. (10)). n_ij is the σ-gradient, or, with unit repulsion in the PI law, the unit vector
+    where φ_α < 0.
     """
-    if params.controller == "pi":
-        u, integral = pi_control(params, obstacles, positions, state.integral, q_ref, dt)
-        return u, ControllerState(integral=integral, velocity=u)
-    acc = olfati_saber_control(params, obstacles, positions, state.velocity, q_ref, v_ref)
-    vel = state.velocity + acc * dt
-    speed = np.linalg.norm(vel, axis=1, keepdims=True)
-    lim = params.olfati_saber.speed_limit
-    vel = vel * np.minimum(1.0, lim / np.maximum(speed, 1e-300))
-    return vel, ControllerState(integral=state.integral, velocity=vel)
+    eps = fr.epsilon
+    gx = 0.0
+    gy = 0.0
+    cx = 0.0
+    cy = 0.0
+    for e in range(start, stop):
+        j = neighbours[e]
+        zx = belief[j, 0] - belief[i, 0]
+        zy = belief[j, 1] - belief[i, 1]
+        sq = zx * zx + zy * zy
+        sn = sigma_norm_sq(sq, eps)
+        f = phi_alpha(sn, fr.r_alpha, fr.d_alpha, fr.h, fr.a, fr.b)
+        if fr.unit_repulsion and f < 0.0 and fr.pi_law:
+            dist = math.sqrt(sq)
+            norm = dist if dist > 0.0 else 1.0
+        else:
+            norm = sigma_gradient_scale(sq, eps)
+        gx += f * zx / norm
+        gy += f * zy / norm
+        if not fr.pi_law:
+            a = bump(sn / fr.r_alpha, fr.h)
+            cx += a * (velocity[j, 0] - velocity[i, 0])
+            cy += a * (velocity[j, 1] - velocity[i, 1])
+    return gx, gy, cx, cy
+
+
+@kernel
+def pi_alpha_command(
+    gx: float, gy: float, integral: FloatArray, i: int, dt: float, fr: FlockingRecord
+) -> tuple[float, float]:
+    """PI α term K_p^α g_i + K_i^α ∫ g_i dt of eq. (21); updates robot i's integral in place
+    (Euler, its norm bounded by ``integral_limit`` when finite: anti-windup)."""
+    ix = integral[i, 0] + gx * dt
+    iy = integral[i, 1] + gy * dt
+    lim = fr.integral_limit
+    if math.isfinite(lim):
+        norm = math.sqrt(ix * ix + iy * iy)
+        scale = min(1.0, lim / max(norm, 1e-300))
+        ix *= scale
+        iy *= scale
+    integral[i, 0] = ix
+    integral[i, 1] = iy
+    return fr.kp_alpha * gx + fr.ki_alpha * ix, fr.kp_alpha * gy + fr.ki_alpha * iy
+
+
+@kernel
+def obstacle_row(
+    q: FloatArray,
+    i: int,
+    centers: FloatArray,
+    radii: FloatArray,
+    starts: FloatArray,
+    ends: FloatArray,
+    fr: FlockingRecord,
+) -> tuple[float, float]:
+    """Robot i's own obstacle term Σ_k φ_β(‖q̂_ik − q_i‖_σ) n̂_ik over the obstacles within
+    r′ (eq. (6)-(8), (21)); circles first, then walls."""
+    eps = fr.epsilon
+    r_obs2 = fr.r_obstacle * fr.r_obstacle
+    n_circ = radii.shape[0]
+    gx = 0.0
+    gy = 0.0
+    for k in range(n_circ + starts.shape[0]):
+        if k < n_circ:
+            zx, zy, _, _, _ = circle_beta_agent(
+                q[i, 0], q[i, 1], centers[k, 0], centers[k, 1], radii[k]
+            )
+        else:
+            w = k - n_circ
+            zx, zy, _ = wall_beta_agent(
+                q[i, 0], q[i, 1], starts[w, 0], starts[w, 1], ends[w, 0], ends[w, 1]
+            )
+        sq = zx * zx + zy * zy
+        if not sq < r_obs2:
+            continue
+        f = phi_beta(sigma_norm_sq(sq, eps), fr.d_beta, fr.h)
+        if fr.unit_repulsion:
+            norm = max(math.sqrt(sq), 1e-12)
+        else:
+            norm = sigma_gradient_scale(sq, eps)
+        gx += f * zx / norm
+        gy += f * zy / norm
+    return gx, gy
+
+
+@kernel
+def shared_obstacle_row(
+    own: FloatArray,
+    belief: FloatArray,
+    i: int,
+    neighbours: NDArray[np.int64],
+    start: int,
+    stop: int,
+    fr: FlockingRecord,
+) -> tuple[float, float]:
+    """u^β of eq. (21) before its gain: robot i's own obstacle term plus, when
+    ``share_obstacle_terms``, those of its neighbours within r (the second sum)."""
+    bx = own[i, 0]
+    by = own[i, 1]
+    if fr.share_obstacle_terms:
+        r2 = fr.r * fr.r
+        for e in range(start, stop):
+            j = neighbours[e]
+            zx = belief[j, 0] - belief[i, 0]
+            zy = belief[j, 1] - belief[i, 1]
+            if zx * zx + zy * zy < r2:
+                bx += own[j, 0]
+                by += own[j, 1]
+    return bx, by
+
+
+@kernel(inline="always")
+def navigation(bx: float, by: float, qrx: float, qry: float, fr: FlockingRecord):
+    """Saturated navigation term sat(K_p^γ (b_i − q_d)) of eq. (21)-(22), to be subtracted."""
+    gx = fr.kp_gamma * (bx - qrx)
+    gy = fr.kp_gamma * (by - qry)
+    return clip(gx, -fr.nav_x, fr.nav_x), clip(gy, -fr.nav_y, fr.nav_y)
+
+
+@kernel
+def olfati_saber_row(
+    belief: FloatArray,
+    velocity: FloatArray,
+    i: int,
+    ax: float,
+    ay: float,
+    centers: FloatArray,
+    radii: FloatArray,
+    starts: FloatArray,
+    ends: FloatArray,
+    qrx: float,
+    qry: float,
+    vrx: float,
+    vry: float,
+    dt: float,
+    fr: FlockingRecord,
+) -> tuple[float, float]:
+    """Olfati-Saber's law for robot i (paper eq. (9)-(12); O-S (2006) eq. (59)) given its α
+    acceleration (ax, ay) from :func:`alpha_row`: adds the β terms (eq. (11)) and the γ term
+    (eq. (12)), integrates the acceleration into a commanded velocity and limits its speed."""
+    eps = fr.epsilon
+    n_circ = radii.shape[0]
+    r_obs2 = fr.r_obstacle * fr.r_obstacle
+    px, py = velocity[i, 0], velocity[i, 1]
+    for k in range(n_circ + starts.shape[0]):
+        if k < n_circ:
+            zx, zy, nx, ny, mu = circle_beta_agent(
+                belief[i, 0], belief[i, 1], centers[k, 0], centers[k, 1], radii[k]
+            )
+            vbx, vby = circle_beta_velocity(px, py, nx, ny, mu)
+        else:
+            w = k - n_circ
+            zx, zy, tt = wall_beta_agent(
+                belief[i, 0], belief[i, 1], starts[w, 0], starts[w, 1], ends[w, 0], ends[w, 1]
+            )
+            vbx, vby = wall_beta_velocity(
+                px, py, starts[w, 0], starts[w, 1], ends[w, 0], ends[w, 1], tt
+            )
+        sq = zx * zx + zy * zy
+        if not sq < r_obs2:
+            continue
+        sn = sigma_norm_sq(sq, eps)
+        f = phi_beta(sn, fr.d_beta, fr.h)
+        norm = sigma_gradient_scale(sq, eps)
+        bik = bump(sn / fr.d_beta, fr.h)
+        ax += fr.c1_beta * f * zx / norm + fr.c2_beta * bik * (vbx - px)
+        ay += fr.c1_beta * f * zy / norm + fr.c2_beta * bik * (vby - py)
+    ax -= fr.c1_gamma * (belief[i, 0] - qrx) + fr.c2_gamma * (px - vrx)
+    ay -= fr.c1_gamma * (belief[i, 1] - qry) + fr.c2_gamma * (py - vry)
+    vx = px + ax * dt
+    vy = py + ay * dt
+    speed = math.sqrt(vx * vx + vy * vy)
+    scale = min(1.0, fr.speed_limit / max(speed, 1e-300))
+    return vx * scale, vy * scale

@@ -1,7 +1,8 @@
 """Obstacles as β-agents: projection of each robot on each obstacle (paper eq. (6)-(8)).
 
 A β-agent is the point of an obstacle closest to a robot, moving with the robot's velocity
-projected on the obstacle's tangent. Pure kernels over arrays.
+projected on the obstacle's tangent. Scalar kernels compiled with numba (the step loop inlines
+them); :func:`obstacle_clearance` and :func:`inside_obstacles` over arrays, for metrics.
 
 References
 ----------
@@ -11,10 +12,13 @@ NOTES.md item 5.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
+
+from avtflock._jit import kernel
 
 FloatArray = NDArray[np.float64]
 
@@ -59,68 +63,85 @@ class Obstacles:
         return self.circle_radii.shape[0] + self.wall_starts.shape[0]
 
 
-def project_on_obstacles(obstacles: Obstacles, positions: FloatArray) -> FloatArray:
-    """β-agent positions q̂_{i,k}: the closest point of obstacle k to robot i (paper eq. (6)-(7)).
+@kernel(inline="always")
+def circle_beta_agent(
+    px: float, py: float, cx: float, cy: float, radius: float
+) -> tuple[float, float, float, float, float]:
+    """β-agent of a circle for a robot at (px, py) (paper eq. (6)-(7); Olfati-Saber 2006 §VII):
+    q̂ = μ q + (1 − μ) y with μ = R/‖q − y‖.
 
-    Circles: q̂ = μ q_i + (1 − μ) y_k with μ = R_k/‖q_i − y_k‖ (Olfati-Saber 2006 §VII).
-    Walls: orthogonal projection on the segment, clamped to its end points.
-
-    Parameters
-    ----------
-    obstacles : Obstacles
-    positions : array (N, 2), m
-
-    Returns
-    -------
-    array (N, K + W, 2), m — circles first, then walls.
+    Returns (zx, zy, ax, ay, μ): z = q̂ − q (flipped when the robot is inside the circle, so
+    that the repulsion pushes it out), a = (q − y)/‖q − y‖ the outward normal, and μ.
     """
-    q = np.asarray(positions, dtype=float)
-    c = obstacles.circle_centers
-    rel = q[:, None, :] - c[None, :, :]
-    dist = np.sqrt(np.einsum("nkj,nkj->nk", rel, rel))
-    mu = obstacles.circle_radii[None, :] / np.maximum(dist, 1e-12)
-    circ = mu[..., None] * q[:, None, :] + (1.0 - mu[..., None]) * c[None, :, :]
-    if obstacles.wall_starts.shape[0] == 0:
-        return circ
-    s, e = obstacles.wall_starts, obstacles.wall_ends
-    seg = e - s
-    t = np.einsum("nwk,wk->nw", q[:, None, :] - s[None, :, :], seg) / np.einsum(
-        "wk,wk->w", seg, seg
-    )
-    wall = s[None, :, :] + np.clip(t, 0.0, 1.0)[..., None] * seg[None, :, :]
-    return np.concatenate([circ, wall], axis=1)
+    rx = px - cx
+    ry = py - cy
+    dist = max(math.sqrt(rx * rx + ry * ry), 1e-12)
+    mu = radius / dist
+    zx = mu * px + (1.0 - mu) * cx - px
+    zy = mu * py + (1.0 - mu) * cy - py
+    if rx * rx + ry * ry < radius * radius:
+        zx, zy = -zx, -zy
+    return zx, zy, rx / dist, ry / dist, mu
 
 
-def project_velocity_on_obstacles(
-    obstacles: Obstacles, positions: FloatArray, velocities: FloatArray
+@kernel(inline="always")
+def wall_beta_agent(
+    px: float, py: float, sx: float, sy: float, ex: float, ey: float
+) -> tuple[float, float, float]:
+    """β-agent of a wall segment (start s, end e): the orthogonal projection of the robot on
+    the segment, clamped to its end points (paper eq. (6)-(7)).
+
+    Returns (zx, zy, t): z = q̂ − q and the unclamped projection parameter t (in (0, 1) when
+    the β-agent is inside the segment).
+    """
+    dx = ex - sx
+    dy = ey - sy
+    t = ((px - sx) * dx + (py - sy) * dy) / (dx * dx + dy * dy)
+    tc = min(max(t, 0.0), 1.0)
+    return sx + tc * dx - px, sy + tc * dy - py, t
+
+
+@kernel(inline="always")
+def circle_beta_velocity(
+    vx: float, vy: float, ax: float, ay: float, mu: float
+) -> tuple[float, float]:
+    """β-agent velocity of a circle p̂ = μ (I − a aᵀ) p (Olfati-Saber 2006 §VII; used by the
+    double-integrator law, eq. (11)); a, μ from :func:`circle_beta_agent`."""
+    pa = ax * vx + ay * vy
+    return mu * (vx - pa * ax), mu * (vy - pa * ay)
+
+
+@kernel(inline="always")
+def wall_beta_velocity(
+    vx: float, vy: float, sx: float, sy: float, ex: float, ey: float, t: float
+) -> tuple[float, float]:
+    """β-agent velocity of a wall: p projected on the wall's direction while the β-agent is
+    inside the segment (0 < t < 1), zero when it is pinned to an end point."""
+    dx = ex - sx
+    dy = ey - sy
+    length = math.sqrt(dx * dx + dy * dy)
+    tx = dx / length
+    ty = dy / length
+    along = (1.0 if (t > 0.0 and t < 1.0) else 0.0) * (vx * tx + vy * ty)
+    return along * tx, along * ty
+
+
+@kernel
+def _clearance(
+    q: FloatArray, centers: FloatArray, radii: FloatArray, starts: FloatArray, ends: FloatArray
 ) -> FloatArray:
-    """β-agent velocities p̂_{i,k}: robot velocity projected on the obstacle tangent.
-
-    Circles: p̂ = μ (I − a aᵀ) p_i with a = (q_i − y_k)/‖q_i − y_k‖; walls: (I − n nᵀ) p_i with n
-    the wall normal (Olfati-Saber 2006 §VII, used by the double-integrator controller, eq. (11)).
-
-    Returns
-    -------
-    array (N, K + W, 2), m/s
-    """
-    q = np.asarray(positions, dtype=float)
-    p = np.asarray(velocities, dtype=float)
-    rel = q[:, None, :] - obstacles.circle_centers[None, :, :]
-    dist = np.maximum(np.linalg.norm(rel, axis=-1), 1e-12)
-    a = rel / dist[..., None]
-    mu = obstacles.circle_radii[None, :] / dist
-    pa = np.einsum("nkj,nj->nk", a, p)
-    circ = mu[..., None] * (p[:, None, :] - pa[..., None] * a)
-    s = obstacles.wall_starts
-    seg = obstacles.wall_ends - s
-    tang = seg / np.linalg.norm(seg, axis=1, keepdims=True)
-    # Beyond an end point the β-agent is pinned to that end point and does not move.
-    t = np.einsum("nwk,wk->nw", q[:, None, :] - s[None, :, :], seg) / np.einsum(
-        "wk,wk->w", seg, seg
-    )
-    interior = ((t > 0.0) & (t < 1.0)).astype(float)
-    wall = (interior * np.einsum("nj,wj->nw", p, tang))[..., None] * tang[None, :, :]
-    return np.concatenate([circ, wall], axis=1)
+    out = np.empty((q.shape[0], radii.shape[0] + starts.shape[0]))
+    for i in range(q.shape[0]):
+        for k in range(radii.shape[0]):
+            rx = q[i, 0] - centers[k, 0]
+            ry = q[i, 1] - centers[k, 1]
+            out[i, k] = math.sqrt(rx * rx + ry * ry) - radii[k]
+        for w in range(starts.shape[0]):
+            zx, zy, _ = wall_beta_agent(
+                q[i, 0], q[i, 1], starts[w, 0], starts[w, 1], ends[w, 0], ends[w, 1]
+            )
+            out[i, radii.shape[0] + w] = math.sqrt(zx * zx + zy * zy)
+    return out
 
 
 def inside_obstacles(obstacles: Obstacles, positions: FloatArray) -> NDArray[np.bool_]:
@@ -132,17 +153,8 @@ def inside_obstacles(obstacles: Obstacles, positions: FloatArray) -> NDArray[np.
 
 
 def obstacle_clearance(obstacles: Obstacles, positions: FloatArray) -> FloatArray:
-    """Signed clearance from each robot to each obstacle surface, m (negative inside a circle).
-
-    Returns
-    -------
-    array (N, K + W)
-    """
-    q = np.asarray(positions, dtype=float)
-    circ = (
-        np.linalg.norm(q[:, None, :] - obstacles.circle_centers[None, :, :], axis=-1)
-        - obstacles.circle_radii[None, :]
-    )
-    proj = project_on_obstacles(obstacles, q)[:, obstacles.circle_radii.shape[0] :, :]
-    wall = np.linalg.norm(proj - q[:, None, :], axis=-1)
-    return np.concatenate([circ, wall], axis=1)
+    """Signed clearance from each robot to each obstacle surface, m (negative inside a circle;
+    walls: the distance to the segment), (N, K + W), circles first."""
+    q = np.ascontiguousarray(np.asarray(positions, dtype=float).reshape(-1, 2))
+    o = obstacles
+    return _clearance(q, o.circle_centers, o.circle_radii, o.wall_starts, o.wall_ends)

@@ -1,7 +1,8 @@
 """Unicycle robots driven at an offset point (paper eq. (13)-(17)).
 
 Poses are ``(N, 3)`` arrays ``[x, y, θ]`` (m, m, rad); inputs ``(N, 2)`` arrays ``[v, ω]``
-(m/s, rad/s); offset-point commands ``(N, 2)`` arrays ``[u_x, u_y]`` (m/s).
+(m/s, rad/s); offset-point commands ``[u_x, u_y]`` (m/s). The kinematics are scalar and row
+kernels compiled with numba (robot ``i`` of an array), as the step loop calls them.
 
 References
 ----------
@@ -10,11 +11,14 @@ Seed paper §4.1, eq. (13)-(17).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
+
+from avtflock._jit import kernel
 
 FloatArray = NDArray[np.float64]
 Integrator = Literal["euler", "rk4"]
@@ -51,98 +55,71 @@ class UnicycleParams:
         if self.integrator not in ("euler", "rk4"):
             raise ValueError(f"integrator must be 'euler' or 'rk4' (got {self.integrator!r})")
 
-
-def unicycle_rhs(pose: FloatArray, inputs: FloatArray) -> FloatArray:
-    """Kinematics q̇ = [v cos θ, v sin θ, ω] (paper eq. (13)).
-
-    Parameters
-    ----------
-    pose : array (N, 3)
-    inputs : array (N, 2) ``[v, ω]``
-
-    Returns
-    -------
-    array (N, 3)
-    """
-    theta = pose[:, 2]
-    v = inputs[:, 0]
-    out = np.empty_like(pose)
-    out[:, 0] = v * np.cos(theta)
-    out[:, 1] = v * np.sin(theta)
-    out[:, 2] = inputs[:, 1]
-    return out
+    def record(self) -> UnicycleRecord:
+        """These parameters as the :class:`UnicycleRecord` the compiled kernels take."""
+        return UnicycleRecord(
+            float(self.offset), float(self.omega_max), float(self.speed_max),
+            self.integrator == "rk4",
+        )  # fmt: skip
 
 
-def offset_point(pose: FloatArray, offset: float) -> FloatArray:
-    """Offset-point output q_l = [x + l cos θ, y + l sin θ] (paper eq. (14)); (N, 3) → (N, 2)."""
-    theta = pose[:, 2]
-    out = pose[:, :2].copy()
-    out[:, 0] += offset * np.cos(theta)
-    out[:, 1] += offset * np.sin(theta)
-    return out
+class UnicycleRecord(NamedTuple):
+    """:class:`UnicycleParams` for the compiled kernels (the integrator as a flag)."""
+
+    offset: float
+    omega_max: float
+    speed_max: float
+    rk4: bool
 
 
-def offset_velocity(theta: FloatArray, inputs: FloatArray, offset: float) -> FloatArray:
-    """Offset-point velocity q̇_l = Λ(θ)[v, ω] (paper eq. (15)); returns (N, 2)."""
-    c, s = np.cos(theta), np.sin(theta)
-    v, w = inputs[:, 0], inputs[:, 1]
-    out = np.empty((theta.shape[0], 2))
-    out[:, 0] = c * v - offset * s * w
-    out[:, 1] = s * v + offset * c * w
-    return out
+@kernel(inline="always")
+def unicycle_rhs(th: float, v: float, w: float) -> tuple[float, float, float]:
+    """Kinematics [ẋ, ẏ, θ̇] = [v cos θ, v sin θ, ω] (paper eq. (13))."""
+    return v * math.cos(th), v * math.sin(th), w
 
 
-def inverse_offset_map(theta: FloatArray, command: FloatArray, offset: float) -> FloatArray:
-    """Inputs [v, ω] = Λ⁻¹(θ) u that make the offset point move at u (paper eq. (16)).
-
-    Λ⁻¹(θ) = [[cos θ, sin θ], [−sin θ / l, cos θ / l]] (closed form; det Λ = l ≠ 0).
-
-    Parameters
-    ----------
-    theta : array (N,)
-    command : array (N, 2) offset-point velocity u, m/s
-    offset : float, l
-
-    Returns
-    -------
-    array (N, 2) ``[v, ω]`` before saturation.
-    """
-    c, s = np.cos(theta), np.sin(theta)
-    ux, uy = command[:, 0], command[:, 1]
-    out = np.empty((theta.shape[0], 2))
-    out[:, 0] = c * ux + s * uy
-    out[:, 1] = (c * uy - s * ux) / offset
-    return out
+@kernel(inline="always")
+def offset_point(x: float, y: float, th: float, offset: float) -> tuple[float, float]:
+    """Offset-point output q_l = [x + l cos θ, y + l sin θ] (paper eq. (14))."""
+    return x + offset * math.cos(th), y + offset * math.sin(th)
 
 
-def saturate_inputs(inputs: FloatArray, params: UnicycleParams) -> FloatArray:
-    """Clip v to ±speed_max and ω to ±omega_max (Table 1 angular-rate bounds)."""
-    lim = np.array([params.speed_max, params.omega_max])
-    return np.clip(inputs, -lim, lim)
+@kernel(inline="always")
+def offset_velocity(th: float, v: float, w: float, offset: float) -> tuple[float, float]:
+    """Offset-point velocity q̇_l = Λ(θ)[v, ω] (paper eq. (15))."""
+    c = math.cos(th)
+    s = math.sin(th)
+    return c * v - offset * s * w, s * v + offset * c * w
 
 
-def integrate_pose(
-    pose: FloatArray, inputs: FloatArray, dt: float, integrator: Integrator
-) -> FloatArray:
-    """Advance eq. (13) by one step dt with inputs held constant (zero-order hold).
+@kernel(inline="always")
+def offset_inputs(th: float, ux: float, uy: float, ur: UnicycleRecord) -> tuple[float, float]:
+    """Inputs [v, ω] = Λ⁻¹(θ) u that move the offset point at u (paper eq. (16); Λ⁻¹(θ) =
+    [[cos θ, sin θ], [−sin θ/l, cos θ/l]], det Λ = l ≠ 0), then saturated: |v| ≤ speed_max,
+    |ω| ≤ omega_max (Table 1)."""
+    co = math.cos(th)
+    si = math.sin(th)
+    v = co * ux + si * uy
+    w = (co * uy - si * ux) / ur.offset
+    return min(max(v, -ur.speed_max), ur.speed_max), min(max(w, -ur.omega_max), ur.omega_max)
 
-    Parameters
-    ----------
-    pose : array (N, 3)
-    inputs : array (N, 2)
-    dt : float, s
-    integrator : "euler" (first order) or "rk4" (classical fourth order)
 
-    Returns
-    -------
-    array (N, 3)
-    """
-    if integrator == "euler":
-        return pose + dt * unicycle_rhs(pose, inputs)
-    if integrator != "rk4":
-        raise ValueError(f"integrator must be 'euler' or 'rk4' (got {integrator!r})")
-    k1 = unicycle_rhs(pose, inputs)
-    k2 = unicycle_rhs(pose + 0.5 * dt * k1, inputs)
-    k3 = unicycle_rhs(pose + 0.5 * dt * k2, inputs)
-    k4 = unicycle_rhs(pose + dt * k3, inputs)
-    return pose + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+@kernel
+def integrate_row(pose: FloatArray, inputs: FloatArray, i: int, dt: float, rk4: bool) -> None:
+    """Advance robot i's pose by one step dt of eq. (13) with its inputs held (zero-order
+    hold), in place: Euler (first order) or classical RK4."""
+    x, y, th = pose[i, 0], pose[i, 1], pose[i, 2]
+    v, w = inputs[i, 0], inputs[i, 1]
+    if not rk4:
+        dx, dy, dth = unicycle_rhs(th, v, w)
+        pose[i, 0] = x + dt * dx
+        pose[i, 1] = y + dt * dy
+        pose[i, 2] = th + dt * dth
+        return
+    k1x, k1y, k1t = unicycle_rhs(th, v, w)
+    k2x, k2y, k2t = unicycle_rhs(th + 0.5 * dt * k1t, v, w)
+    k3x, k3y, k3t = unicycle_rhs(th + 0.5 * dt * k2t, v, w)
+    k4x, k4y, k4t = unicycle_rhs(th + dt * k3t, v, w)
+    pose[i, 0] = x + (dt / 6.0) * (k1x + 2.0 * k2x + 2.0 * k3x + k4x)
+    pose[i, 1] = y + (dt / 6.0) * (k1y + 2.0 * k2y + 2.0 * k3y + k4y)
+    pose[i, 2] = th + (dt / 6.0) * (k1t + 2.0 * k2t + 2.0 * k3t + k4t)

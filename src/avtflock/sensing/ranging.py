@@ -1,14 +1,11 @@
 """Sensor models: inter-robot range sensor and GPS with per-robot availability schedules.
 
 Every robot may carry a range sensor (e.g. ultrasonic) that measures its distance to the other
-robots, and a GPS receiver that may be absent or lose its signal at some time. These are pure
-functions of the true positions and an explicit :class:`numpy.random.Generator`.
-
-Reproducibility contract: each call draws a fixed-size block of random numbers in a fixed order
-(:func:`measure_ranges`: an ``(N, N)`` standard normal block, then an ``(N, N)`` uniform block;
-:func:`read_gps`: an ``(N, 2)`` standard normal block), whatever the masks, dropout or noise
-level. The same generator state therefore yields the same noise for the same robot pair under
-every estimator or request pattern, and the stream stays aligned across calls.
+robots, a GPS receiver that may be absent or lose its signal at some time, and odometry. The
+parameters are frozen dataclasses; the readings are numba kernels of one robot (or one pair)
+whose noise is a counter-based draw of (step, robot, peer) (:mod:`avtflock.sensing.noise`): the
+same seed gives the same noise on the same reading under every estimator, request pattern and
+neighbour search.
 
 References
 ----------
@@ -24,16 +21,33 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from numbers import Integral, Real
 from types import MappingProxyType
+from typing import NamedTuple
 
 import numpy as np
+from numpy.typing import NDArray
+
+from avtflock._jit import kernel
+from avtflock.sensing.noise import (
+    STREAM_DROPOUT,
+    STREAM_GPS_X,
+    STREAM_GPS_Y,
+    STREAM_ODOMETRY,
+    STREAM_RANGE_NOISE,
+    counter_normal,
+    counter_uniform,
+)
 
 __all__ = [
     "GPSParams",
     "GPSSchedule",
+    "OdometryParams",
     "RangeSensorParams",
-    "measure_ranges",
-    "pairwise_ranges",
-    "read_gps",
+    "SensorRecord",
+    "gps_fix",
+    "odometry_reading",
+    "range_reading",
+    "select_nearest",
+    "sensor_record",
 ]
 
 
@@ -41,24 +55,6 @@ def _real(name: str, value: object) -> float:
     if isinstance(value, bool) or not isinstance(value, Real):
         raise ValueError(f"{name} must be a real number, got {value!r}")
     return float(value)
-
-
-def _check_positions(positions: np.ndarray) -> np.ndarray:
-    positions = np.asarray(positions, dtype=float)
-    if positions.ndim != 2 or positions.shape[1] != 2:
-        raise ValueError(f"positions must have shape (N, 2), got {positions.shape}")
-    if not np.all(np.isfinite(positions)):
-        raise ValueError("positions must be finite (no NaN or inf)")
-    return positions
-
-
-def _check_mask(name: str, mask: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
-    mask = np.asarray(mask)
-    if mask.shape != shape:
-        raise ValueError(f"{name} must have shape {shape}, got {mask.shape}")
-    if mask.dtype != np.bool_:
-        raise ValueError(f"{name} must be a boolean array, got dtype {mask.dtype}")
-    return mask
 
 
 @dataclass(frozen=True)
@@ -105,127 +101,6 @@ class RangeSensorParams:
         dropout = _real("dropout", self.dropout)
         if not 0.0 <= dropout < 1.0:
             raise ValueError(f"dropout must be in [0, 1), got {self.dropout!r}")
-
-
-def pairwise_ranges(positions: np.ndarray) -> np.ndarray:
-    """True Euclidean distances between all pairs of robots.
-
-    Parameters
-    ----------
-    positions : numpy.ndarray, shape (N, 2)
-        Robot positions in m.
-
-    Returns
-    -------
-    numpy.ndarray, shape (N, N)
-        ``out[i, j] = ||positions[j] - positions[i]||`` in m; symmetric with an exact-zero
-        diagonal.
-
-    References
-    ----------
-    Paper §4.3 (the distances ``d_i`` used by eq. 20).
-    """
-    positions = _check_positions(positions)
-    diff = positions[None, :, :] - positions[:, None, :]
-    # hypot avoids overflow/underflow of the squared components.
-    return np.hypot(diff[..., 0], diff[..., 1])
-
-
-def measure_ranges(
-    params: RangeSensorParams,
-    positions: np.ndarray,
-    rng: np.random.Generator,
-    requested: np.ndarray | None = None,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Noisy range readings between robots, with sensing range, dropout and request masks.
-
-    Reading ``(i, j)`` is robot ``i``'s measurement of its distance to robot ``j``:
-    ``max(0, d_ij + noise_std * z_ij)`` with ``z_ij ~ N(0, 1)`` independent per ordered pair, so
-    ``ranges`` is in general not symmetric. It is valid when it was requested, ``i != j``,
-    the true distance ``d_ij <= max_range`` and it was not dropped (``u_ij < dropout`` with
-    ``u_ij ~ U[0, 1)``).
-
-    Parameters
-    ----------
-    params : RangeSensorParams
-        Sensor parameters.
-    positions : numpy.ndarray, shape (N, 2)
-        True robot positions in m.
-    rng : numpy.random.Generator
-        Source of randomness. Exactly one ``(N, N)`` standard normal block and then one
-        ``(N, N)`` uniform block are drawn per call, whatever ``requested`` and ``params`` are,
-        so that a seed gives the same noise under every mask and estimator.
-    requested : numpy.ndarray of bool, shape (N, N), optional
-        Which readings each robot takes (row ``i`` = robot ``i``). Default: all off-diagonal.
-
-    Returns
-    -------
-    ranges : numpy.ndarray, shape (N, N)
-        Readings in m, NaN where ``valid`` is False.
-    valid : numpy.ndarray of bool, shape (N, N)
-        Which readings exist; the diagonal is always False.
-
-    References
-    ----------
-    Paper §4.1-4.3 (noisy distance sensing feeding AVT and multilateration).
-    """
-    positions = _check_positions(positions)
-    n = positions.shape[0]
-    if requested is not None:
-        requested = _check_mask("requested", requested, (n, n))
-    # Fixed draw order and size: the stream must not depend on masks or parameter values.
-    z = rng.standard_normal((n, n))
-    u = rng.random((n, n))
-    return range_readings(params, positions, z, u, requested)
-
-
-def range_readings(
-    params: RangeSensorParams,
-    positions: np.ndarray,
-    noise: np.ndarray,
-    uniform: np.ndarray,
-    requested: np.ndarray | None = None,
-    preferred: np.ndarray | None = None,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Range readings from pre-drawn noise: the deterministic part of :func:`measure_ranges`.
-
-    Parameters
-    ----------
-    params : RangeSensorParams
-    positions : numpy.ndarray, shape (N, 2), true positions in m (not validated here)
-    noise : numpy.ndarray, shape (N, N), standard normal draws z_ij
-    uniform : numpy.ndarray, shape (N, N), U[0, 1) draws u_ij (dropout when u_ij < dropout)
-    requested : numpy.ndarray of bool, shape (N, N), optional
-    preferred : numpy.ndarray of bool, shape (N,), optional
-        Partners ranked before all others in the ``max_anchors`` selection (the cooperative
-        estimator: GPS robots first, then the nearest GPS-denied ones).
-
-    Returns
-    -------
-    ranges, valid : as :func:`measure_ranges`.
-    """
-    true = pairwise_ranges(positions)
-    z, u = noise, uniform
-    reading = np.maximum(0.0, true + params.noise_std * z)
-    candidate = true <= params.max_range
-    np.fill_diagonal(candidate, False)
-    if requested is not None:
-        candidate &= requested
-    n = true.shape[0]
-    if n > params.max_anchors:
-        # Keep each row's max_anchors nearest candidates (stable sort: ties by index),
-        # preferred partners first.
-        dist = np.where(candidate, true, np.inf)
-        if preferred is None:
-            order = np.argsort(dist, axis=1, kind="stable")
-        else:
-            group = np.where(candidate, np.where(np.asarray(preferred)[None, :], 0, 1), 2)
-            order = np.lexsort((dist, group), axis=1)
-        rank = np.empty_like(order)
-        np.put_along_axis(rank, order, np.arange(n)[None, :], axis=1)
-        candidate &= rank < params.max_anchors
-    valid = candidate & (u >= params.dropout)
-    return np.where(valid, reading, np.nan), valid
 
 
 @dataclass(frozen=True)
@@ -277,14 +152,6 @@ class OdometryParams:
             value = _real(name, getattr(self, name))
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"{name} must be finite and >= 0, got {getattr(self, name)!r}")
-
-
-def odometry_readings(
-    params: OdometryParams, inputs: np.ndarray, z_odometry: np.ndarray
-) -> np.ndarray:
-    """Measured inputs (N, 2): applied [v, ω] plus noise; ``z_odometry`` are N(0, 1) draws."""
-    scale = np.array([params.v_noise_std, params.omega_noise_std])
-    return np.asarray(inputs, dtype=float) + scale * np.asarray(z_odometry, dtype=float)
 
 
 def _frozen_times(name: str, value: object) -> np.ndarray:
@@ -462,44 +329,82 @@ class GPSSchedule:
         return (self.available_from <= t) & (t < self.available_until)
 
 
-def read_gps(
-    params: GPSParams,
-    positions: np.ndarray,
-    available: np.ndarray,
-    rng: np.random.Generator,
-) -> np.ndarray:
-    """GPS fixes for robots whose GPS is available.
+class SensorRecord(NamedTuple):
+    """The sensor parameters the compiled kernels take (:func:`sensor_record`)."""
 
-    Parameters
-    ----------
-    params : GPSParams
-        GPS parameters.
-    positions : numpy.ndarray, shape (N, 2)
-        True robot positions in m.
-    available : numpy.ndarray of bool, shape (N,)
-        Which robots have a fix, e.g. ``GPSSchedule.available(t)``.
-    rng : numpy.random.Generator
-        Source of randomness; exactly one ``(N, 2)`` standard normal block is drawn per call,
-        whatever ``available`` and ``params`` are.
-
-    Returns
-    -------
-    numpy.ndarray, shape (N, 2)
-        ``positions + noise_std * z`` in m, with NaN rows where ``available`` is False.
-
-    References
-    ----------
-    Paper §4 (GPS-equipped robots share their positions), §5.1 (GPS events).
-    """
-    positions = _check_positions(positions)
-    available = _check_mask("available", available, (positions.shape[0],))
-    return gps_fixes(params, positions, available, rng.standard_normal(positions.shape))
+    range_noise_std: float
+    max_range: float
+    dropout: float
+    max_anchors: int
+    gps_noise_std: float
+    odometry_v_std: float
+    odometry_omega_std: float
 
 
-def gps_fixes(
-    params: GPSParams, positions: np.ndarray, available: np.ndarray, noise: np.ndarray
-) -> np.ndarray:
-    """GPS fixes from pre-drawn standard normal ``noise`` (N, 2): the deterministic part of
-    :func:`read_gps`; NaN rows where ``available`` is False."""
-    fixes = positions + params.noise_std * noise
-    return np.where(available[:, None], fixes, np.nan)
+def sensor_record(
+    ranges: RangeSensorParams, gps: GPSParams, odometry: OdometryParams
+) -> SensorRecord:
+    """The range sensor, GPS and odometry parameters as one :class:`SensorRecord`."""
+    return SensorRecord(
+        float(ranges.noise_std), float(ranges.max_range), float(ranges.dropout),
+        int(ranges.max_anchors), float(gps.noise_std), float(odometry.v_noise_std),
+        float(odometry.omega_noise_std),
+    )  # fmt: skip
+
+
+@kernel
+def select_nearest(
+    cand_j: NDArray[np.int64],
+    cand_d: NDArray[np.float64],
+    ncand: int,
+    max_anchors: int,
+    preferred: NDArray[np.bool_],
+    selected: NDArray[np.bool_],
+) -> None:
+    """Mark in ``selected[:ncand]`` the ``max_anchors`` nearest of the candidates
+    ``cand_j[:ncand]`` at true distances ``cand_d`` (ties by index), ``preferred`` partners
+    first (the cooperative estimator: GPS robots before the GPS-denied ones). Paper §4.3."""
+    for a in range(ncand):
+        if ncand <= max_anchors:
+            selected[a] = True
+            continue
+        rank = 0
+        pa = preferred[cand_j[a]]
+        for b in range(ncand):
+            pb = preferred[cand_j[b]]
+            if (pb and not pa) or (
+                pb == pa
+                and (cand_d[b] < cand_d[a] or (cand_d[b] == cand_d[a] and cand_j[b] < cand_j[a]))
+            ):
+                rank += 1
+        selected[a] = rank < max_anchors
+
+
+@kernel(inline="always")
+def range_reading(
+    key: np.uint64, k: int, i: int, j: int, distance: float, sr: SensorRecord
+) -> float:
+    """Robot i's reading of its distance to j at step k: max(0, d_ij + σ z_ij), or NaN when
+    dropped (u_ij < dropout); z, u are the counter-based draws of (k, i, j) (paper §4.1-4.3)."""
+    if sr.dropout > 0.0 and counter_uniform(key, STREAM_DROPOUT, k, i, j) < sr.dropout:
+        return np.nan
+    z = counter_normal(key, STREAM_RANGE_NOISE, k, i, j)
+    return max(0.0, distance + sr.range_noise_std * z)
+
+
+@kernel(inline="always")
+def gps_fix(key: np.uint64, k: int, i: int, x: float, y: float, sr: SensorRecord):
+    """Robot i's GPS fix at step k: its true position plus N(0, σ²) per axis (paper §4)."""
+    gx = counter_normal(key, STREAM_GPS_X, k, i, 0) if sr.gps_noise_std > 0 else 0.0
+    gy = counter_normal(key, STREAM_GPS_Y, k, i, 0) if sr.gps_noise_std > 0 else 0.0
+    return x + sr.gps_noise_std * gx, y + sr.gps_noise_std * gy
+
+
+@kernel(inline="always")
+def odometry_reading(key: np.uint64, k: int, i: int, v: float, w: float, sr: SensorRecord):
+    """Robot i's odometry at step k: its applied [v, ω] plus N(0, σ_v²), N(0, σ_ω²) noise."""
+    if sr.odometry_v_std > 0.0:
+        v += sr.odometry_v_std * counter_normal(key, STREAM_ODOMETRY, k, i, 0)
+    if sr.odometry_omega_std > 0.0:
+        w += sr.odometry_omega_std * counter_normal(key, STREAM_ODOMETRY, k, i, 1)
+    return v, w

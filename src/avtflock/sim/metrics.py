@@ -280,3 +280,83 @@ def compute_metrics(result: SimulationResult) -> dict[str, Any]:
         "dead_reckoning_fraction": float(dr.mean()) if dr.size else 0.0,
         "wall_time_s": result.wall_time_s,
     }
+
+
+METRIC_MEANINGS: dict[str, tuple[str, str]] = {
+    "position_rmse_m": (
+        "position RMSE while GPS-denied [m]",
+        "Per robot, the root mean square of ‖q̂ − q‖, its believed minus its true position, "
+        "over the samples in which it has no GPS.",
+    ),
+    "position_rmse_all_m": (
+        "pooled position RMSE [m]",
+        "The same error pooled over every GPS-denied robot and sample.",
+    ),
+    "max_position_error_m": (
+        "largest position error [m]",
+        "Per robot, the worst ‖q̂ − q‖ while it has no GPS.",
+    ),
+    "crlb_rmse_m": (
+        "Cramér–Rao bound [m]",
+        "Per robot, the RMS over its GPS-less samples of the snapshot Cramér–Rao lower bound on "
+        "position RMSE for the GPS robots it measured and the range noise: the limit of an "
+        "estimator that uses one snapshot of ranges (filters that use history or odometry, "
+        "like AVT or the EKF, can go below).",
+    ),
+    "posterior_crlb_rmse_m": (
+        "posterior Cramér–Rao bound [m]",
+        "Per robot, the RMS over its GPS-less samples of the posterior Cramér–Rao bound: the "
+        "limit of any estimator that uses all the robot's ranges to GPS robots so far and "
+        "its odometry (filters included; the EKF can reach it; the cooperative estimator's "
+        "ranges to GPS-denied robots are not counted).",
+    ),
+    "range_rmse_measured_m": (
+        "range RMSE, measured [m]",
+        "Root mean square error of the raw range readings against the true distances.",
+    ),
+    "range_rmse_filtered_m": (
+        "range RMSE, filtered [m]",
+        "The same for the ranges after the estimator: the range filter's output (the raw "
+        "reading for raw); for ekf and cooperative the ranges its estimate implies.",
+    ),
+    "min_interrobot_distance_m": (
+        "min inter-robot distance after settling [m]",
+        "The closest any two robots came after the settle time: the collision margin.",
+    ),
+    "lattice_deviation": (
+        "lattice deviation |‖qi−qj‖−d|/d",
+        "Mean relative deviation of neighbour distances (below r) from the desired spacing d "
+        "after settling; 0 is a perfect α-lattice.",
+    ),
+    "min_obstacle_clearance_m": (
+        "min obstacle clearance [m]",
+        "The smallest distance from any robot to an obstacle surface during the run "
+        "(negative: inside; empty without obstacles).",
+    ),
+    "final_goal_error_m": (
+        "final goal error [m]",
+        "Distance from the flock's centroid at the end of the run to the final reference position.",
+    ),
+    "connected_fraction": (
+        "connected fraction",
+        "Fraction of samples after settling in which the neighbour graph (distance < r) is "
+        "connected.",
+    ),
+    "flock_broken": (
+        "flock broken",
+        "True if at the end some robot is more than r from every other robot, or after the "
+        "settle time some robot without GPS has a position error above d.",
+    ),
+    "dead_reckoning_fraction": (
+        "dead-reckoning fraction",
+        "Fraction of the GPS-denied samples in which a robot had too few usable anchors (or "
+        "a degenerate geometry) and dead-reckoned instead of multilaterating; for ekf and "
+        "cooperative: samples without any range.",
+    ),
+    "wall_time_s": (
+        "simulation wall time [s]",
+        "How long the simulation took on the machine that ran it.",
+    ),
+}
+"""Key of :func:`compute_metrics` → (label, one sentence on what it means): the meaning and
+unit of each headline metric, as the HTML report shows them."""

@@ -13,6 +13,9 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from avtflock.estimation.registry import (
+    ESTIMATOR_KINDS,
+)
 from avtflock.model.flocking import FlockingParams
 from avtflock.model.obstacles import Obstacles
 from avtflock.model.reference import Reference
@@ -20,13 +23,8 @@ from avtflock.model.unicycle import UnicycleParams
 from avtflock.sensing.ranging import GPSParams, GPSSchedule, OdometryParams, RangeSensorParams
 
 FloatArray = NDArray[np.float64]
-EstimatorKind = Literal["raw", "avt", "mean", "median", "kf", "ekf", "cooperative"]
-#: Every estimator, in the order reports list them.
-ESTIMATOR_KINDS: tuple[str, ...] = ("raw", "avt", "mean", "median", "kf", "ekf", "cooperative")
-#: Range-level estimators: one filter per range channel, then multilateration (eq. 18-20).
-RANGE_LEVEL_KINDS: tuple[str, ...] = ("raw", "avt", "mean", "median", "kf")
-#: Position-level estimators: a filter over the robot's position, fed with ranges and odometry.
-POSITION_LEVEL_KINDS: tuple[str, ...] = ("ekf", "cooperative")
+#: The names ``estimator.kind`` takes (the registry's, in its order).
+EstimatorKind = Literal[ESTIMATOR_KINDS]  # type: ignore[valid-type]
 RefineKind = Literal["none", "gauss-newton", "huber"]
 
 
