@@ -117,7 +117,7 @@ def _setup(scenario: Scenario, seed: int):
     """Initial poses and GPS schedule as the engine draws them for this seed (same streams)."""
     init_ss, events_ss = np.random.SeedSequence(seed).spawn(2)
     rng = np.random.default_rng(init_ss)
-    pose = initial_poses(scenario.initial, scenario.n_robots, rng, scenario.obstacles)
+    pose = initial_poses(scenario.robots.initial, scenario.robots.count, rng, scenario.obstacles)
     return pose, resolve_gps_schedule(scenario, np.random.default_rng(events_ss))
 
 
@@ -129,14 +129,15 @@ def simulate_baseline(
     """Run ``n_steps`` steps (default: the whole scenario) of the dense NumPy baseline."""
     if scenario.flocking.controller != "pi":
         raise NotImplementedError("the dense baseline implements the PI flocking law only")
-    n = scenario.n_robots
-    dt = scenario.dt
+    n = scenario.robots.count
+    dt = scenario.simulation.dt
     n_steps = scenario.n_steps if n_steps is None else int(n_steps)
     f = scenario.flocking
     g = f.pi
-    uni = scenario.unicycle
-    rs = scenario.range_sensor
+    uni = scenario.robots
+    rs = scenario.sensors.range
     est = scenario.estimator
+    avt = est.avt
     obstacles = scenario.obstacles
     l_off = uni.offset
     use_avt = est.kind == "avt"
@@ -154,7 +155,7 @@ def simulate_baseline(
     predicted = pose[:, :2] + l_off * np.column_stack([np.cos(pose[:, 2]), np.sin(pose[:, 2])])
     integral = np.zeros((n, 2))
     value = np.zeros((n, n))
-    delta = np.full((n, n), est.delta_min)
+    delta = np.full((n, n), avt.delta_min)
     last = np.full((n, n), _NONE)
     last_seen = np.full((n, n), -np.inf)
     belief = predicted.copy()
@@ -169,7 +170,7 @@ def simulate_baseline(
         # Offset points (eq. (14)) and GPS fixes.
         heading = np.column_stack([np.cos(pose[:, 2]), np.sin(pose[:, 2])])
         q = pose[:, :2] + l_off * heading
-        fix = q + scenario.gps.noise_std * rng_gps.standard_normal((n, 2))
+        fix = q + scenario.sensors.gps.noise_std * rng_gps.standard_normal((n, 2))
 
         # Ranges: full (N, N) distance matrix and noise block, GPS-denied rows to GPS columns.
         diff = q[None, :, :] - q[:, None, :]
@@ -195,15 +196,15 @@ def simulate_baseline(
             restart = valid & (np.isneginf(last_seen) | (t - last_seen > est.reset_after))
             track = valid & ~restart
             err = value - reading
-            fb = np.where(err < -est.tolerance, 1, np.where(err > est.tolerance, -1, 0))
-            grow = (fb != 0) & ((last == fb) | ((last == 0) & est.boost_after_preserve))
+            fb = np.where(err < -avt.tolerance, 1, np.where(err > avt.tolerance, -1, 0))
+            grow = (fb != 0) & ((last == fb) | ((last == 0) & avt.boost_after_preserve))
             shrink = (fb == 0) | (last == -fb)
-            step = delta * np.where(grow, est.increase_factor, 1.0)
-            step = step / np.where(shrink, est.decrease_factor, 1.0)
-            step = np.clip(step, est.delta_min, est.delta_max)
+            step = delta * np.where(grow, avt.increase_factor, 1.0)
+            step = step / np.where(shrink, avt.decrease_factor, 1.0)
+            step = np.clip(step, avt.delta_min, avt.delta_max)
             moved = np.clip(value + fb * step, v_min, v_max)
             value = np.where(restart, np.clip(reading, v_min, v_max), np.where(track, moved, value))
-            delta = np.where(restart, est.delta_min, np.where(track, step, delta))
+            delta = np.where(restart, avt.delta_min, np.where(track, step, delta))
             last = np.where(restart, _NONE, np.where(track, fb, last))
             last_seen = np.where(valid, t, last_seen)
             usable = requested & np.isfinite(last_seen) & (t - last_seen <= est.reset_after)

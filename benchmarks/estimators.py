@@ -62,7 +62,7 @@ def main(argv: list[str] | None = None) -> int:
         row = (
             f"| {kind} | {paper.n_steps / wall:,.0f} | {1e6 * wall / paper.n_steps:.1f} "
             f"| {swarm.n_steps / s_wall:,.0f} "
-            f"| {1e6 * s_wall / (swarm.n_steps * swarm.n_robots):.2f} |"
+            f"| {1e6 * s_wall / (swarm.n_steps * swarm.robots.count):.2f} |"
         )
         rows.append(row)
         print(row, flush=True)

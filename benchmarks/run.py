@@ -158,7 +158,7 @@ def _engine_job(spec: dict[str, Any]) -> dict[str, Any]:
         pass
     rss_import = _status_kb("VmRSS") / 1e3
     base = _load(spec["scenario"], spec["overrides"])
-    dt = base.dt
+    dt = base.simulation.dt if hasattr(base, "simulation") else base.dt  # (older checkouts)
     seed = spec["seed"]
 
     def run(n_steps: int) -> dict[str, Any]:
@@ -438,8 +438,10 @@ def _prepare(case: Case, seed: int) -> None:
         else:
             case.unavailable = f"scenario error: {exc}"
         return
-    case.n = scenario.n_robots
-    schedule = scenario.gps_schedule
+    if hasattr(scenario, "robots"):
+        case.n, schedule = scenario.robots.count, scenario.fixed_gps_schedule
+    else:  # an older checkout
+        case.n, schedule = scenario.n_robots, scenario.gps_schedule
     try:  # the run's random GPS events, drawn from the seed as the engine draws them
         from avtflock.sim.engine import resolve_gps_schedule
 

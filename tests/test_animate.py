@@ -255,7 +255,9 @@ def test_links_of_a_cell_list_swarm_are_every_close_pair(swarm_result, n_robots)
     keep = slice(0, n_robots)
     small = dataclasses.replace(
         res,
-        scenario=dataclasses.replace(res.scenario, n_robots=n_robots),
+        scenario=dataclasses.replace(
+            res.scenario, robots=dataclasses.replace(res.scenario.robots, count=n_robots)
+        ),
         **{
             k: getattr(res, k)[:, keep]
             for k in ("q_true", "theta", "q_belief", "gps", "mode", "command", "inputs")

@@ -82,7 +82,7 @@ def test_baseline_does_the_engines_physics(baseline, name, overrides, n_steps):
     )
     ref = avtflock.simulate(sc, seed=2)
     res = baseline.simulate_baseline(sc, seed=2, n_steps=n_steps)
-    l_off = sc.unicycle.offset
+    l_off = sc.robots.offset
     np.testing.assert_allclose(_offset_points(res.initial_pose, l_off), ref.q_true[0])
     assert (ref.mode[1:] == 1).any()  # multilateration of GPS-denied robots was exercised
     np.testing.assert_allclose(_offset_points(res.pose, l_off), ref.q_true[n_steps], atol=1e-8)

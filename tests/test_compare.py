@@ -23,10 +23,10 @@ from avtflock.experiments.compare import (
     wilson_interval,
 )
 from avtflock.model.reference import PointSegment, Reference
-from avtflock.sensing.ranging import GPSSchedule, RangeSensorParams
+from avtflock.sensing.ranging import RangeSensorParams
 from avtflock.sim.metrics import compute_metrics, crlb_series, flock_broken
 from avtflock.sim.results import SimulationResult
-from avtflock.sim.scenario import Scenario
+from avtflock.sim.scenario import Robots, Scenario, Sensors, Simulation
 from avtflock.viz.compare_figures import save_compare_figures
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -328,13 +328,10 @@ def _hand_result(q_true, q_belief=None, gps=None, settle=1.0, ranges=None, sigma
     t_n, n, _ = q_true.shape
     sc = Scenario(
         name="hand",
-        n_robots=n,
-        duration=float(t_n - 1),
-        dt=1.0,
+        simulation=Simulation(duration=float(t_n - 1), dt=1.0, record_dt=1.0, settle_time=settle),
+        robots=Robots(count=n),
         reference=Reference((PointSegment(0.0, (0.0, 0.0)),)),
-        gps_schedule=GPSSchedule.always(n),
-        settle_time=settle,
-        range_sensor=RangeSensorParams(noise_std=sigma),
+        sensors=Sensors(range=RangeSensorParams(noise_std=sigma)),
     )
     nan = np.full((t_n, n, n), np.nan)
     return SimulationResult(

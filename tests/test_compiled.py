@@ -238,7 +238,6 @@ def test_filter_state_carries_across_chunks_and_gps_regained(monkeypatch, kind):
     """Chunks of 37 steps (the filters' state — chan_buf, cov — crosses 16 chunk boundaries),
     robot 6 starting without GPS and gaining it at 3 s, robot 3 losing it at 6 s: the compiled
     path equals itself run in one chunk."""
-    import dataclasses
 
     import avtflock.sim.engine as engine
     from avtflock.sensing.ranging import GPSSchedule
@@ -252,10 +251,57 @@ def test_filter_state_carries_across_chunks_and_gps_regained(monkeypatch, kind):
     start[5] = 3.0
     until = np.full(6, np.inf)
     until[2] = 6.0
-    sc = dataclasses.replace(sc, gps_schedule=GPSSchedule(start, until))
+    monkeypatch.setattr(
+        engine, "resolve_gps_schedule", lambda scenario, rng: GPSSchedule(start, until)
+    )
     whole = avtflock.simulate(sc, seed=3, backend="numba")
     monkeypatch.setattr(engine, "CHUNK_STEPS", 37)
     fast = avtflock.simulate(sc, seed=3, backend="numba")
     assert fast.gps[:, 5].any() and not fast.gps[0, 5] and not fast.gps[-1, 2]
     for key, b in fast.series().items():
         np.testing.assert_array_equal(b, whole.series()[key], err_msg=key)
+
+
+_DEBUG_CASES = {
+    "avt": ("paper", {"simulation.duration": 1.0}),
+    "ekf": ("paper", {"simulation.duration": 1.0, "estimator.kind": "ekf"}),
+    "olfati-saber": ("paper", {"simulation.duration": 1.0, "flocking.controller": "olfati-saber"}),
+    "cells": ("swarm", {"robots.count": 80, "simulation.duration": 0.1}),
+}
+_SERIES = """
+import json, sys, warnings
+warnings.simplefilter("ignore")
+import numpy as np, avtflock
+for name, (scenario, overrides) in json.loads(sys.argv[1]).items():
+    neighbours = "cells" if name == "cells" else "auto"
+    sc = avtflock.load_scenario(scenario, overrides)
+    r = avtflock.simulate(sc, seed=1, neighbours=neighbours)
+    np.savez(f"{sys.argv[2]}/{name}.npz", **r.series())
+"""
+
+
+def test_the_pure_python_debug_path_gives_the_same_numbers(tmp_path):
+    """NUMBA_DISABLE_JIT=1 (the README's way to step through a kernel) runs the same kernels
+    as plain Python: every series bit for bit as the compiled loop, but for the diagnostic
+    range the EKF's estimate implies (``math.hypot``: CPython's and the C library's differ in
+    the last bit)."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    for mode, env in (("python", {"NUMBA_DISABLE_JIT": "1"}), ("jit", {})):
+        (tmp_path / mode).mkdir()
+        proc = subprocess.run(
+            [sys.executable, "-c", _SERIES, json.dumps(_DEBUG_CASES), str(tmp_path / mode)],
+            capture_output=True, text=True, env={**os.environ, **env}, timeout=600,
+        )  # fmt: skip
+        assert proc.returncode == 0, proc.stderr[-2000:]
+    for name in _DEBUG_CASES:
+        python = np.load(tmp_path / "python" / f"{name}.npz")
+        jit = np.load(tmp_path / "jit" / f"{name}.npz")
+        for key in jit.files:
+            if key == "range_filtered" and name == "ekf":
+                np.testing.assert_allclose(python[key], jit[key], rtol=1e-15, equal_nan=True)
+            else:
+                np.testing.assert_array_equal(python[key], jit[key], err_msg=f"{name} {key}")

@@ -34,7 +34,7 @@ def test_every_builtin_scenario_runs(name):
     assert REQUIRED_METRICS <= set(result.metrics)
     assert np.isfinite(result.q_true).all()
     assert result.t[0] == 0.0 and result.t[-1] == pytest.approx(4.0)
-    assert result.q_true.shape == (result.t.size, sc.n_robots, 2)
+    assert result.q_true.shape == (result.t.size, sc.robots.count, 2)
 
 
 def test_same_seed_same_bits_other_seed_differs(short_paper):
@@ -79,7 +79,7 @@ def test_noise_free_avt_error_within_precision():
     q = r.q_true[late]
     true = np.linalg.norm(q[:, None, :, :] - q[:, :, None, :], axis=-1)
     err = np.abs(r.range_filtered[late] - true)
-    delta_min = sc.estimator.delta_min
+    delta_min = sc.estimator.avt.delta_min
     # tracking a slowly moving range adds at most a few Δ_min of lag
     assert np.nanmax(err[:, 5, :]) < 5 * delta_min
     assert np.nanmedian(err[:, 5, :]) <= delta_min
@@ -120,7 +120,7 @@ def _pi_commands(sc, positions, q_ref):
     for i in range(n):
         others = np.array([j for j in range(n) if j != i], dtype=np.int64)
         gx, gy, _, _ = alpha_row(q, velocity, i, others, 0, n - 1, fr)
-        cx, cy = pi_alpha_command(gx, gy, integral, i, sc.dt, fr)
+        cx, cy = pi_alpha_command(gx, gy, integral, i, sc.simulation.dt, fr)
         bx, by = shared_obstacle_row(own, q, i, others, 0, n - 1, fr)
         nx, ny = navigation(q[i, 0], q[i, 1], q_ref[0], q_ref[1], fr)
         out[i] = cx + fr.kp_beta * bx - nx, cy + fr.kp_beta * by - ny
@@ -200,7 +200,7 @@ def test_dead_reckoning_drifts_like_a_random_walk_with_odometry_noise():
     for seed in range(8):
         r = avtflock.simulate(sc, seed=seed)
         errors.append(np.linalg.norm(r.q_belief[-1, 2] - r.q_true[-1, 2]))
-    walk = 0.02 * np.sqrt(sc.dt * sc.duration)
+    walk = 0.02 * np.sqrt(sc.simulation.dt * sc.simulation.duration)
     rms = float(np.sqrt(np.mean(np.square(errors))))
     assert 0.6 * walk < rms < 1.5 * walk  # measured ≈ 0.95 × walk over these 8 seeds
 

@@ -121,10 +121,10 @@ def test_derived_measurement_variances_follow_the_sensors():
     sc = avtflock.load_scenario(
         "paper", {"sensors.range.noise_std": 0.1, "sensors.gps.noise_std": 0.02}
     )
-    assert sc.estimator.kf_measurement_variance == pytest.approx(0.01)
-    assert sc.estimator.ekf_measurement_variance == pytest.approx(0.01 + 0.0004)
-    assert sc.estimator.odometry_v_std == sc.odometry.v_noise_std == 0.02
+    assert sc.estimator.kf.measurement_variance == pytest.approx(0.01)
+    assert sc.estimator.ekf.measurement_variance == pytest.approx(0.01 + 0.0004)
+    assert sc.estimator.ekf.odometry_v_std == sc.sensors.odometry.v_noise_std == 0.02
     quiet = avtflock.load_scenario("paper", {"sensors.range.noise_std": 0.0})
-    assert quiet.estimator.kf_measurement_variance > 0  # floored: a Kalman gain needs R > 0
+    assert quiet.estimator.kf.measurement_variance > 0  # floored: a Kalman gain needs R > 0
     given = avtflock.load_scenario("paper", {"estimator.kf.measurement_variance": 0.5})
-    assert given.estimator.kf_measurement_variance == 0.5
+    assert given.estimator.kf.measurement_variance == 0.5

@@ -54,7 +54,7 @@ SCRIPT = textwrap.dedent(
     from avtflock.io.config import ScenarioError
     warnings.simplefilter("ignore")
     base = {"simulation.duration": 12.0, "simulation.settle_time": 0.0,
-            "simulation.record_dt": 0.01}
+            "simulation.record_dt": 0.02}
     out = {"kinds": list(registry.ESTIMATOR_KINDS)}
     runs = {}
     for kind, extra in (("ewma", {"estimator.ewma.weight": 0.3}), ("raw", {})):

@@ -38,7 +38,7 @@ from avtflock.model.obstacles import Obstacles
 
 TABLE1 = FlockingParams()  # a = b = 1, ε = 0.1, h = 0.2, d = 0.41, r = 0.6, d′ = 0.45
 NO_OBSTACLES = Obstacles()
-CIRCLE = Obstacles(circle_centers=[[0.0, 0.0]], circle_radii=[1.0])
+CIRCLE = Obstacles.from_arrays(circle_centers=[[0.0, 0.0]], circle_radii=[1.0])
 ORIGIN = np.zeros(2)
 D = 0.41
 
@@ -535,7 +535,7 @@ def test_pi_obstacle_pushes_robot_away_from_circle(repulsion: str) -> None:
 
 
 def test_pi_obstacle_pushes_robot_away_from_wall() -> None:
-    wall = Obstacles(wall_starts=[[-5.0, 0.0]], wall_ends=[[5.0, 0.0]])
+    wall = Obstacles.from_arrays(wall_starts=[[-5.0, 0.0]], wall_ends=[[5.0, 0.0]])
     own = _own_terms(TABLE1, wall, np.array([[0.5, -0.2]]))  # 0.2 m below the wall
     assert own[0, 1] < 0.0
     assert abs(own[0, 0]) < 1e-15
@@ -577,7 +577,7 @@ def test_obstacle_term_points_out_of_the_obstacle(x: float, y: float, repulsion:
     assert abs(gx * y - gy * x) <= 1e-12 * (1.0 + math.hypot(gx, gy))
     if abs(math.hypot(x, y) - 1.0) > TABLE1.d_obstacle + 1e-9:
         assert (gx, gy) == (0.0, 0.0)
-    wall = Obstacles(wall_starts=[[-1.0, 0.5]], wall_ends=[[1.0, 0.5]])
+    wall = Obstacles.from_arrays(wall_starts=[[-1.0, 0.5]], wall_ends=[[1.0, 0.5]])
     fx = min(max(x, -1.0), 1.0)  # closest point of the wall: (clamped x, 0.5)
     wx, wy = _own_terms(params, wall, q)[0]
     assert wx * (x - fx) + wy * (y - 0.5) >= 0.0
@@ -692,7 +692,7 @@ def test_olfati_saber_obstacle_damps_normal_velocity() -> None:
 def test_olfati_saber_obstacle_does_not_damp_motion_along_a_wall() -> None:
     # the β-agent of a wall slides with the robot's tangential velocity: p̂ − p = 0
     params = _with_os(c1_gamma=0.0, c2_gamma=0.0)
-    wall = Obstacles(wall_starts=[[-5.0, 0.0]], wall_ends=[[5.0, 0.0]])
+    wall = Obstacles.from_arrays(wall_starts=[[-5.0, 0.0]], wall_ends=[[5.0, 0.0]])
     q = np.array([[0.5, -0.2]])
     at_rest = _os_velocity(params, q, np.zeros((1, 2)), 0, obstacles=wall)
     along = _os_velocity(params, q, np.array([[0.3, 0.0]]), 0, obstacles=wall)
@@ -734,7 +734,7 @@ coord = st.floats(-3.0, 3.0)
 )
 def test_olfati_saber_speed_never_exceeds_limit(q, vel, acc, ref, dt, limit) -> None:
     params = _with_os(speed_limit=limit)
-    obstacles = Obstacles(
+    obstacles = Obstacles.from_arrays(
         circle_centers=[[0.0, 0.0]],
         circle_radii=[1.0],
         wall_starts=[[-3, 1.5]],

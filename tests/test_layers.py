@@ -4,7 +4,8 @@ confined, kernels free of I/O, private modules named with ``_``.
 The package tree is the layer diagram (lower number = lower layer; a unit may import only
 units of strictly lower layers, or modules of its own package)::
 
-    0  errors, _jit           exceptions; numba compilation with source-salted cache names
+    0  errors, _jit, _signals exceptions; numba compilation with source-salted cache names;
+                              Ctrl-C held back over steps that must not be cut
     1  model/                 geometry, obstacles, flocking law, unicycle, reference
     2  sensing/, estimation/  ranging and noise; AVT, range filters, multilateration, EKF,
                               bounds, estimator registry (side by side: they do not import
@@ -29,6 +30,7 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "avtflock"
 LAYERS = {
     "errors": 0,
     "_jit": 0,
+    "_signals": 0,
     "model": 1,
     "sensing": 2,
     "estimation": 2,
@@ -87,9 +89,9 @@ def test_every_unit_has_a_layer():
 
 def test_the_tree_has_the_layers_and_nothing_flat_beyond_them():
     flat = sorted(p.stem for p in SRC.glob("*.py"))
-    assert flat == sorted(["__init__", "_jit", "errors"])
+    assert flat == sorted(["__init__", "_jit", "_signals", "errors"])
     packages = sorted(p.parent.name for p in SRC.glob("*/__init__.py"))
-    assert packages == sorted(set(LAYERS) - {"__init__", "_jit", "errors"} | DATA)
+    assert packages == sorted(set(LAYERS) - {"__init__", "_jit", "_signals", "errors"} | DATA)
 
 
 def test_private_modules_start_with_an_underscore_and_public_ones_are_documented():

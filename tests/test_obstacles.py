@@ -15,6 +15,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from avtflock.io.config import ScenarioError, load_scenario
 from avtflock.model.obstacles import (
     Obstacles,
     circle_beta_agent,
@@ -130,7 +131,7 @@ def test_projection_on_slanted_wall() -> None:
 
 
 def test_projection_mixed_circles_and_walls() -> None:
-    obs = Obstacles(
+    obs = Obstacles.from_arrays(
         circle_centers=[[0.0, 0.0], [10.0, 0.0]],
         circle_radii=[1.0, 2.0],
         wall_starts=[[0.0, 5.0]],
@@ -171,7 +172,7 @@ def test_no_obstacles_gives_empty_arrays() -> None:
 
 
 def test_clearance_signs_and_values() -> None:
-    obs = Obstacles(
+    obs = Obstacles.from_arrays(
         circle_centers=[[0.0, 0.0]],
         circle_radii=[1.0],
         wall_starts=[[0.0, 0.0]],
@@ -188,7 +189,7 @@ def test_clearance_signs_and_values() -> None:
 
 
 def test_inside_obstacles_circles_only() -> None:
-    obs = Obstacles(
+    obs = Obstacles.from_arrays(
         circle_centers=[[0.0, 0.0], [5.0, 0.0]],
         circle_radii=[1.0, 0.5],
         wall_starts=[[-2.0, 0.0]],
@@ -306,24 +307,27 @@ def test_wall_velocity_zero_where_projection_is_clamped() -> None:
 
 
 @pytest.mark.parametrize("radius", [0.0, -1.0])
-def test_nonpositive_radius_raises(radius: float) -> None:
-    with pytest.raises(ValueError):
-        Obstacles(circle_centers=[[0.0, 0.0]], circle_radii=[radius])
+def test_nonpositive_radius_is_refused_at_load(radius: float) -> None:
+    circles = [{"center": [0.0, 0.0], "radius": radius}]
+    with pytest.raises(ScenarioError, match=r"^obstacles\.circles\.0\.radius: Input should be"):
+        load_scenario("paper", {"obstacles.circles": circles})
 
 
 def test_zero_length_wall_raises() -> None:
     with pytest.raises(ValueError):
-        Obstacles(wall_starts=[[1.0, 1.0]], wall_ends=[[1.0, 1.0]])
+        Obstacles.from_arrays(wall_starts=[[1.0, 1.0]], wall_ends=[[1.0, 1.0]])
+    with pytest.raises(ScenarioError, match=r"^obstacles\.walls\.0\.end: a wall needs two"):
+        load_scenario("paper", {"obstacles.walls": [{"start": [1, 1], "end": [1, 1]}]})
 
 
 def test_mismatched_lengths_raise() -> None:
     with pytest.raises(ValueError):
-        Obstacles(circle_centers=[[0.0, 0.0], [1.0, 1.0]], circle_radii=[1.0])
+        Obstacles.from_arrays(circle_centers=[[0.0, 0.0], [1.0, 1.0]], circle_radii=[1.0])
     with pytest.raises(ValueError):
-        Obstacles(wall_starts=[[0.0, 0.0], [1.0, 0.0]], wall_ends=[[1.0, 1.0]])
+        Obstacles.from_arrays(wall_starts=[[0.0, 0.0], [1.0, 0.0]], wall_ends=[[1.0, 1.0]])
 
 
 def test_arrays_are_read_only() -> None:
-    obs = Obstacles(circle_centers=[[0.0, 0.0]], circle_radii=[1.0])
+    obs = Obstacles.from_arrays(circle_centers=[[0.0, 0.0]], circle_radii=[1.0])
     with pytest.raises(ValueError):
         obs.circle_radii[0] = 2.0

@@ -16,33 +16,29 @@ from matplotlib.patches import Circle
 
 from avtflock.model.obstacles import Obstacles
 from avtflock.model.reference import CircleSegment, PointSegment, Reference
-from avtflock.sensing.ranging import GPSSchedule
+from avtflock.sensing.ranging import GPSParams
 from avtflock.sim.engine import simulate
 from avtflock.sim.metrics import crlb_series
 from avtflock.sim.results import MODE_DEAD_RECKONING, SimulationResult
-from avtflock.sim.scenario import EstimatorParams, InitialConditions, Scenario
+from avtflock.sim.scenario import InitialConditions, Robots, Scenario, Sensors, Simulation
 from avtflock.viz import _figure_common as figure_common
 from avtflock.viz import compare_figures, error_figure, run_figures
 
 N = 6
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+SIMULATION = Simulation(duration=20.0, dt=0.02, record_dt=0.1, settle_time=5.0)
 
 
 def _scenario(**kw: object) -> Scenario:
     base: dict[str, object] = {
         "name": "plots-test",
-        "n_robots": N,
-        "duration": 20.0,
-        "dt": 0.02,
-        "record_every": 5,
-        "settle_time": 5.0,
+        "simulation": SIMULATION,
+        "robots": Robots(count=N, initial=InitialConditions("random", (3.0, 5.0), (-1.0, 1.0))),
         "reference": Reference(
             (CircleSegment(0.0, (0.0, 0.0), 4.0, 400.0), PointSegment(15.0, (3.0, 1.0)))
         ),
-        "gps_schedule": GPSSchedule.from_events(N, never=[5], lost_at={2: 10.0}),
-        "initial": InitialConditions("random", (3.0, 5.0), (-1.0, 1.0), 0.3),
-        "obstacles": Obstacles(circle_centers=[[4.0, 1.5]], circle_radii=[0.3]),
-        "estimator": EstimatorParams(kind="avt"),
+        "sensors": Sensors(gps=GPSParams(never=[6], lost_at={3: 10.0})),
+        "obstacles": Obstacles.from_arrays(circle_centers=[[4.0, 1.5]], circle_radii=[0.3]),
     }
     base.update(kw)
     return Scenario(**base)  # type: ignore[arg-type]
@@ -58,8 +54,8 @@ def result() -> SimulationResult:
 def result_all_gps() -> SimulationResult:
     """Every robot always has GPS, no obstacle, a single reference segment."""
     sc = _scenario(
-        duration=4.0,
-        gps_schedule=GPSSchedule.always(N),
+        simulation=dataclasses.replace(SIMULATION, duration=4.0),
+        sensors=Sensors(),
         obstacles=Obstacles(),
         reference=Reference((CircleSegment(0.0, (0.0, 0.0), 4.0, 400.0),)),
     )
@@ -155,7 +151,7 @@ def test_reference_breaks_at_segment_switch(result: SimulationResult) -> None:
 
 
 def test_trajectories_walls_and_given_ax(result: SimulationResult) -> None:
-    walls = Obstacles(
+    walls = Obstacles.from_arrays(
         circle_centers=[[4.0, 1.5], [2.0, 0.0]],
         circle_radii=[0.3, 0.2],
         wall_starts=[[0.0, -2.0]],
@@ -301,7 +297,8 @@ def test_estimation_error_draws_the_posterior_crlb(result: SimulationResult) -> 
 
     # without odometry noise the bound is 0 (exact dead reckoning) and is not drawn
     assert _by_gid(error_figure.plot_estimation_error(result), "posterior_crlb") == []
-    noisy = dataclasses.replace(result.scenario, odometry=OdometryParams(0.02, 0.02))
+    sensors = dataclasses.replace(result.scenario.sensors, odometry=OdometryParams(0.02, 0.02))
+    noisy = dataclasses.replace(result.scenario, sensors=sensors)
     result = dataclasses.replace(result, scenario=noisy)
     ax = error_figure.plot_estimation_error(result)
     lines = _by_gid(ax, "posterior_crlb")

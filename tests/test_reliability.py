@@ -18,7 +18,6 @@ from avtflock.cli import _commands
 from avtflock.io.config import (
     ScenarioError,
     ScenarioWarning,
-    build_scenario,
     changed_keys,
     describe_changes,
     load_config,
@@ -187,19 +186,18 @@ def test_placement_keeps_robots_out_of_obstacles(name, overrides):
 
     sc = load_scenario(name, overrides)
     for seed in range(3):
-        pose = initial_poses(sc.initial, sc.n_robots, np.random.default_rng(seed), sc.obstacles)
-        spacing = sc.initial.spacing if sc.initial.kind == "lattice" else sc.initial.min_spacing
-        margin = 0.5 * spacing - sc.initial.jitter * sc.initial.spacing * (
-            sc.initial.kind == "lattice"
-        )
+        init = sc.robots.initial
+        pose = initial_poses(init, sc.robots.count, np.random.default_rng(seed), sc.obstacles)
+        spacing = init.spacing if init.kind == "lattice" else init.min_spacing
+        margin = 0.5 * spacing - init.jitter * init.spacing * (init.kind == "lattice")
         assert obstacle_clearance(sc.obstacles, pose[:, :2]).min() > margin
 
 
 def test_placement_without_obstacles_nearby_is_unchanged():
     """The obstacle test only skips candidates: with none near, the draws are the same."""
     sc = load_scenario("paper")
-    with_obstacles = initial_poses(sc.initial, 6, np.random.default_rng(3), sc.obstacles)
-    without = initial_poses(sc.initial, 6, np.random.default_rng(3))
+    with_obstacles = initial_poses(sc.robots.initial, 6, np.random.default_rng(3), sc.obstacles)
+    without = initial_poses(sc.robots.initial, 6, np.random.default_rng(3))
     assert with_obstacles.tobytes() == without.tobytes()
 
 
@@ -275,8 +273,8 @@ def test_changed_keys_are_the_overrides():
 def test_figure_titles_show_the_overrides(tmp_path):
     from avtflock.viz.run_figures import save_figures
 
-    cfg = load_config("paper", {"simulation.duration": 20.0, "simulation.settle_time": 5.0})
-    result = simulate(build_scenario(cfg))
+    sc = load_config("paper", {"simulation.duration": 20.0, "simulation.settle_time": 5.0})
+    result = simulate(sc)
     seen: list[str] = []
     import matplotlib.figure
 

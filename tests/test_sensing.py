@@ -13,6 +13,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from avtflock.io.config import ScenarioError, load_config
 from avtflock.sensing.noise import (
     STREAM_DROPOUT,
     STREAM_RANGE_NOISE,
@@ -66,30 +67,33 @@ def _select(
 # --- RangeSensorParams -----------------------------------------------------------------------
 
 
+def _refused(key: str, value: object) -> str:
+    """The one-line error of loading ``paper`` with ``key = value`` (limits are the fields')."""
+    with pytest.raises(ScenarioError) as info:
+        load_config("paper", {key: value})
+    return str(info.value)
+
+
 @pytest.mark.parametrize(
-    ("kwargs", "field"),
+    ("field", "bad"),
     [
-        ({"noise_std": -0.1}, "noise_std"),
-        ({"noise_std": math.nan}, "noise_std"),
-        ({"noise_std": math.inf}, "noise_std"),
-        ({"noise_std": "0.1"}, "noise_std"),
-        ({"max_range": 0.0}, "max_range"),
-        ({"max_range": -1.0}, "max_range"),
-        ({"max_range": math.nan}, "max_range"),
-        ({"dropout": 1.0}, "dropout"),
-        ({"dropout": -0.01}, "dropout"),
-        ({"dropout": True}, "dropout"),
+        ("noise_std", -0.1),
+        ("noise_std", math.nan),
+        ("noise_std", math.inf),
+        ("max_range", 0.0),
+        ("max_range", -1.0),
+        ("max_range", math.nan),
+        ("dropout", 1.0),
+        ("dropout", -0.01),
     ],
 )
-def test_range_params_validation_names_field(kwargs: dict, field: str) -> None:
-    with pytest.raises(ValueError, match=field):
-        RangeSensorParams(**kwargs)
+def test_range_params_limits_name_the_key(field: str, bad: float) -> None:
+    assert _refused(f"sensors.range.{field}", bad).startswith(f"sensors.range.{field}: ")
 
 
 @pytest.mark.parametrize("bad", [0, -1, True, 1.5, "2"])
-def test_range_params_max_anchors_validation(bad) -> None:
-    with pytest.raises(ValueError, match="max_anchors"):
-        RangeSensorParams(max_anchors=bad)
+def test_range_params_max_anchors_is_an_integer_of_at_least_1(bad) -> None:
+    assert _refused("sensors.range.max_anchors", bad).startswith("sensors.range.max_anchors: ")
 
 
 def test_range_params_defaults_and_frozen() -> None:
@@ -271,9 +275,14 @@ def test_reading_draws_independent_of_dropout_and_noise_level() -> None:
 
 
 @pytest.mark.parametrize("bad", [-1.0, math.nan, math.inf, None])
-def test_gps_params_validation(bad) -> None:
-    with pytest.raises(ValueError, match="noise_std"):
-        GPSParams(noise_std=bad)
+def test_gps_params_limits(bad) -> None:
+    assert _refused("sensors.gps.noise_std", bad).startswith("sensors.gps.noise_std: ")
+
+
+def test_gps_fixed_schedule_uses_the_paper_ids() -> None:
+    sched = GPSParams(never=[6], lost_at={3: 600.0}).fixed_schedule(6)
+    assert sched.available(599.9).tolist() == [True] * 5 + [False]
+    assert sched.available(600.0).tolist() == [True, True, False, True, True, False]
 
 
 def test_gps_fix_exact_without_noise() -> None:
@@ -303,17 +312,11 @@ def test_gps_fix_noise_statistics() -> None:
 
 
 @pytest.mark.parametrize(
-    ("kwargs", "field"),
-    [
-        ({"v_noise_std": -0.1}, "v_noise_std"),
-        ({"v_noise_std": math.nan}, "v_noise_std"),
-        ({"omega_noise_std": math.inf}, "omega_noise_std"),
-        ({"omega_noise_std": "0.1"}, "omega_noise_std"),
-    ],
+    ("field", "bad"),
+    [("v_noise_std", -0.1), ("v_noise_std", math.nan), ("omega_noise_std", math.inf)],
 )
-def test_odometry_params_validation(kwargs: dict, field: str) -> None:
-    with pytest.raises(ValueError, match=field):
-        OdometryParams(**kwargs)
+def test_odometry_params_limits(field: str, bad: float) -> None:
+    assert _refused(f"sensors.odometry.{field}", bad).startswith(f"sensors.odometry.{field}: ")
 
 
 def test_odometry_exact_without_noise() -> None:

@@ -19,7 +19,7 @@ def swarm_run():
 def test_default_swarm_holds(swarm_run):
     sc, r = swarm_run
     m = r.metrics
-    assert sc.n_robots == 1000 and m["neighbours"] == "cells"
+    assert sc.robots.count == 1000 and m["neighbours"] == "cells"
     assert m["connected_fraction"] == 1.0
     assert m["min_interrobot_distance_m"] >= 0.5 * sc.flocking.d
     assert m["min_obstacle_clearance_m"] > 0.0
@@ -35,12 +35,12 @@ def test_swarm_gps_events_and_estimation(swarm_run):
     sched = resolve_gps_schedule(sc, np.random.default_rng(0))
     losing = np.isfinite(sched.available_until)
     assert losing.sum() == round(0.05 * 900)  # 5 % of the others lose it, in loss_window
-    lo, hi = sc.gps_events.loss_window
+    lo, hi = sc.sensors.gps.loss_window
     assert ((sched.available_until[losing] >= lo) & (sched.available_until[losing] <= hi)).all()
     lost = r.gps[0] & ~r.gps[-1]
     assert 0 < lost.sum() <= losing.sum()  # those whose loss time falls before the end
     # every GPS-denied robot estimates its position to within a few range-noise sigmas
-    assert r.metrics["position_rmse_all_m"] < 3 * sc.range_sensor.noise_std
+    assert r.metrics["position_rmse_all_m"] < 3 * sc.sensors.range.noise_std
     assert r.metrics["dead_reckoning_fraction"] < 0.05
 
 

@@ -14,6 +14,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from avtflock.io.config import ScenarioError, load_config
 from avtflock.model.unicycle import (
     UnicycleParams,
     UnicycleRecord,
@@ -248,24 +249,29 @@ def test_record_carries_params_and_integrator_flag() -> None:
 
 
 @pytest.mark.parametrize(
-    "kwargs",
+    ("field", "bad"),
     [
-        {"offset": 0.0},
-        {"offset": math.inf},
-        {"offset": math.nan},
-        {"omega_max": 0.0},
-        {"omega_max": -1.0},
-        {"omega_max": math.nan},
-        {"speed_max": 0.0},
-        {"integrator": "rk45"},
-        {"integrator": "Euler"},
+        ("offset", 0.0),
+        ("offset", -0.05),
+        ("offset", math.inf),
+        ("offset", math.nan),
+        ("omega_max", 0.0),
+        ("omega_max", -1.0),
+        ("omega_max", math.nan),
+        ("speed_max", 0.0),
+        ("speed_max", math.nan),
+        ("integrator", "rk45"),
+        ("integrator", "Euler"),
     ],
 )
-def test_params_validation(kwargs: dict[str, object]) -> None:
-    with pytest.raises(ValueError):
-        UnicycleParams(**kwargs)  # type: ignore[arg-type]
+def test_params_limits_are_checked_at_load(field: str, bad: object) -> None:
+    """The ``robots.*`` keys are the fields of UnicycleParams; their limits are checked when a
+    scenario is loaded (one line naming the key)."""
+    with pytest.raises(ScenarioError, match=rf"^robots\.{field}: "):
+        load_config("paper", {f"robots.{field}": bad})
 
 
-def test_params_accepts_negative_offset_and_rk4() -> None:
+def test_params_objects_built_in_python_take_a_negative_offset_and_rk4() -> None:
+    # (the kernels work with a point behind the axle; scenario files keep offset > 0)
     p = UnicycleParams(offset=-0.05, integrator="rk4")
     assert (p.offset, p.integrator) == (-0.05, "rk4")

@@ -14,7 +14,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, Ti
 from rich.table import Table
 
 from avtflock.cli._common import _fail, _load, _parse_sets, err, out
-from avtflock.io.config import build_scenario, builtin_scenarios, to_toml
+from avtflock.io.config import builtin_scenarios, to_toml
 from avtflock.io.rundir import RunDirectoryError
 from avtflock.sim.scenario import ESTIMATOR_KINDS
 
@@ -29,15 +29,16 @@ def _warn_if_long(sc: Any) -> None:
     refusing one that cannot fit in memory)."""
     from avtflock.sim.engine import DENSE_MAX_ROBOTS, check_memory
 
-    check_memory(sc, cells=sc.n_robots > DENSE_MAX_ROBOTS)
-    seconds = sc.n_steps * (_STEP_COST_S[0] + _STEP_COST_S[1] * sc.n_robots)
+    check_memory(sc, cells=sc.robots.count > DENSE_MAX_ROBOTS)
+    seconds = sc.n_steps * (_STEP_COST_S[0] + _STEP_COST_S[1] * sc.robots.count)
     if seconds < _LONG_RUN_S:
         return
     hours = seconds / 3600.0
     took = f"{hours:.1f} h" if hours >= 1 else f"{seconds / 60:.0f} min"
+    dt = sc.simulation.dt
     err.print(
-        f"[yellow]warning:[/] {sc.n_steps:,} steps of {sc.n_robots:,} robots: roughly {took} "
-        f"on one core (simulation.duration / simulation.dt; raise simulation.dt = {sc.dt:g} s "
+        f"[yellow]warning:[/] {sc.n_steps:,} steps of {sc.robots.count:,} robots: roughly {took} "
+        f"on one core (simulation.duration / simulation.dt; raise simulation.dt = {dt:g} s "
         "or shorten simulation.duration to make it faster)",
         soft_wrap=True,
     )
@@ -174,11 +175,10 @@ def run(
     from avtflock.sim.engine import InitialPlacementError, simulate
 
     extra = {"estimator.kind": estimator} if estimator is not None else {}
-    cfg = _load(scenario, sets, extra)
-    sc = build_scenario(cfg)
+    sc = _load(scenario, sets, extra)
     _warn_if_long(sc)
     if out_dir is None:
-        name = _default_run_name(scenario, cfg.name, estimator, _parse_sets(sets))
+        name = _default_run_name(scenario, sc.name, estimator, _parse_sets(sets))
         writer = RunDirectoryWriter(Path("results") / name, numbered=(sc.source, seed))
     else:
         writer = RunDirectoryWriter(out_dir)
@@ -187,7 +187,7 @@ def run(
             stage = stack.enter_context(writer).path
         except OutputDirectoryError as exc:
             _fail(escape(f"--out {exc}" if out_dir is not None else str(exc)))
-        progress = _LazyProgress(f"{cfg.name} ({cfg.estimator.kind}, seed {seed})")
+        progress = _LazyProgress(f"{sc.name} ({sc.estimator.kind}, seed {seed})")
         try:
             result = simulate(sc, seed=seed, progress=progress)
         except InitialPlacementError as exc:
@@ -206,7 +206,7 @@ def run(
             files.append(_write_report(result, stage, figures=plots, progress=bar))
     # Only here, the run directory has been swapped in.
     m = result.metrics
-    table = Table(title=f"{cfg.name} — estimator {m['estimator']}, seed {seed}", show_header=False)
+    table = Table(title=f"{sc.name} — estimator {m['estimator']}, seed {seed}", show_header=False)
     for key, label in HEADLINE:
         table.add_row(label, _fmt(m.get(key)))
     out.print(table)
@@ -252,8 +252,7 @@ def show(
     ] = None,
 ) -> None:
     """Print the full TOML of a scenario (every key, defaults included) to copy and edit."""
-    cfg = _load(scenario, sets)
-    sys.stdout.write(to_toml(cfg))
+    sys.stdout.write(to_toml(_load(scenario, sets)))
 
 
 def _run_dir_result(run_dir: Path):

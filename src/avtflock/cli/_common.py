@@ -45,10 +45,10 @@ def _load(scenario: str, sets: list[str] | None, extra: dict[str, Any] | None = 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", ScenarioWarning)
         try:
-            cfg = load_config(scenario, overrides)
+            sc = load_config(scenario, overrides)
         except ScenarioError as exc:
             _fail(str(exc))
     for w in caught:
         if issubclass(w.category, ScenarioWarning):
             err.print(f"[yellow]warning:[/] {w.message}", soft_wrap=True)
-    return cfg
+    return sc

@@ -52,7 +52,9 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Annotated, NamedTuple
+
+from annotated_types import Ge, Gt
 
 from avtflock._jit import kernel
 from avtflock.estimation._plugin import Estimator
@@ -543,12 +545,12 @@ class AVTFilterParams:
     tolerance : float ≥ 0, m — |error| ≤ tolerance gives PRESERVE.
     """
 
-    delta_min: float = 0.001
-    delta_max: float = 0.05
-    increase_factor: float = DEFAULT_INCREASE_FACTOR
-    decrease_factor: float = DEFAULT_DECREASE_FACTOR
+    delta_min: Annotated[float, Gt(0)] = 0.001
+    delta_max: Annotated[float, Gt(0)] = 0.05
+    increase_factor: Annotated[float, Gt(1)] = DEFAULT_INCREASE_FACTOR
+    decrease_factor: Annotated[float, Gt(1)] = DEFAULT_DECREASE_FACTOR
     boost_after_preserve: bool = False
-    tolerance: float = 0.0
+    tolerance: Annotated[float, Ge(0)] = 0.0
 
     def tracker_params(self, sensors) -> AVTParams:
         """The AVTParams of a channel: values searched in [0, max_range + 6σ] (a range)."""

@@ -29,9 +29,10 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Annotated, NamedTuple
 
 import numpy as np
+from annotated_types import Ge, Gt
 from numpy.typing import NDArray
 
 from avtflock._jit import kernel
@@ -158,11 +159,11 @@ class EKFParams:
         m/s and rad/s.
     """
 
-    initial_std: float = 0.05
-    process_noise: float = 1e-5
-    measurement_variance: float = 0.0025
-    odometry_v_std: float = 0.0
-    odometry_omega_std: float = 0.0
+    initial_std: Annotated[float, Ge(0)] = 0.05
+    process_noise: Annotated[float, Gt(0)] = 1e-5
+    measurement_variance: Annotated[float, Gt(0)] = 0.0025
+    odometry_v_std: Annotated[float, Ge(0)] = 0.0
+    odometry_omega_std: Annotated[float, Ge(0)] = 0.0
 
     def record(self) -> EKFRecord:
         return EKFRecord(

@@ -17,13 +17,15 @@ checks (FilterPy's Kalman filter, NumPy's mean and median) are in the tests.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Annotated, NamedTuple
 
 import numpy as np
+from annotated_types import Ge, Gt, Le
 from numpy.typing import NDArray
 
 from avtflock._jit import kernel
 from avtflock.estimation._plugin import Estimator
+from avtflock.model.limits import STRICT
 
 FloatArray = NDArray[np.float64]
 
@@ -58,9 +60,9 @@ class RangeKFParams:
     (2001), §6.2 (continuous white noise acceleration model).
     """
 
-    process_noise: float = 0.01
-    measurement_variance: float = 0.0025
-    initial_rate_std: float = 0.3
+    process_noise: Annotated[float, Gt(0)] = 0.01
+    measurement_variance: Annotated[float, Gt(0)] = 0.0025
+    initial_rate_std: Annotated[float, Ge(0)] = 0.3
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.process_noise) and self.process_noise > 0):
@@ -212,7 +214,7 @@ class MovingWindowParams:
     window : int, 1 … MAX_WINDOW — readings averaged (the channel's last ``window``).
     """
 
-    window: int = 10
+    window: Annotated[int, STRICT, Ge(1), Le(MAX_WINDOW)] = 10
 
 
 class MovingWindowRecord(NamedTuple):
@@ -222,21 +224,16 @@ class MovingWindowRecord(NamedTuple):
 
 
 @kernel
-def mean_channel_start(s: FloatArray, reading: float, p) -> float:
+def moving_channel_start(s: FloatArray, reading: float, p) -> float:
+    """A moving window's first reading: its mean and its median are the reading."""
     moving_start(s, reading)
-    return moving_mean(s)
+    return reading
 
 
 @kernel
 def mean_channel_update(s: FloatArray, reading: float, dt: float, p) -> float:
     moving_update(s, reading)
     return moving_mean(s)
-
-
-@kernel
-def median_channel_start(s: FloatArray, reading: float, p) -> float:
-    moving_start(s, reading)
-    return moving_median(s)
 
 
 @kernel
@@ -263,7 +260,7 @@ def _moving_state(params: MovingWindowParams) -> int:
     return moving_slots(params.window)
 
 
-def _moving(name: str, statistic: str, start, update) -> Estimator:
+def _moving(name: str, statistic: str, update) -> Estimator:
     return Estimator(
         name=name,
         level="range",
@@ -272,13 +269,13 @@ def _moving(name: str, statistic: str, start, update) -> Estimator:
         params=MovingWindowParams,
         record=_moving_record,
         state_size=_moving_state,
-        start=start,
+        start=moving_channel_start,
         update=update,
     )
 
 
-MOVING_MEAN = _moving("mean", "mean", mean_channel_start, mean_channel_update)
-MOVING_MEDIAN = _moving("median", "median", median_channel_start, median_channel_update)
+MOVING_MEAN = _moving("mean", "mean", mean_channel_update)
+MOVING_MEDIAN = _moving("median", "median", median_channel_update)
 RANGE_KF = Estimator(
     name="kf",
     level="range",

@@ -64,19 +64,19 @@ def _record_dtype(record: tuple) -> np.dtype:
     return np.dtype([(name, _DTYPES[hints[name]]) for name in record._fields])
 
 
-def parameter_record(params: Mapping[str, Any], sensors: Any) -> np.ndarray:
-    """Every section's parameters as one structured record (shape (1,)), the ``p`` of the
-    kernels: ``p[0].avt.delta_min`` … ``params`` maps each section to its dataclass instance;
-    ``sensors`` is the range sensor (for bounds derived from it)."""
+def parameter_record(params: Mapping[str, Any], sensors: Any) -> np.recarray:
+    """Every section's parameters as one structured record array of shape (1,); its element
+    is the ``p`` of the kernels (``p.avt.delta_min`` …). ``params`` maps each section to its
+    dataclass instance; ``sensors`` is the range sensor (for bounds derived from it)."""
     records = {}
     for entry in ESTIMATORS:
         if entry.section is not None and entry.section not in records:
             records[entry.section] = entry.record(params[entry.section], sensors)
     dtype = np.dtype([(name, _record_dtype(rec)) for name, rec in records.items()])
-    out = np.zeros(1, dtype=dtype)
-    for name, rec in records.items():
+    out = np.zeros(1, dtype=dtype).view(np.recarray)  # a recarray: p.avt.delta_min works in
+    for name, rec in records.items():  # Python too (NUMBA_DISABLE_JIT), not only in numba
         for field, value in zip(rec._fields, rec, strict=True):
-            out[0][name][field] = value
+            out[name][field][0] = value
     return out
 
 

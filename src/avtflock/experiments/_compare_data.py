@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from avtflock.io.config import ScenarioWarning, build_scenario, validate_config
+from avtflock.io.config import ScenarioWarning, validate_config
 from avtflock.io.staging import atomic_file
 from avtflock.sim.engine import simulate
 from avtflock.sim.metrics import crlb_series, posterior_crlb_series
@@ -74,7 +74,7 @@ def run_timeseries(run: SweepRun) -> dict[str, NDArray[Any]]:
     """
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ScenarioWarning)
-        scenario = build_scenario(validate_config(tomllib.loads(run.scenario_toml)))
+        scenario = validate_config(tomllib.loads(run.scenario_toml))
     res = simulate(scenario, seed=run.seed)
     denied = np.flatnonzero((~res.gps).any(axis=0))
     err = np.where(res.gps, np.nan, res.position_error)[:, denied]

@@ -34,7 +34,7 @@ from pathlib import Path
 from typing import Any
 
 from avtflock.experiments.sweep_spec import SweepError, SweepRun, point_label
-from avtflock.io.config import ScenarioWarning, build_scenario, validate_config
+from avtflock.io.config import ScenarioWarning, validate_config
 from avtflock.sim.engine import simulate
 
 # The logger of the sweep module these executors were split from (its name is kept).
@@ -141,8 +141,8 @@ def _run_one(scenario_toml: str, seed: int) -> dict[str, Any]:
     """Worker entry point: simulate a scenario given as TOML text; return its metrics."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ScenarioWarning)
-        cfg = validate_config(tomllib.loads(scenario_toml))
-    return simulate(build_scenario(cfg), seed=seed).metrics
+        scenario = validate_config(tomllib.loads(scenario_toml))
+    return simulate(scenario, seed=seed).metrics
 
 
 def _ignore_sigint() -> None:

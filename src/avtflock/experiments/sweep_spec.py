@@ -24,11 +24,9 @@ import tomli_w
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from avtflock.io.config import (
-    ScenarioConfig,
     ScenarioError,
     ScenarioWarning,
     apply_overrides,
-    build_scenario,
     builtin_scenarios,
     config_to_dict,
     load_config,
@@ -37,6 +35,7 @@ from avtflock.io.config import (
     validate_config,
 )
 from avtflock.sim.engine import InitialPlacementError, simulate
+from avtflock.sim.scenario import Scenario
 
 BOOKKEEPING = frozenset(
     {"seed", "n_robots", "duration_s", "dt_s", "settle_time_s", "samples", "wall_time_s"}
@@ -247,15 +246,15 @@ def _blame(where: str, value: Any, msg: str) -> SweepError:
     return SweepError(f"{where}: value {_show(value)} rejected: {msg}")
 
 
-def _probe(cfg: ScenarioConfig, seed: int, label: str) -> dict[str, Any]:
+def _probe(sc: Scenario, seed: int, label: str) -> dict[str, Any]:
     """A 1-step run of a grid point: checks that it starts, returns its metric keys."""
-    dt = cfg.simulation.dt
+    dt = sc.simulation.dt
     data = apply_overrides(
-        config_to_dict(cfg), {"simulation.duration": dt, "simulation.record_dt": dt}
+        config_to_dict(sc), {"simulation.duration": dt, "simulation.record_dt": dt}
     )
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        scenario = build_scenario(validate_config(data))
+        scenario = validate_config(data)
         try:
             return simulate(scenario, seed=seed).metrics
         except (InitialPlacementError, ScenarioError) as exc:
@@ -362,14 +361,14 @@ def load_sweep(spec_or_path: str | Path | Mapping[str, Any] | SweepPlan) -> Swee
     for index, point in enumerate(points):
         label = point_label(point)
         try:
-            cfg = validate_config(apply_overrides(base_data, point))
+            sc = validate_config(apply_overrides(base_data, point))
         except ScenarioError as exc:
             raise SweepError(f"grid point {{{label}}}: {exc}") from None
-        for name, value in _probe(cfg, seeds[0], label).items():
+        for name, value in _probe(sc, seeds[0], label).items():
             probed.setdefault(name, value)
             if isinstance(value, dict):
                 dict_metrics.add(name)
-        toml_text = to_toml(cfg)
+        toml_text = to_toml(sc)
         overrides = {**spec.overrides, **point}
         for seed in seeds:
             runs.append(
@@ -393,7 +392,7 @@ def load_sweep(spec_or_path: str | Path | Mapping[str, Any] | SweepPlan) -> Swee
     )
 
 
-def _robots(point: Mapping[str, Any], base: ScenarioConfig) -> int:
+def _robots(point: Mapping[str, Any], base: Scenario) -> int:
     value = point.get("robots.count", base.robots.count)
     return int(value) if isinstance(value, int | float) else base.robots.count
 

@@ -1,57 +1,47 @@
-"""Scenario files: TOML in and out, validation of user input (pydantic), built-in registry.
+"""Scenario files: TOML in and out, validation of user input, the built-in scenarios.
 
-This is the edge where user input enters: every key of a scenario file is declared here with
-its allowed range; unknown keys are errors. One name per parameter, from TOML key to ``--set``
-override (``--set flocking.pi.kp_alpha=3``) to sweep key. Robot ids are the paper's, 1-based.
+This is the edge where user input enters. A scenario file is the tree of
+:class:`~avtflock.sim.scenario.Scenario`: pydantic validates the parsed TOML against those
+dataclasses, once, at load (each parameter is one field holding its default and limits;
+unknown keys are errors). This module adds only what is about the input itself: checks
+across keys (``d < r``, robot ids that exist, …), warnings about doubtful settings, the values
+derived from other keys when a key is left unset, and error messages of one line naming the
+key. One name per parameter, from TOML key to ``--set`` override
+(``--set flocking.pi.kp_alpha=3``) to sweep key to attribute (``scenario.flocking.pi.kp_alpha``).
+Robot ids are the paper's, 1-based.
 """
 
 from __future__ import annotations
 
 import copy
+import dataclasses
+import functools
 import json
 import math
 import re
 import tomllib
+import typing
 import warnings
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from importlib import resources
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Any
 
-import numpy as np
 import tomli_w
-from pydantic import (
-    BaseModel,
-    ConfigDict,
-    Field,
-    StrictInt,
-    ValidationError,
-    field_validator,
-    model_validator,
-)
+from pydantic import TypeAdapter, ValidationError
 
 from avtflock.errors import InputError
-from avtflock.model.flocking import FlockingParams, OlfatiSaberGains, PIGains
-from avtflock.model.obstacles import Obstacles
-from avtflock.model.reference import CircleSegment, PointSegment, Reference, WaypointSegment
-from avtflock.model.unicycle import UnicycleParams
-from avtflock.sensing.ranging import GPSParams, GPSSchedule, OdometryParams, RangeSensorParams
-from avtflock.sim.scenario import (
-    EstimatorKind,
-    EstimatorParams,
-    InitialConditions,
-    RandomGPSEvents,
-    RefineKind,
-    Scenario,
-)
+from avtflock.estimation.registry import RANGE_LEVEL_KINDS
+from avtflock.model.obstacles import Circle
+from avtflock.model.reference import PointSegment, WaypointSegment
+from avtflock.sim.scenario import Scenario
 
-PosFloat = Annotated[float, Field(gt=0)]
-PosFloatOrInf = Annotated[float, Field(gt=0, allow_inf_nan=True)]  # inf means "no bound"
-NonNegFloat = Annotated[float, Field(ge=0)]
 Point = tuple[float, float]
 
-
+#: Most integration steps of a run (duration / dt).
 MAX_STEPS = 1e9
+#: A scenario name: it names the default run directory, so no path separators, no leading dot.
+NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}")
 
 
 class ScenarioError(InputError):
@@ -62,340 +52,170 @@ class ScenarioWarning(UserWarning):
     """A valid but doubtful setting (e.g. AVT precision not well below the range noise)."""
 
 
-class _Model(BaseModel):
-    # NaN and ±inf are rejected everywhere except in fields typed PosFloatOrInf.
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
-
-
-class SimulationConfig(_Model):
-    duration: PosFloat = 1000.0
-    dt: PosFloat = 0.01
-    record_dt: PosFloat = 0.05
-    settle_time: NonNegFloat = 100.0
-
-
-class InitialConfig(_Model):
-    kind: Literal["random", "given", "lattice"] = "random"
-    x_range: Point = (-1.0, 1.0)
-    y_range: Point = (-1.0, 1.0)
-    min_spacing: NonNegFloat = 0.3
-    spacing: PosFloat = 0.41
-    center: Point = (0.0, 0.0)
-    jitter: Annotated[float, Field(ge=0, lt=0.5)] = 0.05
-    positions: list[Point] = []
-    headings: list[float] = []
-
-    @model_validator(mode="after")
-    def _ranges(self) -> InitialConfig:
-        for key in ("x_range", "y_range"):
-            lo, hi = getattr(self, key)
-            if not lo < hi:
-                raise ValueError(f"{key}: need low < high (got [{lo}, {hi}])")
-        return self
-
-
-class RobotsConfig(_Model):
-    count: Annotated[StrictInt, Field(ge=1, le=1_000_000)] = 6
-    offset: Annotated[float, Field(gt=0)] = 0.01
-    omega_max: PosFloat = math.pi
-    speed_max: PosFloatOrInf = math.inf
-    integrator: Literal["euler", "rk4"] = "euler"
-    initial: InitialConfig = InitialConfig()
-
-
-class PIConfig(_Model):
-    kp_alpha: NonNegFloat = 5.5
-    ki_alpha: NonNegFloat = 0.5
-    kp_beta: NonNegFloat = 0.3
-    kp_gamma: NonNegFloat = 0.4
-    nav_limit: tuple[PosFloat, PosFloat] = (1.75, 1.75)
-    integral_limit: PosFloatOrInf = math.inf
-    repulsion: Literal["sigma", "unit"] = "sigma"
-    share_obstacle_terms: bool = True
-
-
-class OlfatiSaberConfig(_Model):
-    c1_alpha: NonNegFloat = 1.0
-    c2_alpha: NonNegFloat = 2.0
-    c1_beta: NonNegFloat = 3.0
-    c2_beta: NonNegFloat = 2.0 * math.sqrt(3.0)
-    c1_gamma: NonNegFloat = 0.4
-    c2_gamma: NonNegFloat = 2.0 * math.sqrt(0.4)
-    speed_limit: PosFloat = 1.0
-
-
-class FlockingConfig(_Model):
-    controller: Literal["pi", "olfati-saber"] = "pi"
-    a: PosFloat = 1.0
-    b: PosFloat = 1.0
-    epsilon: PosFloat = 0.1
-    h: Annotated[float, Field(gt=0, lt=1)] = 0.2
-    d: PosFloat = 0.41
-    r: PosFloat = 0.6
-    d_obstacle: PosFloat = 0.45
-    r_obstacle: PosFloat = 0.6
-    pi: PIConfig = PIConfig()
-    olfati_saber: OlfatiSaberConfig = OlfatiSaberConfig()
-
-    @model_validator(mode="after")
-    def _order(self) -> FlockingConfig:
-        if self.a > self.b:
-            raise ValueError(f"a: need 0 < a <= b (got a = {self.a}, b = {self.b})")
-        if self.d >= self.r:
-            raise ValueError(f"d: need 0 < d < r (got d = {self.d}, r = {self.r})")
-        return self
-
-
-class CircleObstacleConfig(_Model):
-    center: Point
-    radius: PosFloat
-
-
-class WallConfig(_Model):
-    start: Point
-    end: Point
-
-    @model_validator(mode="after")
-    def _length(self) -> WallConfig:
-        if self.start == self.end:
-            raise ValueError(f"end: a wall needs two distinct end points (got {self.start} twice)")
-        return self
-
-
-class ObstaclesConfig(_Model):
-    circles: list[CircleObstacleConfig] = []
-    walls: list[WallConfig] = []
-
-
-class CircleSegmentConfig(_Model):
-    kind: Literal["circle"]
-    start: float = 0.0
-    center: Point = (0.0, 0.0)
-    radius: PosFloat = 4.0
-    period: float = 400.0
-    phase: float = 0.0
-
-    @model_validator(mode="after")
-    def _period(self) -> CircleSegmentConfig:
-        if self.period == 0:
-            raise ValueError("period: must be non-zero (negative: clockwise)")
-        return self
-
-
-class PointSegmentConfig(_Model):
-    kind: Literal["point"]
-    start: float = 0.0
-    position: Point = (0.0, 0.0)
-
-
-class WaypointSegmentConfig(_Model):
-    kind: Literal["waypoints"]
-    start: float = 0.0
-    points: Annotated[list[Point], Field(min_length=1)]
-    speed: PosFloat = 0.1
-
-
-Segment = Annotated[
-    CircleSegmentConfig | PointSegmentConfig | WaypointSegmentConfig, Field(discriminator="kind")
-]
-
-
-class ReferenceConfig(_Model):
-    segments: Annotated[list[Segment], Field(min_length=1)]
-
-    @model_validator(mode="after")
-    def _sorted(self) -> ReferenceConfig:
-        starts = [s.start for s in self.segments]
-        if starts != sorted(starts):
-            raise ValueError(f"segments: start times must increase (got {starts})")
-        if starts[0] > 0:
-            raise ValueError(f"segments: the first segment must start at 0 (got {starts[0]})")
-        return self
-
-
-class RangeConfig(_Model):
-    noise_std: NonNegFloat = 0.05
-    max_range: PosFloat = 5.0
-    dropout: Annotated[float, Field(ge=0, lt=1)] = 0.0
-    max_anchors: Annotated[StrictInt, Field(ge=1)] = 8
-
-
-class GPSConfig(_Model):
-    noise_std: NonNegFloat = 0.0
-    never: list[StrictInt] = []
-    lost_at: dict[int, NonNegFloat] = {}
-    denied_fraction: Annotated[float, Field(ge=0, lt=1)] = 0.0
-    loss_fraction: Annotated[float, Field(ge=0, le=1)] = 0.0
-    loss_window: Point = (0.0, 0.0)
-
-    @model_validator(mode="after")
-    def _window(self) -> GPSConfig:
-        lo, hi = self.loss_window
-        if not 0 <= lo <= hi:
-            raise ValueError(f"loss_window: need 0 <= start <= end (got [{lo}, {hi}])")
-        return self
-
-
-class OdometryConfig(_Model):
-    v_noise_std: NonNegFloat = 0.0
-    omega_noise_std: NonNegFloat = 0.0
-
-
-class SensorsConfig(_Model):
-    range: RangeConfig = RangeConfig()
-    gps: GPSConfig = GPSConfig()
-    odometry: OdometryConfig = OdometryConfig()
-
-
-#: Largest moving-window length (readings): the compiled median ranks its window, O(W²).
-MAX_WINDOW = 200
-
-
-class AVTConfig(_Model):
-    delta_min: PosFloat = 0.001
-    delta_max: PosFloat = 0.05
-    increase_factor: Annotated[float, Field(gt=1)] = 2.0
-    decrease_factor: Annotated[float, Field(gt=1)] = 3.0
-    boost_after_preserve: bool = False
-    tolerance: NonNegFloat = 0.0
-
-    @model_validator(mode="after")
-    def _deltas(self) -> AVTConfig:
-        if self.delta_min >= self.delta_max:
-            raise ValueError(
-                f"delta_min: need delta_min < delta_max (got {self.delta_min} >= {self.delta_max})"
-            )
-        return self
-
-
-class MovingConfig(_Model):
-    window: Annotated[StrictInt, Field(ge=1, le=MAX_WINDOW)] = 10
-
-
-class KFConfig(_Model):
-    process_noise: PosFloat = 0.01  # 0 would freeze the gain: channels live the whole run
-    measurement_variance: PosFloat | None = None  # None: sensors.range.noise_std²
-    initial_rate_std: NonNegFloat = 0.3
-
-
-class EKFConfig(_Model):
-    initial_std: NonNegFloat = 0.05
-    process_noise: PosFloat = 1e-5  # > 0: with P = 0 the filter would ignore every range
-    measurement_variance: PosFloat | None = None  # None: range + GPS noise variances
-    odometry_v_std: NonNegFloat | None = None  # None: sensors.odometry.v_noise_std
-    odometry_omega_std: NonNegFloat | None = None  # None: sensors.odometry.omega_noise_std
-
-
-class EstimatorConfig(_Model):
-    kind: EstimatorKind = "avt"
-    max_condition: Annotated[float, Field(ge=1)] = 1e3
-    reset_after: PosFloat = 1.0
-    refine: RefineKind = "none"
-    refine_iterations: Annotated[StrictInt, Field(ge=1, le=100)] = 5
-    huber_scale: PosFloat | None = None  # None: HUBER_K × sensors.range.noise_std
-    avt: AVTConfig = AVTConfig()
-    moving: MovingConfig = MovingConfig()
-    kf: KFConfig = KFConfig()
-    ekf: EKFConfig = EKFConfig()
-
-    @model_validator(mode="after")
-    def _refine_range_level(self) -> EstimatorConfig:
-        if self.refine != "none" and self.kind in ("ekf", "cooperative"):
-            raise ValueError(
-                f"refine: refines the multilateration of range-level estimators (raw, avt, "
-                f"mean, median, kf); kind {self.kind!r} does not multilaterate"
-            )
-        return self
-
-
-#: A scenario name: it names the default run directory, so no path separators, no leading dot.
-NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}")
-
-
-class ScenarioConfig(_Model):
-    """The whole scenario file. Sections mirror the parameter dataclasses."""
-
-    name: str
-
-    @field_validator("name")
-    @classmethod
-    def _name_is_a_file_name(cls, value: str) -> str:
-        if not NAME_PATTERN.fullmatch(value):
-            raise ValueError(
-                "must be 1 to 100 letters, digits, '.', '_' or '-', starting with a letter or "
-                "digit (it names the run directory)"
-            )
-        return value
-
-    description: str = ""
-    simulation: SimulationConfig = SimulationConfig()
-    robots: RobotsConfig = RobotsConfig()
-    flocking: FlockingConfig = FlockingConfig()
-    obstacles: ObstaclesConfig = ObstaclesConfig()
-    reference: ReferenceConfig
-    sensors: SensorsConfig = SensorsConfig()
-    estimator: EstimatorConfig = EstimatorConfig()
-
-    @model_validator(mode="after")
-    def _cross(self) -> ScenarioConfig:
-        n = self.robots.count
-        sim = self.simulation
-        if sim.dt > sim.duration:
-            raise ValueError(f"simulation.dt: must be <= simulation.duration ({sim.duration})")
-        if sim.record_dt < sim.dt:
-            raise ValueError(f"simulation.record_dt: must be >= simulation.dt ({sim.dt})")
-        if sim.duration / sim.dt > MAX_STEPS:
-            raise ValueError(
-                f"simulation.dt: duration / dt = {sim.duration / sim.dt:.3g} steps, "
-                f"more than {MAX_STEPS:.0e}"
-            )
-        reset_after = self.estimator.reset_after
-        if reset_after < sim.dt:
-            raise ValueError(
-                f"estimator.reset_after: must be >= simulation.dt ({sim.dt}), or every "
-                f"reading would restart its tracker (got {reset_after})"
-            )
-        gps = self.sensors.gps
-        for key, ids in (("never", gps.never), ("lost_at", list(gps.lost_at))):
-            for i in ids:
-                if not 1 <= i <= n:
-                    raise ValueError(
-                        f"sensors.gps.{key}: robot id {i} does not exist (ids are 1..{n})"
-                    )
-        both = set(gps.never) & set(gps.lost_at)
-        if both:
-            raise ValueError(f"sensors.gps.lost_at: robot {min(both)} is also in 'never'")
-        init = self.robots.initial
-        if init.kind == "given":
-            if len(init.positions) != n:
-                raise ValueError(
-                    f"robots.initial.positions: need {n} positions (robots.count), "
-                    f"got {len(init.positions)}"
-                )
-            if init.headings and len(init.headings) != n:
-                raise ValueError(
-                    f"robots.initial.headings: need {n} headings or none, got {len(init.headings)}"
-                )
-        return self
+@functools.cache
+def _adapter() -> TypeAdapter:
+    return TypeAdapter(Scenario)
 
 
 # ---------------------------------------------------------------- errors as one line
+
+_UNKNOWN = ("extra_forbidden", "unexpected_keyword_argument")
+_MISSING = ("missing", "missing_argument", "missing_keyword_only_argument")
 
 
 def _format_error(err: ValidationError) -> str:
     e = err.errors(include_url=False)[0]
     loc = ".".join(str(p) for p in e["loc"] if not str(p).startswith("function-after"))
-    msg = e["msg"].removeprefix("Value error, ")
-    if e["type"] == "extra_forbidden":
+    msg = e["msg"].removeprefix("Value error, ").replace("Tuple should", "List should")
+    if e["type"] in _UNKNOWN:
         return f"{loc}: unknown key (not a scenario parameter; see `avtflock show`)"
-    if e["type"] == "missing":
+    if e["type"] in _MISSING:
         return f"{loc}: required key is missing"
-    # Cross-field messages already start with their key; prefix the section they came from.
+    if e["type"] == "dataclass_type":  # a value where a table of keys belongs
+        msg = "Input should be a valid dictionary (a table of keys)"
+    # The dataclasses' invariants (__post_init__) name their key first: prefix its section.
     if msg.split(":")[0].replace("_", "").replace(".", "").isalnum() and ":" in msg:
         return f"{loc + '.' if loc else ''}{msg}"
     got = e.get("input")
     shown = "" if isinstance(got, dict | list) else f" (got {got!r})"
     return f"{loc}: {msg}{shown}"
+
+
+# ---------------------------------------------------------------- checks across keys
+
+
+def _check_keys(sc: Scenario) -> str | None:
+    """The first rule across keys that the scenario breaks, as its one-line message."""
+    if not NAME_PATTERN.fullmatch(sc.name):
+        return (
+            "name: must be 1 to 100 letters, digits, '.', '_' or '-', starting with a letter or "
+            f"digit (it names the run directory) (got {sc.name!r})"
+        )
+    init = sc.robots.initial
+    for key in ("x_range", "y_range"):
+        lo, hi = getattr(init, key)
+        if not lo < hi:
+            return f"robots.initial.{key}: need low < high (got [{lo}, {hi}])"
+    fl = sc.flocking
+    if fl.a > fl.b:
+        return f"flocking.a: need 0 < a <= b (got a = {fl.a}, b = {fl.b})"
+    if fl.d >= fl.r:
+        return f"flocking.d: need 0 < d < r (got d = {fl.d}, r = {fl.r})"
+    gps = sc.sensors.gps
+    lo, hi = gps.loss_window
+    if not 0 <= lo <= hi:
+        return f"sensors.gps.loss_window: need 0 <= start <= end (got [{lo}, {hi}])"
+    est = sc.estimator
+    if est.avt.delta_min >= est.avt.delta_max:
+        return (
+            "estimator.avt.delta_min: need delta_min < delta_max "
+            f"(got {est.avt.delta_min} >= {est.avt.delta_max})"
+        )
+    if est.refine != "none" and est.kind not in RANGE_LEVEL_KINDS:
+        return (
+            "estimator.refine: refines the multilateration of range-level estimators "
+            f"({', '.join(RANGE_LEVEL_KINDS)}); kind {est.kind!r} does not multilaterate"
+        )
+    return _check_run(sc)
+
+
+def _check_run(sc: Scenario) -> str | None:
+    n = sc.robots.count
+    sim = sc.simulation
+    if sim.dt > sim.duration:
+        return f"simulation.dt: must be <= simulation.duration ({sim.duration})"
+    if sim.record_dt < sim.dt:
+        return f"simulation.record_dt: must be >= simulation.dt ({sim.dt})"
+    if sim.duration / sim.dt > MAX_STEPS:
+        return (
+            f"simulation.dt: duration / dt = {sim.duration / sim.dt:.3g} steps, "
+            f"more than {MAX_STEPS:.0e}"
+        )
+    reset_after = sc.estimator.reset_after
+    if reset_after < sim.dt:
+        return (
+            f"estimator.reset_after: must be >= simulation.dt ({sim.dt}), or every "
+            f"reading would restart its tracker (got {reset_after})"
+        )
+    gps = sc.sensors.gps
+    for key, ids in (("never", gps.never), ("lost_at", list(gps.lost_at))):
+        for i in ids:
+            if not 1 <= i <= n:
+                return f"sensors.gps.{key}: robot id {i} does not exist (ids are 1..{n})"
+    both = set(gps.never) & set(gps.lost_at)
+    if both:
+        return f"sensors.gps.lost_at: robot {min(both)} is also in 'never'"
+    init = sc.robots.initial
+    if init.kind == "given":
+        if len(init.positions) != n:
+            return (
+                f"robots.initial.positions: need {n} positions (robots.count), "
+                f"got {len(init.positions)}"
+            )
+        if init.headings and len(init.headings) != n:
+            return f"robots.initial.headings: need {n} headings or none, got {len(init.headings)}"
+    return None
+
+
+# ---------------------------------------------------------------- keys derived when unset
+
+#: Default Huber scale in units of the range noise σ (95 % efficiency under Gaussian noise),
+#: and its floor (m) for a noise-free sensor.
+HUBER_K = 1.345
+MIN_HUBER_SCALE = 1e-3
+#: Floor of a filter's measurement variance when the sensor is noise-free (m²): a Kalman gain
+#: needs R > 0.
+MIN_MEASUREMENT_VARIANCE = 1e-6
+
+
+def _range_variance(sc: Scenario) -> float:
+    return max(sc.sensors.range.noise_std**2, MIN_MEASUREMENT_VARIANCE)
+
+
+def _range_gps_variance(sc: Scenario) -> float:
+    s = sc.sensors
+    return max(s.range.noise_std**2 + s.gps.noise_std**2, MIN_MEASUREMENT_VARIANCE)
+
+
+#: Keys that a scenario file may leave unset: what they then derive from (for the comments of
+#: :func:`to_toml`) and how, from the validated scenario.
+DERIVED_KEYS: dict[str, tuple[str, Callable[[Scenario], float]]] = {
+    "estimator.huber_scale": (
+        f"{HUBER_K} × sensors.range.noise_std",
+        lambda sc: max(HUBER_K * sc.sensors.range.noise_std, MIN_HUBER_SCALE),
+    ),
+    "estimator.kf.measurement_variance": ("sensors.range.noise_std²", _range_variance),
+    "estimator.ekf.measurement_variance": (
+        "sensors.range.noise_std² + sensors.gps.noise_std²",
+        _range_gps_variance,
+    ),
+    "estimator.ekf.odometry_v_std": (
+        "sensors.odometry.v_noise_std",
+        lambda sc: sc.sensors.odometry.v_noise_std,
+    ),
+    "estimator.ekf.odometry_omega_std": (
+        "sensors.odometry.omega_noise_std",
+        lambda sc: sc.sensors.odometry.omega_noise_std,
+    ),
+}
+
+
+def _given(data: Any, key: str) -> bool:
+    """Whether the dotted key is set in the input (an object given whole sets all its keys)."""
+    for part in key.split("."):
+        if not isinstance(data, Mapping):
+            return True
+        if part not in data:
+            return False
+        data = data[part]
+    return True
+
+
+def _replaced(obj: Any, key: str, value: Any) -> Any:
+    """``obj`` with the dotted key set to ``value`` (frozen dataclasses all the way down)."""
+    head, _, rest = key.partition(".")
+    inner = _replaced(getattr(obj, head), rest, value) if rest else value
+    return dataclasses.replace(obj, **{head: inner})
 
 
 # ---------------------------------------------------------------- overrides
@@ -449,13 +269,19 @@ def apply_overrides(data: dict[str, Any], overrides: Mapping[str, Any]) -> dict[
 def _is_section(parts: list[str]) -> bool:
     """Whether the dotted key names a section of the scenario (a table of keys such as
     ``simulation``), not a parameter whose value is a table (``sensors.gps.lost_at``)."""
-    model: Any = ScenarioConfig
+    node: Any = Scenario
     for part in parts:
-        field = getattr(model, "model_fields", {}).get(part)
-        if field is None:
+        hints = _field_types(node) if dataclasses.is_dataclass(node) else {}
+        if part not in hints:
             return False
-        model = field.annotation
-    return isinstance(model, type) and issubclass(model, BaseModel)
+        node = hints[part]
+    return isinstance(node, type) and dataclasses.is_dataclass(node)
+
+
+@functools.cache
+def _field_types(cls: type) -> dict[str, Any]:
+    hints = typing.get_type_hints(cls)
+    return {f.name: hints[f.name] for f in dataclasses.fields(cls) if f.name != "source"}
 
 
 def _merge(into: dict[str, Any], table: Mapping[str, Any], parts: list[str]) -> None:
@@ -468,7 +294,7 @@ def _merge(into: dict[str, Any], table: Mapping[str, Any], parts: list[str]) -> 
             into[k] = copy.deepcopy(v)
 
 
-# ---------------------------------------------------------------- registry and loading
+# ---------------------------------------------------------------- built-ins and reading
 
 
 def builtin_scenarios() -> dict[str, str]:
@@ -548,36 +374,44 @@ def _read_source(name_or_path: str | Path) -> dict[str, Any]:
     return read_toml_file(path, ScenarioError, where=name)[1]
 
 
-def validate_config(data: Mapping[str, Any]) -> ScenarioConfig:
-    """Validate a scenario mapping; raise :class:`ScenarioError` with a one-line message."""
+def validate_config(data: Mapping[str, Any]) -> Scenario:
+    """Validate a scenario mapping (a parsed scenario file) into the :class:`Scenario`, with
+    the keys left unset derived (:data:`DERIVED_KEYS`) and ``source`` its full TOML text;
+    raise :class:`ScenarioError` with a one-line message."""
+    if isinstance(data, Mapping) and "source" in data:  # a field of the object, not a key
+        raise ScenarioError("source: unknown key (not a scenario parameter; see `avtflock show`)")
     try:
-        cfg = ScenarioConfig.model_validate(data)
+        sc = _adapter().validate_python(data)
     except ValidationError as exc:
         raise ScenarioError(_format_error(exc)) from None
-    _warn_doubtful(cfg)
-    return cfg
+    problem = _check_keys(sc)
+    if problem:
+        raise ScenarioError(problem)
+    _warn_doubtful(sc)
+    unset = [key for key in _leaf_keys(_plain(sc)) if key in DERIVED_KEYS and not _given(data, key)]
+    for key in unset:
+        sc = _replaced(sc, key, DERIVED_KEYS[key][1](sc))
+    return dataclasses.replace(sc, source=_toml_text(sc, unset))
 
 
 def _warn(message: str) -> None:
     warnings.warn(message, ScenarioWarning, stacklevel=4)
 
 
-def _inside_circle(
-    point: Point, circles: list[CircleObstacleConfig]
-) -> CircleObstacleConfig | None:
+def _inside_circle(point: Point, circles: tuple[Circle, ...]) -> Circle | None:
     for c in circles:
         if math.dist(point, c.center) < c.radius:
             return c
     return None
 
 
-def _start_area_obstacles(cfg: ScenarioConfig) -> list[int]:
+def _start_area_obstacles(sc: Scenario) -> list[int]:
     """1-based ids of the circle obstacles that given initial positions lie inside (random
     and lattice placement skip the obstacles by themselves)."""
-    init = cfg.robots.initial
+    init = sc.robots.initial
     if init.kind != "given":
         return []
-    circles = cfg.obstacles.circles
+    circles = sc.obstacles.circles
     return sorted(
         {
             i + 1
@@ -588,8 +422,8 @@ def _start_area_obstacles(cfg: ScenarioConfig) -> list[int]:
     )
 
 
-def _warn_doubtful(cfg: ScenarioConfig) -> None:
-    sim = cfg.simulation
+def _warn_doubtful(sc: Scenario) -> None:
+    sim = sc.simulation
     steps = sim.record_dt / sim.dt
     if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
         every = max(1, round(steps))
@@ -597,22 +431,22 @@ def _warn_doubtful(cfg: ScenarioConfig) -> None:
             f"simulation.record_dt = {sim.record_dt} s is not a multiple of simulation.dt = "
             f"{sim.dt} s: samples are recorded every {every} steps ({every * sim.dt:g} s)"
         )
-    gps = cfg.sensors.gps
+    gps = sc.sensors.gps
     repeated = sorted({i for i in gps.never if gps.never.count(i) > 1})
     if repeated:
         _warn(f"sensors.gps.never: robot ids listed twice: {repeated} (each robot counts once)")
-    hit = _start_area_obstacles(cfg)
+    hit = _start_area_obstacles(sc)
     if hit:
         _warn(
             f"obstacles.circles: obstacle{'s' * (len(hit) > 1)} {', '.join(map(str, hit))} "
             f"(1-based) contain{'s' * (len(hit) == 1)} some of robots.initial.positions: "
             "those robots start inside an obstacle"
         )
-    last = cfg.reference.segments[-1]
-    goal = last.position if isinstance(last, PointSegmentConfig) else None
-    if isinstance(last, WaypointSegmentConfig):
+    last = sc.reference.segments[-1]
+    goal = last.position if isinstance(last, PointSegment) else None
+    if isinstance(last, WaypointSegment):
         goal = last.points[-1]
-    inside = _inside_circle(goal, cfg.obstacles.circles) if goal is not None else None
+    inside = _inside_circle(goal, sc.obstacles.circles) if goal is not None else None
     if inside is not None:
         _warn(
             f"reference.segments: the final reference point {tuple(goal)} lies inside the "
@@ -627,8 +461,8 @@ def _warn_doubtful(cfg: ScenarioConfig) -> None:
             ScenarioWarning,
             stacklevel=3,
         )
-    avt, noise = cfg.estimator.avt, cfg.sensors.range.noise_std
-    if cfg.estimator.kind == "avt" and noise > 0 and avt.delta_min > 0.2 * noise:
+    avt, noise = sc.estimator.avt, sc.sensors.range.noise_std
+    if sc.estimator.kind == "avt" and noise > 0 and avt.delta_min > 0.2 * noise:
         warnings.warn(
             f"estimator.avt.delta_min = {avt.delta_min} m is not well below "
             f"sensors.range.noise_std = {noise} m: the sign-based AVT can then be worse than "
@@ -638,79 +472,84 @@ def _warn_doubtful(cfg: ScenarioConfig) -> None:
         )
 
 
-#: Default Huber scale in units of the range noise σ (95 % efficiency under Gaussian noise),
-#: and its floor (m) for a noise-free sensor.
-HUBER_K = 1.345
-MIN_HUBER_SCALE = 1e-3
-#: Floor of a filter's measurement variance when the sensor is noise-free (m²): a Kalman gain
-#: needs R > 0.
-MIN_MEASUREMENT_VARIANCE = 1e-6
+# ---------------------------------------------------------------- scenarios out
 
 
-def _variance(given: float | None, sensor: float) -> float:
-    """A filter's measurement variance: the one given, else the sensor's (floored)."""
-    return given if given is not None else max(sensor, MIN_MEASUREMENT_VARIANCE)
+def _plain(x: Any) -> Any:
+    """A scenario (or any part of it) as TOML-ready plain data: tables, lists, numbers."""
+    if dataclasses.is_dataclass(x) and not isinstance(x, type):
+        out = {f.name: _plain(getattr(x, f.name)) for f in dataclasses.fields(x)}
+        if isinstance(x, Scenario):
+            del out["source"]
+        return out
+    if isinstance(x, Mapping):
+        return {str(k): _plain(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_plain(v) for v in x]
+    return x
 
 
-def _default(given: float | None, fallback: float) -> float:
-    return given if given is not None else fallback
-
-
-def config_to_dict(cfg: ScenarioConfig) -> dict[str, Any]:
-    """Every key of a validated scenario, as TOML-ready plain data.
-
-    Keys left unset (``None``: "derive from the sensor model", e.g. a filter's measurement
-    variance) are omitted — TOML has no null, and reading the text back derives them again.
-    """
-
-    def clean(x: Any) -> Any:
-        if isinstance(x, dict):
-            return {str(k): clean(v) for k, v in x.items() if v is not None}
-        if isinstance(x, list | tuple):
-            return [clean(v) for v in x]
-        return x
-
-    return clean(cfg.model_dump(mode="python"))
-
-
-#: What an unset (None) key derives from, for the comments of :func:`to_toml`.
-DERIVED_KEYS = {
-    "estimator.kf.measurement_variance": "sensors.range.noise_std²",
-    "estimator.ekf.measurement_variance": "sensors.range.noise_std² + sensors.gps.noise_std²",
-    "estimator.ekf.odometry_v_std": "sensors.odometry.v_noise_std",
-    "estimator.ekf.odometry_omega_std": "sensors.odometry.omega_noise_std",
-    "estimator.huber_scale": f"{HUBER_K} × sensors.range.noise_std",
-}
-
-
-def _unset_keys(data: Any, prefix: str = "") -> list[str]:
-    if not isinstance(data, dict):
-        return []
+def _leaf_keys(data: Mapping[str, Any], prefix: str = "") -> list[str]:
     out = []
     for k, v in data.items():
         key = f"{prefix}{k}"
-        out += [key] if v is None else _unset_keys(v, key + ".")
+        out += _leaf_keys(v, key + ".") if isinstance(v, Mapping) else [key]
     return out
 
 
-def to_toml(cfg: ScenarioConfig) -> str:
-    """The full scenario as TOML text (every key, defaults included; keys left unset appear
-    as a comment under their table saying what they derive from)."""
-    text = tomli_w.dumps(config_to_dict(cfg))
-    for key in reversed(_unset_keys(cfg.model_dump(mode="python"))):  # keep their order
+def _without(data: dict[str, Any], key: str) -> None:
+    head, _, rest = key.partition(".")
+    if rest:
+        _without(data[head], rest)
+    else:
+        del data[head]
+
+
+def _unset_keys(sc: Scenario) -> list[str]:
+    """The derived keys the scenario's source text leaves unset (none without a source)."""
+    try:
+        source = tomllib.loads(sc.source) if sc.source else None
+    except tomllib.TOMLDecodeError:
+        source = None
+    if source is None:
+        return []
+    return [k for k in _leaf_keys(_plain(sc)) if k in DERIVED_KEYS and not _given(source, k)]
+
+
+def _data(sc: Scenario, unset: list[str]) -> dict[str, Any]:
+    data = _plain(sc)
+    for key in unset:
+        _without(data, key)
+    return data
+
+
+def config_to_dict(scenario: Scenario) -> dict[str, Any]:
+    """Every key of a scenario, as TOML-ready plain data (what :func:`validate_config` takes
+    back). Keys its file left unset (derived from the sensor model, e.g. a filter's measurement
+    variance) are omitted — reading the data back derives them again."""
+    return _data(scenario, _unset_keys(scenario))
+
+
+def _toml_text(sc: Scenario, unset: list[str]) -> str:
+    text = tomli_w.dumps(_data(sc, unset))
+    for key in reversed(unset):  # keep their order
         table, _, name = key.rpartition(".")
-        rule = DERIVED_KEYS.get(key, "derived from the sensors")
-        comment = f"# {name}: unset, = {rule} (set it to override)\n"
+        comment = f"# {name}: unset, = {DERIVED_KEYS[key][0]} (set it to override)\n"
         header = f"[{table}]\n"
         if header in text:
             text = text.replace(header, header + comment, 1)
     return text
 
 
-def load_config(
-    name_or_path: str | Path, overrides: Mapping[str, Any] | None = None
-) -> ScenarioConfig:
-    """Read a built-in name or a TOML file, apply ``dotted.key: value`` overrides, validate."""
+def to_toml(scenario: Scenario) -> str:
+    """The full scenario as TOML text (every key, defaults included; keys its file left unset
+    appear as a comment under their table saying what they derive from)."""
+    return _toml_text(scenario, _unset_keys(scenario))
+
+
+def load_config(name_or_path: str | Path, overrides: Mapping[str, Any] | None = None) -> Scenario:
+    """Read a built-in name or a TOML file, apply ``dotted.key: value`` overrides (values as
+    they are), validate: the :class:`Scenario`."""
     data = _read_source(name_or_path)
     if overrides:
         data = apply_overrides(data, overrides)
@@ -766,122 +605,4 @@ def load_scenario(name_or_path: str | Path, overrides: Mapping[str, Any] | None 
         One line naming the offending key and what is allowed.
     """
     parsed = {k: parse_value(v) if isinstance(v, str) else v for k, v in (overrides or {}).items()}
-    return build_scenario(load_config(name_or_path, parsed))
-
-
-def _as_scenario_error(func):
-    """Parameter classes validate too; surface their ValueErrors as one-line ScenarioErrors."""
-
-    def wrapper(cfg: ScenarioConfig) -> Scenario:
-        try:
-            return func(cfg)
-        except ScenarioError:
-            raise
-        except ValueError as exc:
-            raise ScenarioError(f"{cfg.name}: {exc}") from None
-
-    wrapper.__doc__ = func.__doc__
-    wrapper.__name__ = func.__name__
-    return wrapper
-
-
-@_as_scenario_error
-def build_scenario(cfg: ScenarioConfig) -> Scenario:
-    """Turn a validated config into the frozen :class:`Scenario` the engine runs."""
-    n = cfg.robots.count
-    sim = cfg.simulation
-    fl = cfg.flocking
-    init = cfg.robots.initial
-    segments = []
-    for s in cfg.reference.segments:
-        if isinstance(s, CircleSegmentConfig):
-            segments.append(CircleSegment(s.start, s.center, s.radius, s.period, s.phase))
-        elif isinstance(s, PointSegmentConfig):
-            segments.append(PointSegment(s.start, s.position))
-        else:
-            segments.append(WaypointSegment(s.start, tuple(s.points), s.speed))
-    obstacles = Obstacles(
-        circle_centers=np.array([c.center for c in cfg.obstacles.circles]).reshape(-1, 2),
-        circle_radii=np.array([c.radius for c in cfg.obstacles.circles]),
-        wall_starts=np.array([w.start for w in cfg.obstacles.walls]).reshape(-1, 2),
-        wall_ends=np.array([w.end for w in cfg.obstacles.walls]).reshape(-1, 2),
-    )
-    gps = cfg.sensors.gps
-    est = cfg.estimator
-    noise_var = cfg.sensors.range.noise_std**2
-    odo = cfg.sensors.odometry
-    return Scenario(
-        name=cfg.name,
-        description=cfg.description,
-        n_robots=n,
-        duration=sim.duration,
-        dt=sim.dt,
-        record_every=max(1, int(round(sim.record_dt / sim.dt))),
-        settle_time=sim.settle_time,
-        initial=InitialConditions(
-            kind=init.kind,
-            x_range=init.x_range,
-            y_range=init.y_range,
-            min_spacing=init.min_spacing,
-            spacing=init.spacing,
-            center=init.center,
-            jitter=init.jitter,
-            positions=np.array(init.positions, dtype=float).reshape(-1, 2),
-            headings=np.array(init.headings, dtype=float),
-        ),
-        unicycle=UnicycleParams(
-            offset=cfg.robots.offset,
-            omega_max=cfg.robots.omega_max,
-            speed_max=cfg.robots.speed_max,
-            integrator=cfg.robots.integrator,
-        ),
-        flocking=FlockingParams(
-            a=fl.a,
-            b=fl.b,
-            epsilon=fl.epsilon,
-            h=fl.h,
-            d=fl.d,
-            r=fl.r,
-            d_obstacle=fl.d_obstacle,
-            r_obstacle=fl.r_obstacle,
-            controller=fl.controller,
-            pi=PIGains(**fl.pi.model_dump()),
-            olfati_saber=OlfatiSaberGains(**fl.olfati_saber.model_dump()),
-        ),
-        obstacles=obstacles,
-        reference=Reference(tuple(segments)),
-        range_sensor=RangeSensorParams(**cfg.sensors.range.model_dump()),
-        gps=GPSParams(noise_std=gps.noise_std),
-        gps_events=RandomGPSEvents(
-            denied_fraction=gps.denied_fraction,
-            loss_fraction=gps.loss_fraction,
-            loss_window=gps.loss_window,
-        ),
-        gps_schedule=GPSSchedule.from_events(
-            n, never=[i - 1 for i in gps.never], lost_at={i - 1: t for i, t in gps.lost_at.items()}
-        ),
-        odometry=OdometryParams(v_noise_std=odo.v_noise_std, omega_noise_std=odo.omega_noise_std),
-        estimator=EstimatorParams(
-            kind=est.kind,
-            max_condition=est.max_condition,
-            reset_after=est.reset_after,
-            refine=est.refine,
-            refine_iterations=est.refine_iterations,
-            huber_scale=_default(
-                est.huber_scale, max(HUBER_K * cfg.sensors.range.noise_std, MIN_HUBER_SCALE)
-            ),
-            **est.avt.model_dump(),
-            window=est.moving.window,
-            kf_process_noise=est.kf.process_noise,
-            kf_measurement_variance=_variance(est.kf.measurement_variance, noise_var),
-            kf_initial_rate_std=est.kf.initial_rate_std,
-            ekf_initial_std=est.ekf.initial_std,
-            ekf_process_noise=est.ekf.process_noise,
-            ekf_measurement_variance=_variance(
-                est.ekf.measurement_variance, noise_var + cfg.sensors.gps.noise_std**2
-            ),
-            odometry_v_std=_default(est.ekf.odometry_v_std, odo.v_noise_std),
-            odometry_omega_std=_default(est.ekf.odometry_omega_std, odo.omega_noise_std),
-        ),
-        source=to_toml(cfg),
-    )
+    return load_config(name_or_path, parsed)

@@ -21,7 +21,6 @@ from avtflock.errors import InputError
 from avtflock.io.config import (
     ScenarioError,
     ScenarioWarning,
-    build_scenario,
     parse_toml,
     read_text_file,
     validate_config,
@@ -256,7 +255,7 @@ def load_run(run_dir: str | Path) -> SimulationResult:
     try:
         with warnings.catch_warnings():  # shown when the run was made; not again per report
             warnings.simplefilter("ignore", ScenarioWarning)
-            scenario = build_scenario(validate_config(data))
+            scenario = validate_config(data)
     except ScenarioError as exc:
         raise RunDirectoryError(f"{where}: {exc}") from None
     where = f"{run_dir}/metrics.json"
@@ -273,10 +272,10 @@ def load_run(run_dir: str | Path) -> SimulationResult:
         )
     seed = _number(metrics, "seed", where, int, 0)
     wall_time = _number(metrics, "wall_time_s", where, float, 0.0)
-    if series["q_true"].shape[1] != scenario.n_robots:
+    if series["q_true"].shape[1] != scenario.robots.count:
         raise RunDirectoryError(
             f"{run_dir}: timeseries has {series['q_true'].shape[1]} robots, "
-            f"scenario.toml has {scenario.n_robots}"
+            f"scenario.toml has {scenario.robots.count}"
         )
     return SimulationResult(
         scenario=scenario,

@@ -29,7 +29,6 @@ import json
 import os
 import secrets
 import shutil
-import signal
 import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -37,6 +36,7 @@ from pathlib import Path
 from types import TracebackType
 from typing import IO, Any
 
+from avtflock._signals import signals_deferred
 from avtflock.errors import InputError
 
 try:
@@ -83,21 +83,6 @@ def _is_empty_dir(path: Path) -> bool:
 
 def _why(exc: OSError) -> str:
     return exc.strerror or str(exc)
-
-
-@contextlib.contextmanager
-def _signals_deferred() -> Iterator[None]:
-    """Hold back SIGINT/SIGTERM (delivered afterwards) so a swap or clean-up is not cut."""
-    mask = {signal.SIGINT, signal.SIGTERM}
-    try:
-        old = signal.pthread_sigmask(signal.SIG_BLOCK, mask)
-    except (AttributeError, OSError, ValueError):  # pragma: no cover - no POSIX signals
-        yield
-        return
-    try:
-        yield
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 def check_directory_path(target: str | Path) -> Path:
@@ -293,7 +278,7 @@ class RunDirectoryWriter:
     def _recover(self, real: Path) -> None:
         """Under the lock: undo a swap cut in half, delete what dead writers left behind."""
         olds = self._leftovers(real, "old")
-        with _signals_deferred():
+        with signals_deferred():
             if olds and not real.exists():  # killed between the two renames: put it back
                 newest = max(olds, key=lambda p: p.stat().st_mtime)
                 with contextlib.suppress(OSError):
@@ -332,13 +317,13 @@ class RunDirectoryWriter:
 
     def discard(self) -> None:
         """Remove the staging directory; the target stays as it was."""
-        with _signals_deferred():
+        with signals_deferred():
             shutil.rmtree(self.path, ignore_errors=True)
 
     def commit(self) -> None:
         """Swap the staging directory in for the target (old one renamed away, then deleted)."""
         real, tmp = self._real, self.path
-        with _signals_deferred():
+        with signals_deferred():
             try:
                 if real.exists() or real.is_symlink():
                     old = real.parent / f".{real.name}.old-{os.getpid()}-{secrets.token_hex(4)}"

@@ -18,9 +18,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Literal, NamedTuple
+from typing import Annotated, Literal, NamedTuple
 
 import numpy as np
+from annotated_types import Ge, Gt, Lt
 from numpy.typing import NDArray
 
 from avtflock._jit import kernel
@@ -33,6 +34,7 @@ from avtflock.model.geometry import (
     sigma_norm_of_length,
     sigma_norm_sq,
 )
+from avtflock.model.limits import INF_ALLOWED
 from avtflock.model.obstacles import (
     circle_beta_agent,
     circle_beta_velocity,
@@ -51,15 +53,15 @@ class PIGains:
 
     Attributes
     ----------
-    kp_alpha, ki_alpha : float
+    kp_alpha, ki_alpha : float ≥ 0
         Proportional and integral gains of the α (lattice) term.
-    kp_beta : float
+    kp_beta : float ≥ 0
         Gain of the β (obstacle) term.
-    kp_gamma : float
+    kp_gamma : float ≥ 0
         Navigation gain (Table 1's K_p^γ; the seed's eq. (21) prints K_p^α, NOTES.md item 4).
-    nav_limit : tuple (x*, y*)
+    nav_limit : tuple (x*, y*), each > 0
         Saturation bounds of the navigation term, m/s, eq. (22): each axis in [−x*, x*].
-    integral_limit : float
+    integral_limit : float > 0 or inf
         Anti-windup bound on ‖∫ α-gradient dt‖ per robot (inf: no bound, as in the paper).
     repulsion : {"sigma", "unit"}
         Direction of every repulsive action (the α term below d, and the β term): the
@@ -70,12 +72,12 @@ class PIGains:
         Include the neighbours' obstacle terms (second sum of u^β in eq. (21)).
     """
 
-    kp_alpha: float = 5.5
-    ki_alpha: float = 0.5
-    kp_beta: float = 0.3
-    kp_gamma: float = 0.4
-    nav_limit: tuple[float, float] = (1.75, 1.75)
-    integral_limit: float = np.inf
+    kp_alpha: Annotated[float, Ge(0)] = 5.5
+    ki_alpha: Annotated[float, Ge(0)] = 0.5
+    kp_beta: Annotated[float, Ge(0)] = 0.3
+    kp_gamma: Annotated[float, Ge(0)] = 0.4
+    nav_limit: tuple[Annotated[float, Gt(0)], Annotated[float, Gt(0)]] = (1.75, 1.75)
+    integral_limit: Annotated[float, INF_ALLOWED, Gt(0)] = np.inf
     repulsion: RepulsionDirection = "sigma"
     share_obstacle_terms: bool = True
 
@@ -85,16 +87,27 @@ class OlfatiSaberGains:
     """Gains of Olfati-Saber's double-integrator law, paper eq. (9)-(12) / O-S (2006) eq. (59).
 
     The output is an acceleration of the offset point; the commanded velocity is its integral,
-    limited to ``speed_limit`` (m/s).
+    limited to ``speed_limit``.
+
+    Attributes
+    ----------
+    c1_alpha, c2_alpha : float ≥ 0
+        Position and velocity gains of the α (lattice) term.
+    c1_beta, c2_beta : float ≥ 0
+        Position and velocity gains of the β (obstacle) term.
+    c1_gamma, c2_gamma : float ≥ 0
+        Position and velocity gains of the γ (navigation) term.
+    speed_limit : float > 0
+        Bound of the commanded velocity, m/s.
     """
 
-    c1_alpha: float = 1.0
-    c2_alpha: float = 2.0
-    c1_beta: float = 3.0
-    c2_beta: float = 2.0 * np.sqrt(3.0)
-    c1_gamma: float = 0.4
-    c2_gamma: float = 2.0 * np.sqrt(0.4)
-    speed_limit: float = 1.0
+    c1_alpha: Annotated[float, Ge(0)] = 1.0
+    c2_alpha: Annotated[float, Ge(0)] = 2.0
+    c1_beta: Annotated[float, Ge(0)] = 3.0
+    c2_beta: Annotated[float, Ge(0)] = 2.0 * math.sqrt(3.0)
+    c1_gamma: Annotated[float, Ge(0)] = 0.4
+    c2_gamma: Annotated[float, Ge(0)] = 2.0 * math.sqrt(0.4)
+    speed_limit: Annotated[float, Gt(0)] = 1.0
 
 
 @dataclass(frozen=True)
@@ -103,6 +116,8 @@ class FlockingParams:
 
     Attributes
     ----------
+    controller : {"pi", "olfati-saber"}
+        The paper's PI law (eq. (21)-(22)) or Olfati-Saber's (eq. (9)-(12)).
     a, b : float
         Sigmoid parameters of φ, 0 < a ≤ b.
     epsilon : float
@@ -111,21 +126,20 @@ class FlockingParams:
         Bump plateau, 0 < h < 1.
     d, r : float
         Lattice spacing and interaction range, m, 0 < d < r.
-    d_obstacle, r_obstacle : float
+    d_obstacle, r_obstacle : float > 0
         d′ and r′: desired robot–obstacle distance and obstacle sensing range, m.
-    controller : {"pi", "olfati-saber"}
     pi, olfati_saber : gains of each law.
     """
 
-    a: float = 1.0
-    b: float = 1.0
-    epsilon: float = 0.1
-    h: float = 0.2
-    d: float = 0.41
-    r: float = 0.6
-    d_obstacle: float = 0.45
-    r_obstacle: float = 0.6
     controller: ControllerKind = "pi"
+    a: Annotated[float, Gt(0)] = 1.0
+    b: Annotated[float, Gt(0)] = 1.0
+    epsilon: Annotated[float, Gt(0)] = 0.1
+    h: Annotated[float, Gt(0), Lt(1)] = 0.2
+    d: Annotated[float, Gt(0)] = 0.41
+    r: Annotated[float, Gt(0)] = 0.6
+    d_obstacle: Annotated[float, Gt(0)] = 0.45
+    r_obstacle: Annotated[float, Gt(0)] = 0.6
     pi: PIGains = field(default_factory=PIGains)
     olfati_saber: OlfatiSaberGains = field(default_factory=OlfatiSaberGains)
 

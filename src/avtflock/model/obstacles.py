@@ -13,10 +13,13 @@ NOTES.md item 5.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from functools import cached_property
+from typing import Annotated
 
 import numpy as np
-from numpy.typing import NDArray
+from annotated_types import Gt
+from numpy.typing import ArrayLike, NDArray
 
 from avtflock._jit import kernel
 
@@ -24,43 +27,107 @@ FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True)
-class Obstacles:
-    """A set of circular obstacles and straight walls (segments).
+class Circle:
+    """A circular obstacle (a cylinder).
 
     Attributes
     ----------
-    circle_centers : array (K, 2), m
-    circle_radii : array (K,), m, > 0
-    wall_starts, wall_ends : arrays (W, 2), m
-        End points of each wall segment (a wall longer than the arena behaves as a line).
+    center : (x, y), m
+    radius : float > 0, m
     """
 
-    circle_centers: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
-    circle_radii: FloatArray = field(default_factory=lambda: np.zeros(0))
-    wall_starts: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
-    wall_ends: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
+    center: tuple[float, float]
+    radius: Annotated[float, Gt(0)]
+
+
+@dataclass(frozen=True)
+class Wall:
+    """A straight wall, the segment from ``start`` to ``end`` (a wall longer than the arena
+    behaves as a line).
+
+    Attributes
+    ----------
+    start, end : (x, y), m — two distinct end points.
+    """
+
+    start: tuple[float, float]
+    end: tuple[float, float]
 
     def __post_init__(self) -> None:
-        for name in ("circle_centers", "circle_radii", "wall_starts", "wall_ends"):
-            arr = np.array(getattr(self, name), dtype=float)
-            arr.setflags(write=False)
-            object.__setattr__(self, name, arr)
-        if self.circle_centers.reshape(-1, 2).shape[0] != self.circle_radii.shape[0]:
+        if tuple(self.start) == tuple(self.end):
+            raise ValueError(f"end: a wall needs two distinct end points (got {self.start} twice)")
+
+
+def _frozen(rows: list, width: int) -> FloatArray:
+    arr = np.array(rows, dtype=float).reshape(-1, width) if width else np.array(rows, float)
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True)
+class Obstacles:
+    """A set of circular obstacles and straight walls (the ``[obstacles]`` of a scenario).
+
+    Attributes
+    ----------
+    circles : tuple of Circle
+    walls : tuple of Wall
+
+    The kernels read them as read-only arrays: :attr:`circle_centers` (K, 2),
+    :attr:`circle_radii` (K,), :attr:`wall_starts` and :attr:`wall_ends` (W, 2).
+    """
+
+    circles: tuple[Circle, ...] = ()
+    walls: tuple[Wall, ...] = ()
+
+    @classmethod
+    def from_arrays(
+        cls,
+        circle_centers: ArrayLike = (),
+        circle_radii: ArrayLike = (),
+        wall_starts: ArrayLike = (),
+        wall_ends: ArrayLike = (),
+    ) -> Obstacles:
+        """Obstacles from arrays of centers (K, 2) and radii (K,), wall starts and ends (W, 2)."""
+        centers = np.asarray(circle_centers, dtype=float).reshape(-1, 2)
+        starts = np.asarray(wall_starts, dtype=float).reshape(-1, 2)
+        ends = np.asarray(wall_ends, dtype=float).reshape(-1, 2)
+        radii = np.asarray(circle_radii, dtype=float).reshape(-1)
+        if centers.shape[0] != radii.shape[0]:
             raise ValueError("circle_centers and circle_radii must have the same length")
-        object.__setattr__(self, "circle_centers", self.circle_centers.reshape(-1, 2))
-        object.__setattr__(self, "wall_starts", self.wall_starts.reshape(-1, 2))
-        object.__setattr__(self, "wall_ends", self.wall_ends.reshape(-1, 2))
-        if np.any(self.circle_radii <= 0):
-            raise ValueError("circle radius must be > 0")
-        if self.wall_starts.shape != self.wall_ends.shape:
+        if starts.shape != ends.shape:
             raise ValueError("wall_starts and wall_ends must have the same shape")
-        if np.any(np.linalg.norm(self.wall_ends - self.wall_starts, axis=1) == 0):
-            raise ValueError("a wall must have two distinct end points")
+        circles = zip(centers.tolist(), radii.tolist(), strict=True)
+        walls = zip(starts.tolist(), ends.tolist(), strict=True)
+        return cls(
+            tuple(Circle(tuple(c), r) for c, r in circles),
+            tuple(Wall(tuple(a), tuple(b)) for a, b in walls),
+        )
+
+    @cached_property
+    def circle_centers(self) -> FloatArray:
+        """Centers (K, 2), m."""
+        return _frozen([c.center for c in self.circles], 2)
+
+    @cached_property
+    def circle_radii(self) -> FloatArray:
+        """Radii (K,), m."""
+        return _frozen([c.radius for c in self.circles], 0)
+
+    @cached_property
+    def wall_starts(self) -> FloatArray:
+        """Start points of the walls (W, 2), m."""
+        return _frozen([w.start for w in self.walls], 2)
+
+    @cached_property
+    def wall_ends(self) -> FloatArray:
+        """End points of the walls (W, 2), m."""
+        return _frozen([w.end for w in self.walls], 2)
 
     @property
     def count(self) -> int:
         """Number of obstacles K + W."""
-        return self.circle_radii.shape[0] + self.wall_starts.shape[0]
+        return len(self.circles) + len(self.walls)
 
 
 @kernel(inline="always")

@@ -11,23 +11,42 @@ Seed paper §5.1: circular reference of 4 m radius, goal (−4, 4) m from t = 85
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Annotated, Literal
 
 import numpy as np
+from annotated_types import Gt, MinLen
 from numpy.typing import ArrayLike, NDArray
+
+from avtflock.model.limits import TaggedBy
 
 FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True)
 class CircleSegment:
-    """q_d(t) = c + R [cos φ, sin φ], φ(t) = φ₀ + 2π (t − start)/period (period < 0: clockwise)."""
+    """q_d(t) = c + R [cos φ, sin φ], φ(t) = φ₀ + 2π (t − start)/period.
 
-    start: float
-    center: tuple[float, float]
-    radius: float
-    period: float
+    Attributes
+    ----------
+    kind : "circle"
+    start : float, s — when the segment becomes active.
+    center : (x, y), m
+    radius : float > 0, m
+    period : float ≠ 0, s — one turn (negative: clockwise).
+    phase : float, rad — φ₀.
+    """
+
+    kind: Literal["circle"] = field(default="circle", kw_only=True)
+    start: float = 0.0
+    center: tuple[float, float] = (0.0, 0.0)
+    radius: Annotated[float, Gt(0)] = 4.0
+    period: float = 400.0
     phase: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.period == 0:
+            raise ValueError("period: must be non-zero (negative: clockwise)")
 
     def evaluate(self, t: float) -> tuple[FloatArray, FloatArray]:
         w = 2.0 * np.pi / self.period
@@ -49,10 +68,18 @@ class CircleSegment:
 
 @dataclass(frozen=True)
 class PointSegment:
-    """q_d(t) = position, v_d = 0 (the paper's final goal)."""
+    """q_d(t) = position, v_d = 0 (the paper's final goal).
 
-    start: float
-    position: tuple[float, float]
+    Attributes
+    ----------
+    kind : "point"
+    start : float, s
+    position : (x, y), m
+    """
+
+    kind: Literal["point"] = field(default="point", kw_only=True)
+    start: float = 0.0
+    position: tuple[float, float] = (0.0, 0.0)
 
     def evaluate(self, t: float) -> tuple[FloatArray, FloatArray]:
         return np.array(self.position, dtype=float), np.zeros(2)
@@ -63,13 +90,22 @@ class PointSegment:
         return q, np.zeros((t.size, 2))
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class WaypointSegment:
-    """Piecewise-linear path through ``points`` at constant ``speed``; holds the last point."""
+    """Piecewise-linear path through ``points`` at constant ``speed``; holds the last point.
 
-    start: float
-    points: tuple[tuple[float, float], ...]
-    speed: float
+    Attributes
+    ----------
+    kind : "waypoints"
+    start : float, s
+    points : one or more (x, y), m
+    speed : float > 0, m/s
+    """
+
+    kind: Literal["waypoints"] = "waypoints"
+    start: float = 0.0
+    points: Annotated[tuple[tuple[float, float], ...], MinLen(1)]
+    speed: Annotated[float, Gt(0)] = 0.1
 
     def evaluate(self, t: float) -> tuple[FloatArray, FloatArray]:
         pts = np.asarray(self.points, dtype=float)
@@ -105,23 +141,30 @@ class WaypointSegment:
         return q, v
 
 
-Segment = CircleSegment | PointSegment | WaypointSegment
+#: One segment of a reference; a scenario file tells them apart by their ``kind``.
+Segment = Annotated[CircleSegment | PointSegment | WaypointSegment, TaggedBy("kind")]
 
 
 @dataclass(frozen=True)
 class Reference:
-    """A sequence of segments sorted by start time; the first must start at t ≤ 0."""
+    """The ``[reference]`` of a scenario.
 
-    segments: tuple[Segment, ...]
+    Attributes
+    ----------
+    segments : tuple of segments (at least one), sorted by start time; the first starts at
+        t ≤ 0.
+    """
+
+    segments: Annotated[tuple[Segment, ...], MinLen(1)]
 
     def __post_init__(self) -> None:
         if not self.segments:
-            raise ValueError("reference needs at least one segment")
+            raise ValueError("segments: a reference needs at least one segment")
         starts = [s.start for s in self.segments]
         if starts != sorted(starts):
-            raise ValueError("reference segments must be sorted by start time")
+            raise ValueError(f"segments: start times must increase (got {starts})")
         if starts[0] > 0:
-            raise ValueError(f"the first reference segment must start at t <= 0 (got {starts[0]})")
+            raise ValueError(f"segments: the first segment must start at 0 (got {starts[0]})")
 
     def evaluate(self, t: float) -> tuple[FloatArray, FloatArray]:
         """Reference position q_d (2,) m and velocity v_d (2,) m/s at time t."""

@@ -13,12 +13,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal, NamedTuple
+from typing import Annotated, Literal, NamedTuple
 
 import numpy as np
+from annotated_types import Gt
 from numpy.typing import NDArray
 
 from avtflock._jit import kernel
+from avtflock.model.limits import INF_ALLOWED
 
 FloatArray = NDArray[np.float64]
 Integrator = Literal["euler", "rk4"]
@@ -26,34 +28,24 @@ Integrator = Literal["euler", "rk4"]
 
 @dataclass(frozen=True)
 class UnicycleParams:
-    """Unicycle and its offset-point output.
+    """Unicycle and its offset-point output (the ``[robots]`` keys of a scenario file).
 
     Attributes
     ----------
-    offset : float
-        l, m, distance of the controlled point ahead of the wheel axle (Table 1: 0.01), ≠ 0.
-    omega_max : float
+    offset : float > 0
+        l, m, distance of the controlled point ahead of the wheel axle (Table 1: 0.01).
+    omega_max : float > 0
         Angular-rate saturation, rad/s: ω ∈ [−omega_max, omega_max] (Table 1: π).
-    speed_max : float
+    speed_max : float > 0 or inf
         Linear-speed saturation, m/s: |v| ≤ speed_max (inf: none; Table 1 gives none).
     integrator : {"euler", "rk4"}
         Fixed-step scheme for eq. (13) with inputs held over the step.
     """
 
-    offset: float = 0.01
-    omega_max: float = np.pi
-    speed_max: float = np.inf
+    offset: Annotated[float, Gt(0)] = 0.01
+    omega_max: Annotated[float, Gt(0)] = np.pi
+    speed_max: Annotated[float, INF_ALLOWED, Gt(0)] = np.inf
     integrator: Integrator = "euler"
-
-    def __post_init__(self) -> None:
-        if self.offset == 0 or not np.isfinite(self.offset):
-            raise ValueError(f"offset must be finite and != 0 (got {self.offset})")
-        if not self.omega_max > 0:
-            raise ValueError(f"omega_max must be > 0 (got {self.omega_max})")
-        if not self.speed_max > 0:
-            raise ValueError(f"speed_max must be > 0 (got {self.speed_max})")
-        if self.integrator not in ("euler", "rk4"):
-            raise ValueError(f"integrator must be 'euler' or 'rk4' (got {self.integrator!r})")
 
     def record(self) -> UnicycleRecord:
         """These parameters as the :class:`UnicycleRecord` the compiled kernels take."""

@@ -18,15 +18,17 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from numbers import Integral, Real
 from types import MappingProxyType
-from typing import NamedTuple
+from typing import Annotated, NamedTuple
 
 import numpy as np
+from annotated_types import Ge, Gt, Le, Lt
 from numpy.typing import NDArray
 
 from avtflock._jit import kernel
+from avtflock.model.limits import STRICT
 from avtflock.sensing.noise import (
     STREAM_DROPOUT,
     STREAM_GPS_X,
@@ -59,83 +61,88 @@ def _real(name: str, value: object) -> float:
 
 @dataclass(frozen=True)
 class RangeSensorParams:
-    """Parameters of the inter-robot range sensor.
+    """The inter-robot range sensor (``[sensors.range]``).
 
-    Parameters
+    Attributes
     ----------
-    noise_std : float, default 0.05
-        Standard deviation in m of the additive Gaussian noise on each reading, ``>= 0``.
-    max_range : float, default 5.0
-        Sensing range in m, ``> 0`` (``inf`` allowed); pairs whose true distance exceeds it
-        give no reading.
-    dropout : float, default 0.0
-        Probability in ``[0, 1)`` that an otherwise valid reading is lost, independently per
-        ordered pair and per call.
-    max_anchors : int, default 8
+    noise_std : float ≥ 0, default 0.05
+        Standard deviation in m of the additive Gaussian noise on each reading.
+    max_range : float > 0, default 5.0
+        Sensing range in m; pairs whose true distance exceeds it give no reading.
+    dropout : float in [0, 1), default 0.0
+        Probability that an otherwise valid reading is lost, independently per ordered pair
+        and per call.
+    max_anchors : int ≥ 1, default 8
         A robot ranges to at most this many of its requested partners, the nearest ones (by
         true distance, ties by index; with ``preferred`` partners — GPS robots, for the
-        cooperative estimator — first), ``>= 1`` — a bound real ranging radios have, and what
-        keeps a large swarm's estimation O(N). Dropout applies after this selection.
+        cooperative estimator — first) — a bound real ranging radios have, and what keeps a
+        large swarm's estimation O(N). Dropout applies after this selection.
 
     References
     ----------
     Paper §4.1-4.3 (noisy distance sensors); the noise level is not given in the paper.
     """
 
-    noise_std: float = 0.05
-    max_range: float = 5.0
-    dropout: float = 0.0
-    max_anchors: int = 8
-
-    def __post_init__(self) -> None:
-        if isinstance(self.max_anchors, bool) or not isinstance(self.max_anchors, int | np.integer):
-            raise ValueError(f"max_anchors must be an integer >= 1, got {self.max_anchors!r}")
-        if self.max_anchors < 1:
-            raise ValueError(f"max_anchors must be >= 1, got {self.max_anchors!r}")
-        noise_std = _real("noise_std", self.noise_std)
-        if not (math.isfinite(noise_std) and noise_std >= 0.0):
-            raise ValueError(f"noise_std must be finite and >= 0 (m), got {self.noise_std!r}")
-        max_range = _real("max_range", self.max_range)
-        if not max_range > 0.0:  # also rejects NaN
-            raise ValueError(f"max_range must be > 0 (m), got {self.max_range!r}")
-        dropout = _real("dropout", self.dropout)
-        if not 0.0 <= dropout < 1.0:
-            raise ValueError(f"dropout must be in [0, 1), got {self.dropout!r}")
+    noise_std: Annotated[float, Ge(0)] = 0.05
+    max_range: Annotated[float, Gt(0)] = 5.0
+    dropout: Annotated[float, Ge(0), Lt(1)] = 0.0
+    max_anchors: Annotated[int, STRICT, Ge(1)] = 8
 
 
 @dataclass(frozen=True)
 class GPSParams:
-    """Parameters of the GPS receiver.
+    """The GPS receivers (``[sensors.gps]``): their noise and when each robot has a fix.
 
-    Parameters
+    Robot ids here are the paper's, 1-based.
+
+    Attributes
     ----------
-    noise_std : float, default 0.0
+    noise_std : float ≥ 0, default 0.0
         Standard deviation in m of the Gaussian noise added independently to each axis of a
-        fix, ``>= 0``.
+        fix (the paper treats GPS as exact).
+    never : list of int
+        Ids of the robots that never have GPS.
+    lost_at : {id: t}
+        Robots that lose GPS for good at time t ≥ 0 s (a fix for t' < t).
+    denied_fraction : float in [0, 1)
+        Drawn per run from the seed, among the robots with no fixed event above: this
+        fraction never has GPS …
+    loss_fraction : float in [0, 1]
+        … and this fraction of the remaining GPS robots loses it at a time drawn uniformly in
+        ``loss_window``.
+    loss_window : (start, end), s, 0 ≤ start ≤ end.
 
     References
     ----------
-    Paper §4 (robots with GPS share their positions); the paper treats GPS as exact.
+    Paper §4 (robots with GPS share their positions) and §5.1 (robot 6 has no GPS; robot 3
+    loses it at t = 600 s).
     """
 
-    noise_std: float = 0.0
+    noise_std: Annotated[float, Ge(0)] = 0.0
+    never: list[Annotated[int, STRICT]] = field(default_factory=list)
+    lost_at: dict[int, Annotated[float, Ge(0)]] = field(default_factory=dict)
+    denied_fraction: Annotated[float, Ge(0), Lt(1)] = 0.0
+    loss_fraction: Annotated[float, Ge(0), Le(1)] = 0.0
+    loss_window: tuple[float, float] = (0.0, 0.0)
 
-    def __post_init__(self) -> None:
-        noise_std = _real("noise_std", self.noise_std)
-        if not (math.isfinite(noise_std) and noise_std >= 0.0):
-            raise ValueError(f"noise_std must be finite and >= 0 (m), got {self.noise_std!r}")
+    def fixed_schedule(self, n: int) -> GPSSchedule:
+        """The schedule of ``never`` and ``lost_at`` for ``n`` robots (the random events of
+        ``denied_fraction`` and ``loss_fraction`` are drawn per run, by the engine)."""
+        lost_at = {i - 1: t for i, t in self.lost_at.items()}
+        return GPSSchedule.from_events(n, never=[i - 1 for i in self.never], lost_at=lost_at)
 
 
 @dataclass(frozen=True)
 class OdometryParams:
-    """Noise of a robot's odometry: what it measures of its own applied inputs [v, ω].
+    """Noise of a robot's odometry: what it measures of its own applied inputs [v, ω]
+    (``[sensors.odometry]``).
 
-    Parameters
+    Attributes
     ----------
-    v_noise_std : float, default 0.0
-        Standard deviation in m/s of the Gaussian noise on the measured forward speed, ``>= 0``.
-    omega_noise_std : float, default 0.0
-        Standard deviation in rad/s of the Gaussian noise on the measured turn rate, ``>= 0``.
+    v_noise_std : float ≥ 0, default 0.0
+        Standard deviation in m/s of the Gaussian noise on the measured forward speed.
+    omega_noise_std : float ≥ 0, default 0.0
+        Standard deviation in rad/s of the Gaussian noise on the measured turn rate.
 
     Notes
     -----
@@ -144,14 +151,8 @@ class OdometryParams:
     dead reckoning is exact. The paper does not model odometry.
     """
 
-    v_noise_std: float = 0.0
-    omega_noise_std: float = 0.0
-
-    def __post_init__(self) -> None:
-        for name in ("v_noise_std", "omega_noise_std"):
-            value = _real(name, getattr(self, name))
-            if not (math.isfinite(value) and value >= 0.0):
-                raise ValueError(f"{name} must be finite and >= 0, got {getattr(self, name)!r}")
+    v_noise_std: Annotated[float, Ge(0)] = 0.0
+    omega_noise_std: Annotated[float, Ge(0)] = 0.0
 
 
 def _frozen_times(name: str, value: object) -> np.ndarray:

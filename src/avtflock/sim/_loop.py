@@ -38,15 +38,8 @@ from avtflock.estimation.multilateration import (
     multilaterate_row,
     refine_row,
 )
-from avtflock.model.flocking import (
-    FlockingRecord,
-    alpha_row,
-    navigation,
-    obstacle_row,
-    olfati_saber_row,
-    pi_alpha_command,
-    shared_obstacle_row,
-)
+from avtflock.model.controllers import ObstacleArrays, controller_command, controller_prepare
+from avtflock.model.flocking import FlockingRecord
 from avtflock.model.unicycle import UnicycleRecord, integrate_row, offset_inputs, offset_point
 from avtflock.sensing.ranging import (
     SensorRecord,
@@ -72,12 +65,8 @@ class Records(NamedTuple):
 
 
 class World(NamedTuple):
-    """What does not change during a run: obstacles, GPS schedule, noise key, reference."""
+    """What does not change during a run but the obstacles: GPS schedule, noise key, reference."""
 
-    circle_centers: np.ndarray  # (K, 2)
-    circle_radii: np.ndarray  # (K,)
-    wall_starts: np.ndarray  # (W, 2)
-    wall_ends: np.ndarray  # (W, 2)
     gps_from: np.ndarray  # (N,) s
     gps_until: np.ndarray  # (N,) s
     key: np.uint64  # counter-based noise key (avtflock.sensing.noise)
@@ -198,6 +187,8 @@ def _run_chunk_impl(
     dt: float,
     st: State,
     world: World,
+    obs: ObstacleArrays,
+    controller: int,
     fr: FlockingRecord,
     ur: UnicycleRecord,
     sr: SensorRecord,
@@ -230,7 +221,7 @@ def _run_chunk_impl(
     refine = mr.refine > 0
     huber = mr.refine > 1
     gps_var = sr.gps_noise_std * sr.gps_noise_std
-    n_obs = world.circle_radii.shape[0] + world.wall_starts.shape[0]
+    n_obs = obs.circle_radii.shape[0] + obs.wall_starts.shape[0]
     max_anchors = sr.max_anchors
     reset_after = er.reset_after
     q = np.empty((n, 2))
@@ -238,7 +229,6 @@ def _run_chunk_impl(
     fix = np.empty((n, 2))
     belief = np.empty((n, 2))
     mode = np.empty(n, dtype=np.int8)
-    grad = np.empty((n, 2))
     own = np.zeros((n, 2))
     command = np.empty((n, 2))
     inputs = np.empty((n, 2))
@@ -433,46 +423,18 @@ def _run_chunk_impl(
                     if j != i:
                         nbr_idx[e_] = j
                         e_ += 1
-        # Flocking law on the beliefs: the paper's PI form (eq. (21)-(22)) or Olfati-Saber's.
+        # Flocking law on the beliefs (model/controllers.py): each robot's shared term, then
+        # its command from its neighbours' broadcasts.
         qrx, qry = world.q_ref[c, 0], world.q_ref[c, 1]
+        vrx, vry = world.v_ref[c, 0], world.v_ref[c, 1]
+        if n_obs > 0:
+            for i in prange(n):
+                own[i, 0], own[i, 1] = controller_prepare(controller, belief, i, obs, fr)
         for i in prange(n):
-            gx, gy, cx, cy = alpha_row(
-                belief, st.velocity, i, nbr_idx, nbr_start[i], nbr_start[i + 1], fr
-            )
-            if fr.pi_law:
-                grad[i, 0] = gx
-                grad[i, 1] = gy
-            else:
-                command[i, 0] = fr.c1_alpha * gx + fr.c2_alpha * cx
-                command[i, 1] = fr.c1_alpha * gy + fr.c2_alpha * cy
-        if fr.pi_law:
-            for i in prange(n):
-                command[i, 0], command[i, 1] = pi_alpha_command(
-                    grad[i, 0], grad[i, 1], st.integral, i, dt, fr
-                )
-            if n_obs > 0:
-                for i in prange(n):
-                    own[i, 0], own[i, 1] = obstacle_row(
-                        belief, i, world.circle_centers, world.circle_radii, world.wall_starts,
-                        world.wall_ends, fr,
-                    )  # fmt: skip
-                for i in prange(n):
-                    bx, by = shared_obstacle_row(
-                        own, belief, i, nbr_idx, nbr_start[i], nbr_start[i + 1], fr
-                    )
-                    command[i, 0] += fr.kp_beta * bx
-                    command[i, 1] += fr.kp_beta * by
-            for i in prange(n):
-                nx, ny = navigation(belief[i, 0], belief[i, 1], qrx, qry, fr)
-                command[i, 0] -= nx
-                command[i, 1] -= ny
-        else:
-            for i in range(n):
-                command[i, 0], command[i, 1] = olfati_saber_row(
-                    belief, st.velocity, i, command[i, 0], command[i, 1], world.circle_centers,
-                    world.circle_radii, world.wall_starts, world.wall_ends, qrx, qry,
-                    world.v_ref[c, 0], world.v_ref[c, 1], dt, fr,
-                )  # fmt: skip
+            command[i, 0], command[i, 1] = controller_command(
+                controller, belief, st.velocity, st.integral, own, i, nbr_idx, nbr_start[i],
+                nbr_start[i + 1], obs, n_obs > 0, qrx, qry, vrx, vry, dt, fr,
+            )  # fmt: skip
         # Unicycle inputs [v, ω] = Λ⁻¹(θ) u (eq. (16)), saturated.
         for i in prange(n):
             inputs[i, 0], inputs[i, 1] = offset_inputs(pose[i, 2], command[i, 0], command[i, 1], ur)
@@ -504,10 +466,9 @@ def _run_chunk_impl(
                 position_predict(cov, i, pose[i, 2], dt, ur.offset, er, params)
         for i in prange(n):
             integrate_row(pose, inputs, i, dt, ur.rk4)
-        if not fr.pi_law:
-            for i in range(n):
-                st.velocity[i, 0] = command[i, 0]
-                st.velocity[i, 1] = command[i, 1]
+        for i in range(n):  # the commanded velocity (the Olfati-Saber law's state)
+            st.velocity[i, 0] = command[i, 0]
+            st.velocity[i, 1] = command[i, 1]
     return row
 
 

@@ -35,13 +35,13 @@ from typing import Any, Literal
 import numba
 import numpy as np
 
+from avtflock._signals import signals_deferred
 from avtflock.errors import InputError
 from avtflock.estimation import registry
-from avtflock.estimation.avt import AVTFilterParams
 from avtflock.estimation.channels import estimator_record
-from avtflock.estimation.ekf import EKFParams, isotropic_covariance
+from avtflock.estimation.ekf import isotropic_covariance
 from avtflock.estimation.multilateration import REFINE_CODES, MultilaterationRecord
-from avtflock.estimation.rangefilters import MovingWindowParams, RangeKFParams
+from avtflock.model.controllers import CONTROLLER_CODES, ObstacleArrays
 from avtflock.model.obstacles import Obstacles, obstacle_clearance
 from avtflock.sensing.noise import stream_key
 from avtflock.sensing.ranging import GPSSchedule, sensor_record
@@ -178,9 +178,10 @@ def _lattice_poses(
 
 
 def resolve_gps_schedule(scenario: Scenario, rng: np.random.Generator) -> GPSSchedule:
-    """The fixed schedule plus this run's random GPS events (robots with fixed events excluded)."""
-    sched = scenario.gps_schedule
-    ev = scenario.gps_events
+    """The fixed schedule (``sensors.gps.never``, ``lost_at``) plus this run's random GPS events
+    (``denied_fraction``, ``loss_fraction``; robots with fixed events excluded)."""
+    sched = scenario.fixed_gps_schedule
+    ev = scenario.sensors.gps
     if ev.denied_fraction == 0 and ev.loss_fraction == 0:
         return sched
     start = np.array(sched.available_from, dtype=float)
@@ -197,19 +198,7 @@ def resolve_gps_schedule(scenario: Scenario, rng: np.random.Generator) -> GPSSch
 
 def estimator_sections(scenario: Scenario) -> dict[str, Any]:
     """The parameters of every ``[estimator.<section>]`` table of the registry."""
-    e = scenario.estimator
-    return {
-        "avt": AVTFilterParams(
-            e.delta_min, e.delta_max, e.increase_factor, e.decrease_factor,
-            e.boost_after_preserve, e.tolerance,
-        ),
-        "moving": MovingWindowParams(e.window),
-        "kf": RangeKFParams(e.kf_process_noise, e.kf_measurement_variance, e.kf_initial_rate_std),
-        "ekf": EKFParams(
-            e.ekf_initial_std, e.ekf_process_noise, e.ekf_measurement_variance,
-            e.odometry_v_std, e.odometry_omega_std,
-        ),
-    }  # fmt: skip
+    return {name: getattr(scenario.estimator, name) for name in registry.sections()}
 
 
 def simulate(
@@ -255,8 +244,8 @@ def simulate(
         the last at t = duration) and ``.metrics`` (the ``metrics.json`` content).
     """
     start_wall = time.perf_counter()
-    n = scenario.n_robots
-    dt = scenario.dt
+    n = scenario.robots.count
+    dt = scenario.simulation.dt
     n_steps = scenario.n_steps
     every = scenario.record_every
 
@@ -264,7 +253,7 @@ def simulate(
     # (avtflock.sensing.noise), so each reading's noise depends only on (seed, step, robot, anchor).
     init_ss, events_ss = np.random.SeedSequence(seed).spawn(2)
     pose = initial_poses(  # fails fast when the robots cannot fit
-        scenario.initial, n, np.random.default_rng(init_ss), scenario.obstacles
+        scenario.robots.initial, n, np.random.default_rng(init_ss), scenario.obstacles
     )
     backend = _resolve_backend(backend)
     schedule = resolve_gps_schedule(scenario, np.random.default_rng(events_ss))
@@ -291,27 +280,35 @@ def simulate(
         "q_ref": np.empty((t_n, 2)),
     }
     state = _initial_state(
-        scenario, pose, slots=2 * scenario.range_sensor.max_anchors if use_cells else 0
+        scenario, pose, slots=2 * scenario.sensors.range.max_anchors if use_cells else 0
     )
     records = scenario_records(scenario)
     obs = scenario.obstacles
     world = _loop.World(
-        np.ascontiguousarray(obs.circle_centers), np.ascontiguousarray(obs.circle_radii),
-        np.ascontiguousarray(obs.wall_starts), np.ascontiguousarray(obs.wall_ends),
         np.ascontiguousarray(schedule.available_from, dtype=float),
         np.ascontiguousarray(schedule.available_until, dtype=float),
         np.uint64(key), np.zeros((0, 2)), np.zeros((0, 2)),
     )  # fmt: skip
+    obstacles = ObstacleArrays.of(obs)
+    controller = CONTROLLER_CODES[scenario.flocking.controller]
     recording = _loop.Recording(k_rec, *(rec[k] for k in _loop.Recording._fields[1:]))
     loop = _loop.run_chunk_parallel if use_cells else _loop.run_chunk
     blocks = numba.get_num_threads() if use_cells else 1
+    with signals_deferred():  # compile or load the loop (zero steps): LLVM must not be cut
+        loop(
+            0, 0, n_steps, dt, state, world, obstacles, controller, *records, recording, 0,
+            use_cells, blocks,
+        )  # fmt: skip
     chunk = CHUNK_STEPS
     row = 0
     for k0 in range(0, n_steps + 1, chunk):
         k1 = min(k0 + chunk, n_steps + 1)
         q_ref, v_ref = scenario.reference.evaluate_many(np.arange(k0, k1) * dt)
         world = world._replace(q_ref=q_ref, v_ref=v_ref)
-        row = loop(k0, k1, n_steps, dt, state, world, *records, recording, row, use_cells, blocks)
+        row = loop(
+            k0, k1, n_steps, dt, state, world, obstacles, controller, *records, recording, row,
+            use_cells, blocks,
+        )  # fmt: skip
         if progress is not None:
             progress(min(k1, n_steps), n_steps)
 
@@ -345,7 +342,7 @@ def estimate_memory(scenario: Scenario, cells: bool) -> int:
     """Bytes a run of ``scenario`` needs for its recorded series and their metrics (an upper
     estimate; the step state itself is O(N) and small beside it). ``cells``: cell-list runs
     record no (N, N) range series."""
-    n = scenario.n_robots
+    n = scenario.robots.count
     samples = scenario.n_steps // scenario.record_every + 2
     per_sample = n * _SAMPLE_BYTES_PER_ROBOT + (0 if cells else 2 * 8 * n * n) + 16
     return int(_WORKING_FACTOR * samples * per_sample)
@@ -378,12 +375,12 @@ def check_memory(scenario: Scenario, cells: bool, available: int | None = None) 
     gib = 2.0**30
     samples = scenario.n_steps // scenario.record_every + 1
     ranges = "" if cells else " and their (N, N) ranges"
-    record_dt = scenario.record_every * scenario.dt
+    record_dt = scenario.record_every * scenario.simulation.dt
     raise RunTooLargeError(
         f"simulation: this run needs about {need / gib:.3g} GiB for {samples} recorded samples "
-        f"of {scenario.n_robots} robots{ranges}, and {have / gib:.3g} GiB of memory is "
+        f"of {scenario.robots.count} robots{ranges}, and {have / gib:.3g} GiB of memory is "
         f"available; raise simulation.record_dt (now {record_dt:g} s), shorten "
-        f"simulation.duration (now {scenario.duration:g} s) or lower robots.count"
+        f"simulation.duration (now {scenario.simulation.duration:g} s) or lower robots.count"
     )
 
 
@@ -414,7 +411,7 @@ def _initial_state(scenario: Scenario, pose: np.ndarray, slots: int = 0) -> _loo
     c = slots if slots else n
     entry = registry.get(scenario.estimator.kind)
     params = estimator_sections(scenario).get(entry.section)
-    l_off = scenario.unicycle.offset
+    l_off = scenario.robots.offset
     predicted = pose[:, :2] + l_off * np.column_stack([np.cos(pose[:, 2]), np.sin(pose[:, 2])])
     prior_std = entry.initial_std(params) if entry.initial_std is not None else 0.0
     return _loop.State(
@@ -433,10 +430,11 @@ def _initial_state(scenario: Scenario, pose: np.ndarray, slots: int = 0) -> _loo
 def scenario_records(scenario: Scenario) -> _loop.Records:
     """The scenario's parameters as the records the compiled loop takes."""
     e = scenario.estimator
+    s = scenario.sensors
     return _loop.Records(
         flocking=scenario.flocking.record(),
-        unicycle=scenario.unicycle.record(),
-        sensors=sensor_record(scenario.range_sensor, scenario.gps, scenario.odometry),
+        unicycle=scenario.robots.record(),
+        sensors=sensor_record(s.range, s.gps, s.odometry),
         estimator=estimator_record(e.kind, e.reset_after),
         multilateration=MultilaterationRecord(
             float(e.max_condition),
@@ -444,7 +442,5 @@ def scenario_records(scenario: Scenario) -> _loop.Records:
             int(e.refine_iterations),
             float(e.huber_scale),
         ),  # fmt: skip
-        estimator_params=registry.parameter_record(
-            estimator_sections(scenario), scenario.range_sensor
-        ),
+        estimator_params=registry.parameter_record(estimator_sections(scenario), s.range),
     )

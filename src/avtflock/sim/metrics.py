@@ -103,7 +103,7 @@ def crlb_series(result: SimulationResult) -> NDArray[np.float64]:
     q = result.q_true
     out = np.full(q.shape[:2], np.nan)
     ids, anchors = _bound_anchors(result)
-    sigma = result.scenario.range_sensor.noise_std
+    sigma = result.scenario.sensors.range.noise_std
     for k, i in enumerate(ids):  # one robot at a time: (T', N, 2)
         rows = ~result.gps[:, i]
         out[rows, i] = range_crlb_rmse(q[rows], q[rows, i], anchors[rows, k], sigma)
@@ -116,7 +116,7 @@ def _bound_anchors(result: SimulationResult) -> tuple[NDArray[np.intp], NDArray[
     measured a range to at that sample."""
     n = result.q_true.shape[1]
     ids = np.flatnonzero((~result.gps).any(axis=0))
-    if result.scenario.range_sensor.noise_std <= 0 or result.range_measured.shape[-1] != n:
+    if result.scenario.sensors.range.noise_std <= 0 or result.range_measured.shape[-1] != n:
         # No bound: cell-list runs record no (N, N) range series (shape (T, N, 0)).
         return ids[:0], np.zeros((result.q_true.shape[0], 0, n), dtype=bool)
     anchors = np.isfinite(result.range_measured[:, ids]) & result.gps[:, None, :]
@@ -147,17 +147,18 @@ def posterior_crlb_series(result: SimulationResult) -> NDArray[np.float64]:
     ids, anchors = _bound_anchors(result)
     if ids.size == 0:
         return out
-    steps = np.diff(np.round(result.t / sc.dt), prepend=-1.0)  # steps since the last sample
-    info = range_fisher_information(q[:, None], q[:, ids], anchors, sc.range_sensor.noise_std)
+    dt = sc.simulation.dt
+    steps = np.diff(np.round(result.t / dt), prepend=-1.0)  # steps since the last sample
+    info = range_fisher_information(q[:, None], q[:, ids], anchors, sc.sensors.range.noise_std)
     info *= steps[:, None, None]
-    odo = sc.odometry
+    odo = sc.sensors.odometry
     theta_before = np.vstack([result.theta[:1, ids], result.theta[:-1, ids]])
     per_step = ekf_predict_covariance(
-        np.zeros((theta_before.size, 3)), theta_before.ravel(), sc.dt, sc.unicycle.offset,
+        np.zeros((theta_before.size, 3)), theta_before.ravel(), dt, sc.robots.offset,
         odo.v_noise_std, odo.omega_noise_std, 0.0,
     ).reshape(t_n, ids.size, 3)  # fmt: skip
     process = per_step * steps[:, None, None]
-    gps_cov = isotropic_covariance(sc.gps.noise_std, ids.size)
+    gps_cov = isotropic_covariance(sc.sensors.gps.noise_std, ids.size)
     bound = posterior_crlb_rmse(info, process, result.gps[:, ids], gps_cov)
     out[:, ids] = np.where(result.gps[:, ids], np.nan, bound)
     return out
@@ -207,7 +208,7 @@ def flock_broken(result: SimulationResult) -> bool:
 
             nearest = cKDTree(q_end).query(q_end, k=2)[0][:, 1]
         isolated = bool(nearest.max() > fp.r)
-    watched = ~result.gps & (result.t >= result.scenario.settle_time)[:, None]
+    watched = ~result.gps & (result.t >= result.scenario.simulation.settle_time)[:, None]
     diverged = bool(np.any(result.position_error[watched] > fp.d))
     return isolated or diverged
 
@@ -224,7 +225,7 @@ def compute_metrics(result: SimulationResult) -> dict[str, Any]:
     q = result.q_true
     no_gps = ~result.gps
     err = result.position_error
-    settled = result.t >= sc.settle_time
+    settled = result.t >= sc.simulation.settle_time
 
     # per robot, over the samples it lacked GPS (vectorised: masked sums over time)
     denied_counts = no_gps.sum(axis=0)
@@ -245,14 +246,14 @@ def compute_metrics(result: SimulationResult) -> dict[str, Any]:
         true_ranges = pair_distances(q)
         range_measured_rmse = _rmse(result.range_measured - true_ranges)
         range_filtered_rmse = _rmse(result.range_filtered - true_ranges)
-        if sc.range_sensor.noise_std > 0:
+        if sc.sensors.range.noise_std > 0:
             crlb = _rms_per_robot(crlb_series(result), ids)
             pcrlb = _rms_per_robot(posterior_crlb_series(result), ids)
 
     clearance = None
     if sc.obstacles.count:
         clearance = float(obstacle_clearance(sc.obstacles, q.reshape(-1, 2)).min())
-    goal = sc.reference.final_position(sc.duration)
+    goal = sc.reference.final_position(sc.simulation.duration)
     dr = result.mode[no_gps] == MODE_DEAD_RECKONING
     return {
         "scenario": sc.name,
@@ -260,9 +261,9 @@ def compute_metrics(result: SimulationResult) -> dict[str, Any]:
         "estimator": sc.estimator.kind,
         "controller": fp.controller,
         "n_robots": n,
-        "duration_s": sc.duration,
-        "dt_s": sc.dt,
-        "settle_time_s": sc.settle_time,
+        "duration_s": sc.simulation.duration,
+        "dt_s": sc.simulation.dt,
+        "settle_time_s": sc.simulation.settle_time,
         "samples": int(result.t.size),
         "position_rmse_m": rmse,
         "position_rmse_all_m": float(np.sqrt(np.mean(pooled**2))) if pooled.size else None,

@@ -1,89 +1,138 @@
-"""The scenario: a frozen composition of every parameter object a run needs.
+"""The scenario: a frozen tree of parameter dataclasses, the tree of the scenario file.
 
-No I/O here — TOML files, validation of user input and the registry of built-in scenarios
-live in :mod:`avtflock.io.config`. Robot indices are 0-based in this module (the TOML files and
-the metrics use the paper's 1-based robot ids).
+``scenario.estimator.kf.process_noise`` is the key ``estimator.kf.process_noise`` of the TOML
+file and of ``--set``; ``scenario.robots.count`` is ``robots.count``. Each parameter is one
+dataclass field — its default, its limits (``Annotated``, see :mod:`avtflock.model.limits`) and,
+in its class docstring, its meaning — in the module it belongs to: the unicycle's in
+:mod:`avtflock.model.unicycle`, the flocking law's in :mod:`avtflock.model.flocking`, the sensors'
+in :mod:`avtflock.sensing.ranging`, each estimator's in its module (the sections of
+``[estimator]`` come from the estimator registry). This module composes them.
+
+No I/O here: reading TOML files, validating them against this tree (pydantic, once, at load),
+the checks across keys and the built-in scenarios live in :mod:`avtflock.io.config`. Robot ids in
+the tree are the paper's, 1-based, as in the files; the arrays of a run are 0-based.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
-from typing import Literal
+from functools import cached_property
+from typing import Annotated, Any, Literal
 
-import numpy as np
-from numpy.typing import NDArray
+from annotated_types import Ge, Gt, Le, Lt
 
-from avtflock.estimation.registry import (
-    ESTIMATOR_KINDS,
-)
+from avtflock.estimation import registry
+from avtflock.estimation.registry import ESTIMATOR_KINDS
 from avtflock.model.flocking import FlockingParams
+from avtflock.model.limits import STRICT
 from avtflock.model.obstacles import Obstacles
 from avtflock.model.reference import Reference
 from avtflock.model.unicycle import UnicycleParams
 from avtflock.sensing.ranging import GPSParams, GPSSchedule, OdometryParams, RangeSensorParams
 
-FloatArray = NDArray[np.float64]
 #: The names ``estimator.kind`` takes (the registry's, in its order).
 EstimatorKind = Literal[ESTIMATOR_KINDS]  # type: ignore[valid-type]
 RefineKind = Literal["none", "gauss-newton", "huber"]
+Point = tuple[float, float]
+
+
+@dataclass(frozen=True)
+class Simulation:
+    """``[simulation]``: time.
+
+    Attributes
+    ----------
+    duration : float > 0, s — run length.
+    dt : float > 0, s — fixed step (≤ duration).
+    record_dt : float > 0, s — one sample of the time series every this long (≥ dt; rounded
+        to a whole number of steps, :attr:`Scenario.record_every`).
+    settle_time : float ≥ 0, s — the lattice metrics are computed after this time.
+    """
+
+    duration: Annotated[float, Gt(0)] = 1000.0
+    dt: Annotated[float, Gt(0)] = 0.01
+    record_dt: Annotated[float, Gt(0)] = 0.05
+    settle_time: Annotated[float, Ge(0)] = 100.0
 
 
 @dataclass(frozen=True)
 class InitialConditions:
-    """Initial poses: given, or drawn at random (from the run's seed) with a minimum spacing.
+    """``[robots.initial]``: initial poses, given or drawn from the run's seed.
 
     Attributes
     ----------
     kind : {"random", "given", "lattice"}
-    x_range, y_range : (low, high), m — the box random positions are drawn in.
-    min_spacing : float, m — no two random robots closer than this.
-    spacing, center, jitter : "lattice": a hexagonal patch of the N sites nearest ``center``
-        at ``spacing`` m, each moved by a uniform random offset of up to ``jitter``·spacing
-        (connected when spacing < r).
-    positions : array (N, 2) — used when kind == "given".
-    headings : array (N,) rad — used when kind == "given"; random headings are uniform.
+    x_range, y_range : (low, high), m, low < high — the box random positions are drawn in.
+    min_spacing : float ≥ 0, m — no two random robots closer than this.
+    spacing : float > 0, m; center : (x, y), m; jitter : float in [0, 0.5) — "lattice": a
+        hexagonal patch of the N sites nearest ``center`` at ``spacing`` m, each moved by a
+        uniform random offset of up to ``jitter``·spacing (connected when spacing < r).
+    positions : list of (x, y), m — "given": one per robot.
+    headings : list of float, rad — "given": one per robot, or none (all 0); random
+        headings are uniform.
     """
 
     kind: Literal["random", "given", "lattice"] = "random"
-    x_range: tuple[float, float] = (-1.0, 1.0)
-    y_range: tuple[float, float] = (-1.0, 1.0)
-    min_spacing: float = 0.3
-    spacing: float = 0.41
-    center: tuple[float, float] = (0.0, 0.0)
-    jitter: float = 0.05
-    positions: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
-    headings: FloatArray = field(default_factory=lambda: np.zeros(0))
+    x_range: Point = (-1.0, 1.0)
+    y_range: Point = (-1.0, 1.0)
+    min_spacing: Annotated[float, Ge(0)] = 0.3
+    spacing: Annotated[float, Gt(0)] = 0.41
+    center: Point = (0.0, 0.0)
+    jitter: Annotated[float, Ge(0), Lt(0.5)] = 0.05
+    positions: tuple[Point, ...] = ()
+    headings: tuple[float, ...] = ()
 
 
 @dataclass(frozen=True)
-class RandomGPSEvents:
-    """GPS outages drawn per run from the seed, on top of the fixed schedule.
+class _RobotCount:
+    count: Annotated[int, STRICT, Ge(1), Le(1_000_000)] = 6
+
+
+@dataclass(frozen=True)
+class Robots(UnicycleParams, _RobotCount):
+    """``[robots]``: how many, their unicycle model and where they start.
 
     Attributes
     ----------
-    denied_fraction : float in [0, 1) — this fraction of the robots with no fixed GPS event
-        never has GPS.
-    loss_fraction : float in [0, 1] — this fraction of the remaining GPS robots loses GPS at a
-        time drawn uniformly in ``loss_window``.
-    loss_window : (start, end), s.
+    count : int, 1 … 1 000 000 — N.
+    offset, omega_max, speed_max, integrator : the :class:`UnicycleParams` (this class is
+        one: ``robots.record()`` is what the step loop takes).
+    initial : InitialConditions
     """
 
-    denied_fraction: float = 0.0
-    loss_fraction: float = 0.0
-    loss_window: tuple[float, float] = (0.0, 0.0)
+    # (``_RobotCount`` is a base only so that ``count`` comes first, as in the files.)
+    initial: InitialConditions = field(default_factory=InitialConditions)
 
 
 @dataclass(frozen=True)
-class EstimatorParams:
-    """How GPS-denied robots estimate their position (paper §4.2-4.3 and issue 4's rivals).
+class Sensors:
+    """``[sensors]``.
 
     Attributes
     ----------
-    kind : one of ``ESTIMATOR_KINDS``
+    range : RangeSensorParams
+    gps : GPSParams
+    odometry : OdometryParams — noise on the measured inputs (dead reckoning, EKF).
+    """
+
+    range: RangeSensorParams = field(default_factory=RangeSensorParams)
+    gps: GPSParams = field(default_factory=GPSParams)
+    odometry: OdometryParams = field(default_factory=OdometryParams)
+
+
+@dataclass(frozen=True)
+class EstimatorSettings:
+    """The keys of ``[estimator]`` every estimator shares (the class :class:`EstimatorParams`
+    adds one field per parameter section of the registry).
+
+    Attributes
+    ----------
+    kind : one of ``ESTIMATOR_KINDS`` (:mod:`avtflock.estimation.registry`)
         Range level — each range channel is filtered, then multilateration (eq. 18-20):
         "raw" (readings as they are), "avt" (Adaptive Value Tracker, Algorithm 1), "mean" /
-        "median" (moving mean / median of the channel's last ``window`` readings), "kf" (a
-        Kalman filter per channel with a constant-velocity range model).
+        "median" (moving mean / median of the channel's last ``moving.window`` readings),
+        "kf" (a Kalman filter per channel with a constant-velocity range model).
         Position level — "ekf": an extended Kalman filter per GPS-denied robot over its
         offset-point position, predicted with its odometry (applied v, ω plus odometry noise,
         heading known) and updated with each range to a GPS robot; "cooperative": the same
@@ -93,131 +142,101 @@ class EstimatorParams:
         are ignored (two robots ranging each other reuse each other's information, so the
         covariances are somewhat optimistic), and the default R (which includes the GPS
         noise) is also used for ranges to GPS-denied anchors.
-    delta_min, delta_max : float, m — AVT step bounds (Δ_min is the precision).
-    increase_factor, decrease_factor : float — AVT λ_inc, λ_dec.
-    boost_after_preserve : bool — reference-library variant of the step rule (NOTES.md).
-    tolerance : float, m — |error| ≤ tolerance gives PRESERVE feedback.
-    reset_after : float, s — a range channel (any range-level filter) silent for longer
-        restarts at its next reading; a filtered range is usable for this long after its
-        last reading.
-    max_condition : float — multilateration refuses anchor geometries with cond(X) above this.
-    window : int ≥ 1 — readings in the moving mean / median.
-    kf_process_noise : float > 0, m²/s³ — spectral density q of the range acceleration
-        (white-noise-acceleration model) in the per-channel Kalman filter.
-    kf_measurement_variance : float > 0, m² — R of the per-channel Kalman filter.
-    kf_initial_rate_std : float ≥ 0, m/s — prior std of the range rate at a channel start.
-    ekf_initial_std : float ≥ 0, m — prior std of a robot's position when it starts without
-        GPS (the prior mean is its deployment point, which is known; the std only inflates
-        the prior).
-    ekf_process_noise : float > 0, m²/s — extra random-walk variance rate added to the
-        odometry-driven process noise (> 0: a zero covariance would ignore every range).
-    ekf_measurement_variance : float > 0, m² — R of a range update.
-    odometry_v_std, odometry_omega_std : float ≥ 0 — the odometry noise the EKF assumes, m/s
-        and rad/s (normally the simulated odometry noise).
+    max_condition : float ≥ 1 — multilateration refuses anchor geometries with cond(X) above
+        this.
+    reset_after : float > 0, s (≥ simulation.dt) — a range channel (any range-level filter)
+        silent for longer restarts at its next reading; a filtered range is usable for this
+        long after its last reading.
     refine : {"none", "gauss-newton", "huber"}
         Range-level kinds only: after the linear solution of eq. 18-20, ``refine_iterations``
         Gauss–Newton steps on the range residuals Σ ρ(‖x − a_j‖ − r_j), ρ quadratic or
         Huber with scale ``huber_scale`` (iteratively reweighted).
-    refine_iterations : int ≥ 1
+    refine_iterations : int, 1 … 100
     huber_scale : float > 0, m (from a scenario file: 1.345 × the range noise σ unless set)
     """
 
     kind: EstimatorKind = "avt"
-    delta_min: float = 0.001
-    delta_max: float = 0.05
-    increase_factor: float = 2.0
-    decrease_factor: float = 3.0
-    boost_after_preserve: bool = False
-    tolerance: float = 0.0
-    reset_after: float = 1.0
-    max_condition: float = 1e3
-    window: int = 10
-    kf_process_noise: float = 0.01
-    kf_measurement_variance: float = 0.0025
-    kf_initial_rate_std: float = 0.3
-    ekf_initial_std: float = 0.05
-    ekf_process_noise: float = 1e-5
-    ekf_measurement_variance: float = 0.0025
-    odometry_v_std: float = 0.0
-    odometry_omega_std: float = 0.0
+    max_condition: Annotated[float, Ge(1)] = 1e3
+    reset_after: Annotated[float, Gt(0)] = 1.0
     refine: RefineKind = "none"
-    refine_iterations: int = 5
-    huber_scale: float = 0.05
-
-    def __post_init__(self) -> None:
-        if self.kind not in ESTIMATOR_KINDS:
-            raise ValueError(f"kind must be one of {', '.join(ESTIMATOR_KINDS)}, got {self.kind!r}")
-        if self.refine not in ("none", "gauss-newton", "huber"):
-            raise ValueError(f"refine must be none, gauss-newton or huber, got {self.refine!r}")
-        for name in ("window", "refine_iterations"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
-                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
-        positive = (
-            "delta_min", "delta_max", "reset_after", "kf_process_noise",
-            "kf_measurement_variance", "ekf_process_noise", "ekf_measurement_variance",
-            "huber_scale",
-        )  # fmt: skip
-        non_negative = (
-            "tolerance", "kf_initial_rate_std", "ekf_initial_std", "odometry_v_std",
-            "odometry_omega_std",
-        )  # fmt: skip
-        for name in positive + non_negative:
-            value = float(getattr(self, name))
-            low_ok = value > 0 if name in positive else value >= 0
-            if not (np.isfinite(value) and low_ok):
-                bound = "> 0" if name in positive else ">= 0"
-                raise ValueError(f"{name} must be finite and {bound}, got {getattr(self, name)!r}")
-        if not self.max_condition >= 1:
-            raise ValueError(f"max_condition must be >= 1, got {self.max_condition!r}")
+    refine_iterations: Annotated[int, STRICT, Ge(1), Le(100)] = 5
+    huber_scale: Annotated[float, Gt(0)] = 0.05
 
 
-@dataclass(frozen=True)
+def _estimator_class() -> type:
+    """:class:`EstimatorSettings` plus one field per section of the registry, named after the
+    section and holding its dataclass (``estimator.kf`` → ``RangeKFParams``): a new estimator
+    with a new section needs no edit here."""
+    sections = [
+        (name, cls, field(default_factory=cls)) for name, cls in registry.sections().items()
+    ]
+    names = ", ".join(f"``{name}``" for name, _, _ in sections)
+    return dataclasses.make_dataclass(
+        "EstimatorParams",
+        sections,
+        bases=(EstimatorSettings,),
+        frozen=True,
+        namespace={
+            "__module__": __name__,
+            "__doc__": f"``[estimator]``: :class:`EstimatorSettings` and the parameter "
+            f"sections of the registry, {names} (each the dataclass of its estimator "
+            "module, :func:`avtflock.estimation.registry.sections`).",
+        },
+    )
+
+
+EstimatorParams: Any = _estimator_class()
+
+
+@dataclass(frozen=True, kw_only=True)
 class Scenario:
-    """Everything one simulation needs (see :func:`avtflock.simulate`).
+    """Everything one simulation needs (see :func:`avtflock.simulate`), as the scenario file
+    says it: the fields are its sections.
 
     Attributes
     ----------
-    name, description : str
-    n_robots : int
-    duration, dt : float, s — run length and fixed step.
-    record_every : int — keep one sample of the time series every this many steps.
-    settle_time : float, s — lattice metrics are computed after this time.
-    initial : InitialConditions
-    unicycle : UnicycleParams
+    name : str — names the default run directory.
+    description : str
+    simulation : Simulation
+    robots : Robots
     flocking : FlockingParams
     obstacles : Obstacles
     reference : Reference
-    range_sensor : RangeSensorParams
-    gps : GPSParams
-    odometry : OdometryParams — noise on the measured inputs (dead reckoning, EKF)
-    gps_schedule : GPSSchedule (fixed events)
-    gps_events : RandomGPSEvents (drawn per run)
+    sensors : Sensors
     estimator : EstimatorParams
     source : str — the scenario's TOML text (written to the run directory; may be empty).
+        Not a key of the file.
     """
 
+    #: How pydantic validates a scenario file against this tree (:mod:`avtflock.io.config`);
+    #: the dataclasses below declare no config of their own and inherit this one: unknown keys
+    #: are errors, NaN and ±inf are refused (except where a field says INF_ALLOWED).
+    __pydantic_config__ = {"extra": "forbid", "allow_inf_nan": False}
+
     name: str
-    n_robots: int
-    duration: float
-    dt: float
-    reference: Reference
-    gps_schedule: GPSSchedule
     description: str = ""
-    record_every: int = 1
-    settle_time: float = 0.0
-    initial: InitialConditions = field(default_factory=InitialConditions)
-    unicycle: UnicycleParams = field(default_factory=UnicycleParams)
+    simulation: Simulation = field(default_factory=Simulation)
+    robots: Robots = field(default_factory=Robots)
     flocking: FlockingParams = field(default_factory=FlockingParams)
     obstacles: Obstacles = field(default_factory=Obstacles)
-    range_sensor: RangeSensorParams = field(default_factory=RangeSensorParams)
-    gps: GPSParams = field(default_factory=GPSParams)
-    odometry: OdometryParams = field(default_factory=OdometryParams)
-    gps_events: RandomGPSEvents = field(default_factory=RandomGPSEvents)
+    reference: Reference
+    sensors: Sensors = field(default_factory=Sensors)
     estimator: EstimatorParams = field(default_factory=EstimatorParams)
     source: str = ""
 
     @property
     def n_steps(self) -> int:
         """Number of integration steps, round(duration / dt)."""
-        return int(round(self.duration / self.dt))
+        return int(round(self.simulation.duration / self.simulation.dt))
+
+    @property
+    def record_every(self) -> int:
+        """Steps between two recorded samples, round(record_dt / dt) (at least 1)."""
+        return max(1, int(round(self.simulation.record_dt / self.simulation.dt)))
+
+    @cached_property
+    def fixed_gps_schedule(self) -> GPSSchedule:
+        """When each robot has GPS by ``sensors.gps.never`` and ``lost_at`` (0-based rows);
+        the random events of ``denied_fraction`` / ``loss_fraction`` are added per run
+        (:func:`avtflock.sim.engine.resolve_gps_schedule`)."""
+        return self.sensors.gps.fixed_schedule(self.robots.count)

@@ -122,7 +122,7 @@ def plot_estimation_error(
         return ax
     if denied.size > MAX_LEGEND_ROBOTS:
         _plot_error_statistics(ax, result, denied)
-        sigma = result.scenario.range_sensor.noise_std
+        sigma = result.scenario.sensors.range.noise_std
         if sigma > 0:
             label = f"range noise σ = {sigma:g} m"
             ax.axhline(sigma, color="0.4", linestyle="-.", linewidth=1.0, label=label).set_gid(
@@ -190,7 +190,7 @@ def plot_estimation_error(
             )
             sc.set_gid("dead_reckoning")
             dr_labelled = True
-    sigma = result.scenario.range_sensor.noise_std
+    sigma = result.scenario.sensors.range.noise_std
     if sigma > 0:
         ax.axhline(
             sigma, color="0.4", linestyle="-.", linewidth=1.0, label=f"range noise σ = {sigma:g} m"

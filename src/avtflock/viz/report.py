@@ -158,22 +158,24 @@ def summary_html(result: SimulationResult) -> str:
     for s, e in zip(obs.wall_starts, obs.wall_ends, strict=True):
         obstacles.append(f"wall ({s[0]:g}, {s[1]:g}) – ({e[0]:g}, {e[1]:g})")
     fl = sc.flocking
+    sim = sc.simulation
+    ranging = sc.sensors.range
     rows = [
         ("scenario", sc.name),
-        ("robots", f"{sc.n_robots}"),
-        ("duration", f"{sc.duration:g} s, step {sc.dt:g} s, {result.t.size} recorded samples"),
+        ("robots", f"{sc.robots.count}"),
+        ("duration", f"{sim.duration:g} s, step {sim.dt:g} s, {result.t.size} recorded samples"),
         ("seed", str(result.seed)),
         ("estimator", sc.estimator.kind),
         ("controller", f"{fl.controller}; spacing d = {fl.d:g} m, neighbour range r = {fl.r:g} m"),
         (
             "range sensor",
-            f"noise σ = {sc.range_sensor.noise_std:g} m, max range {sc.range_sensor.max_range:g} m",
+            f"noise σ = {ranging.noise_std:g} m, max range {ranging.max_range:g} m",
         ),
         ("never have GPS", _ids(never)),
         ("lose GPS during the run", _ids(lost)),
         ("obstacles", "; ".join(obstacles) or "none"),
         ("reference", "<br>".join(escape(_segment_text(s)) for s in sc.reference.segments)),
-        ("settle time", f"{sc.settle_time:g} s (lattice metrics after it)"),
+        ("settle time", f"{sim.settle_time:g} s (lattice metrics after it)"),
     ]
     if "backend" in result.metrics:
         rows.append(("engine backend", str(result.metrics["backend"])))
@@ -300,8 +302,8 @@ def build_report(
     return html_page(
         f"avtflock run: {sc.name}",
         report_sections(result, run_dir, figures=figures, progress=progress),
-        subtitle=f"estimator {sc.estimator.kind} · seed {result.seed} · {sc.n_robots} robots · "
-        f"{sc.duration:g} s",
+        subtitle=f"estimator {sc.estimator.kind} · seed {result.seed} · {sc.robots.count} robots · "
+        f"{sc.simulation.duration:g} s",
         plotly=True,
     )
 

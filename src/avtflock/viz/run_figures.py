@@ -465,8 +465,8 @@ def plot_interrobot_distances(result: SimulationResult, ax: Axes | None = None) 
 
     Thin lines, one per pair; horizontal lines at the lattice spacing d (black dashed), the
     interaction range r (grey dashed) and 0.5·d (red dotted: the collision threshold of the
-    acceptance test); the samples after ``scenario.settle_time`` (where lattice metrics are
-    computed) are shaded.
+    acceptance test); the samples after ``scenario.simulation.settle_time`` (where lattice
+    metrics are computed) are shaded.
 
     Parameters
     ----------
@@ -509,7 +509,7 @@ def plot_interrobot_distances(result: SimulationResult, ax: Axes | None = None) 
         (0.5 * fl.d, "collision", {"color": "red", "linestyle": ":"}, f"0.5 d = {0.5 * fl.d:g} m"),
     ):
         ax.axhline(y, linewidth=1.5, label=lab, **style).set_gid(gid)
-    settle = result.scenario.settle_time
+    settle = result.scenario.simulation.settle_time
     if 0.0 < settle < result.t[-1]:
         ax.axvspan(
             settle,
