@@ -151,7 +151,7 @@ def test_numba_is_deterministic_and_chunking_invariant(monkeypatch):
     a = avtflock.simulate(sc, seed=2, backend="numba")
     import avtflock.sim.engine as engine
 
-    monkeypatch.setattr(engine, "CHUNK_STEPS", 37)  # chunk boundaries must not matter
+    monkeypatch.setattr(engine, "chunk_steps", lambda n: 37)  # chunk boundaries must not matter
     b = avtflock.simulate(sc, seed=2, backend="numba")
     for key, arr in a.series().items():
         np.testing.assert_array_equal(arr, b.series()[key], err_msg=key)
@@ -255,7 +255,7 @@ def test_filter_state_carries_across_chunks_and_gps_regained(monkeypatch, kind):
         engine, "resolve_gps_schedule", lambda scenario, rng: GPSSchedule(start, until)
     )
     whole = avtflock.simulate(sc, seed=3, backend="numba")
-    monkeypatch.setattr(engine, "CHUNK_STEPS", 37)
+    monkeypatch.setattr(engine, "chunk_steps", lambda n: 37)
     fast = avtflock.simulate(sc, seed=3, backend="numba")
     assert fast.gps[:, 5].any() and not fast.gps[0, 5] and not fast.gps[-1, 2]
     for key, b in fast.series().items():

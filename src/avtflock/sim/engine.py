@@ -221,7 +221,7 @@ def simulate(
         dropout, GPS noise, odometry noise).
         The same seed gives bit-identical results on the same machine and backend.
     progress : callable(step, n_steps), optional
-        Called after every chunk of steps (``CHUNK_STEPS``, 1024 for small swarms).
+        Called after every chunk of steps (:func:`chunk_steps`: 1 024 to 16 384 steps).
     backend : {"auto", "numba"}
         The compiled step loop (:mod:`avtflock.sim._loop`); both names mean it (kept for
         scripts that pass it). For a pure-Python run to debug a kernel, set the environment
@@ -299,7 +299,7 @@ def simulate(
             0, 0, n_steps, dt, state, world, obstacles, controller, *records, recording, 0,
             use_cells, blocks,
         )  # fmt: skip
-    chunk = CHUNK_STEPS
+    chunk = chunk_steps(n)
     row = 0
     for k0 in range(0, n_steps + 1, chunk):
         k1 = min(k0 + chunk, n_steps + 1)
@@ -324,6 +324,19 @@ def simulate(
 
 
 CHUNK_STEPS = 1024
+#: A chunk (one call of the compiled loop) holds about this many robot-steps, between
+#: CHUNK_STEPS and MAX_CHUNK_STEPS steps: each call costs ~1 ms of argument checking and
+#: reference evaluation, which small swarms would otherwise pay every 1 024 steps.
+CHUNK_ROBOT_STEPS = 100_000
+MAX_CHUNK_STEPS = 16_384
+
+
+def chunk_steps(n_robots: int) -> int:
+    """Steps per call of the compiled loop for ``n_robots`` robots (results do not depend
+    on it: tested)."""
+    return max(CHUNK_STEPS, min(MAX_CHUNK_STEPS, CHUNK_ROBOT_STEPS // max(n_robots, 1)))
+
+
 DENSE_MAX_ROBOTS = 64
 
 
