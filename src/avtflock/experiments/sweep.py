@@ -42,7 +42,7 @@ Sweep directory (``OUT``)::
       runs.csv          tidy table: run id, grid keys, seed, every metric (per-robot metrics
       runs.parquet      flattened to "position_rmse_m.6"); one row per run, in grid × seed order
       aggregate.csv     per grid point and metric: n, mean, std, 95 % CI half-width (Student t)
-      <metric>.png      figures, written by :func:`avtflock.viz.plots.save_sweep_figures`
+      <metric>.png      figures, written by :func:`avtflock.viz.sweep_figures.save_sweep_figures`
 
 A run's ``<id>`` is the sha256 of a canonical JSON of the fully resolved scenario TOML, the
 overrides (``[set]`` and the grid point) and the seed: rerunning a sweep skips every run
@@ -242,7 +242,7 @@ def run_sweep(
     Returns
     -------
     SweepResult
-        Figures are not drawn here: see :func:`avtflock.viz.plots.save_sweep_figures`.
+        Figures are not drawn here: see :func:`avtflock.viz.sweep_figures.save_sweep_figures`.
 
     Raises
     ------

@@ -59,8 +59,8 @@ def save_run(result: SimulationResult, out_dir: str | Path) -> Path:
 
     ``out_dir`` is replaced as a whole (figures of an earlier run in it are gone); it must be
     absent, empty or an avtflock run directory, else :class:`OutputDirectoryError`. Add
-    figures afterwards with :func:`avtflock.viz.plots.save_figures`, or write everything inside
-    one ``with run_directory(out_dir) as tmp:`` block.
+    figures afterwards with :func:`avtflock.viz.run_figures.save_figures`, or write everything
+    inside one ``with run_directory(out_dir) as tmp:`` block.
     """
     with run_directory(out_dir) as tmp:
         write_run_files(result, tmp)

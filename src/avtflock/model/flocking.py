@@ -251,6 +251,8 @@ def alpha_row(
         zy = belief[j, 1] - belief[i, 1]
         sq = zx * zx + zy * zy
         sn = sigma_norm_sq(sq, eps)
+        if sn >= fr.r_alpha:  # beyond r: ρ_h = 0, both terms exactly 0 (adding 0 changes nothing)
+            continue
         f = phi_alpha(sn, fr.r_alpha, fr.d_alpha, fr.h, fr.a, fr.b)
         if fr.unit_repulsion and f < 0.0 and fr.pi_law:
             dist = math.sqrt(sq)

@@ -6,7 +6,7 @@ Run directory layout (written by :func:`save_run`)::
       metrics.json      headline metrics (see README "What the numbers mean")
       scenario.toml     the exact scenario that was run (every key)
       timeseries.npz    time series, NumPy ``.npz`` (compressed), keys below
-      *.png             figures (written by avtflock.viz.plots)
+      *.png             figures (written by avtflock.viz.run_figures)
       report.html       the report page (written by avtflock.viz.report)
 
 A run directory is written all or nothing and replaced as a whole (:func:`run_directory`,
