@@ -4,8 +4,9 @@ confined, kernels free of I/O, private modules named with ``_``.
 The package tree is the layer diagram (lower number = lower layer; a unit may import only
 units of strictly lower layers, or modules of its own package)::
 
-    0  errors, _jit, _signals exceptions; numba compilation with source-salted cache names;
-                              Ctrl-C held back over steps that must not be cut
+    0  errors, _signals       exceptions; Ctrl-C held back over steps that must not be cut
+    0.5  _jit                 numba compilation with source-salted cache names (and Ctrl-C
+                              held while numba compiles)
     1  model/                 geometry, obstacles, flocking law, unicycle, reference
     2  sensing/, estimation/  ranging and noise; AVT, range filters, multilateration, EKF,
                               bounds, estimator registry (side by side: they do not import
@@ -29,8 +30,8 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "avtflock"
 
 LAYERS = {
     "errors": 0,
-    "_jit": 0,
     "_signals": 0,
+    "_jit": 0.5,
     "model": 1,
     "sensing": 2,
     "estimation": 2,

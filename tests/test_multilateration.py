@@ -5,6 +5,8 @@ and scipy.optimize.least_squares, plus hand values, properties and input checks.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from hypothesis import assume, given, settings
@@ -148,6 +150,11 @@ def test_condition_equals_numpy_svd(scene) -> None:
     x, _ = eq18_system(anchors, np.zeros(len(anchors)))
     want = np.linalg.cond(x)
     got = multilateration_condition(anchors)
+    if float(np.ptp(anchors, axis=0).max()) < 1e-150:
+        # anchors closer than 1e-150 m: X's squared entries underflow, counted as coincident
+        # (hypothesis found 2.2e-311 apart)
+        assert got == math.inf
+        return
     if not want < 1e10:
         assert got >= 1e9
         return

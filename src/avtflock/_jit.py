@@ -33,6 +33,11 @@ from typing import Any
 from numba import njit
 from numba.core.errors import NumbaExperimentalFeatureWarning
 
+from avtflock._signals import hold_signals_while_compiling
+
+# Ctrl-C while numba compiles or loads any kernel is delivered once it has finished.
+hold_signals_while_compiling()
+
 # The estimator registry dispatches over a tuple of compiled kernels (numba.literal_unroll):
 # numba calls that its "first-class function type" feature and warns at every compile.
 warnings.filterwarnings(

@@ -6,43 +6,18 @@ code 2 and one line on stderr naming the key and what is allowed.
 The package: :mod:`avtflock.cli._common` (consoles, one-line failures, scenario input),
 :mod:`avtflock.cli._errors` (the error boundary and exit codes),
 :mod:`avtflock.cli._commands` (`run`, `scenarios`, `show`, `animate`, `report`, `export`) and
-:mod:`avtflock.cli._experiments` (`sweep`, `compare`); the commands are registered here, in
-the order of ``avtflock --help``.
+:mod:`avtflock.cli._experiments` (`sweep`, `compare`); :mod:`avtflock.cli._app` registers the
+commands in the order of ``avtflock --help``. This module is light on purpose:
+:func:`main` imports the application inside its error boundary, so that a Ctrl-C while
+numpy, numba and typer load is answered with one line, not a traceback.
 """
 
 from __future__ import annotations
 
-import os
 import sys
-
-import typer
-
-from avtflock.cli._commands import _default_run_name as _default_run_name
-from avtflock.cli._commands import animate, export, report, run, scenarios, show
-from avtflock.cli._common import _STATE
-from avtflock.cli._errors import _error_boundary, _say_interrupted
-from avtflock.cli._experiments import compare, sweep
+from typing import Any
 
 __all__ = ["app", "main"]
-
-# Above 64 robots the compiled engine runs on every core through OpenMP (numba's "omp"
-# layer), whose threads by default spin while they wait at the end of each parallel loop. On
-# a machine whose cores are busy with other work that spinning made a 10 000-robot simulation
-# about three times slower (69 s instead of 23 s, README "Large swarms and speed"): waiting
-# threads sleep instead. Results do not depend on it; OMP_WAIT_POLICY=active in the
-# environment keeps the spinning. Set before the engine first runs in parallel (OpenMP reads
-# it when it starts), and inherited by worker processes.
-os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
-
-app = typer.Typer(
-    add_completion=False,
-    no_args_is_help=False,
-    help="Flocking of unicycle robots when some have no GPS: range-only localisation (AVT, "
-    "moving filters, Kalman filters, EKF) and the paper's PI flocking.",
-    pretty_exceptions_enable=False,
-)
-for _command in (run, scenarios, show, sweep, animate, report, export, compare):
-    app.command()(_command)
 
 
 def main() -> None:
@@ -52,6 +27,15 @@ def main() -> None:
     Exit codes: 0 done, 1 a run failed or an internal error, 2 bad input (one line naming
     the key, file or option), 130 interrupted.
     """
+    try:
+        import typer
+
+        from avtflock.cli._app import app
+        from avtflock.cli._common import _STATE
+        from avtflock.cli._errors import _error_boundary, _say_interrupted
+    except KeyboardInterrupt:  # Ctrl-C while starting up (numpy, numba, typer import)
+        sys.stderr.write("interrupted (Ctrl-C) while starting; nothing was written\n")
+        sys.exit(130)
     try:
         code = app(standalone_mode=False)
     except typer.Exit as exc:
@@ -64,3 +48,16 @@ def main() -> None:
         _say_interrupted()
     if isinstance(code, int) and code:
         sys.exit(code)
+
+
+def __getattr__(name: str) -> Any:
+    """``app`` and ``_default_run_name`` are imported at first use (start-up stays light)."""
+    if name == "app":
+        from avtflock.cli._app import app
+
+        return app
+    if name == "_default_run_name":
+        from avtflock.cli._commands import _default_run_name
+
+        return _default_run_name
+    raise AttributeError(f"module 'avtflock.cli' has no attribute {name!r}")

@@ -308,7 +308,8 @@ def _costs(positions, anchors, ranges, valid, huber, s):
 def multilateration_condition(anchors: np.ndarray) -> float:
     """Condition number of the multilateration matrix ``X`` of eq. (19) (first anchor: the
     reference): s_max/s_min of X, dimensionless and scale-invariant; ``inf`` when M < 3 or the
-    anchors are exactly collinear / coincident. Range errors are amplified by up to that
+    anchors are exactly collinear / coincident (or closer than ~1e-150 m, where X's squared
+    entries underflow). Range errors are amplified by up to that
     factor in the position estimate. ValueError if ``anchors`` is not a finite (M, 2) array."""
     anchors = np.ascontiguousarray(_check_anchors(anchors))
     m = anchors.shape[0]

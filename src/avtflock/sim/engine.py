@@ -35,7 +35,6 @@ from typing import Any, Literal
 import numba
 import numpy as np
 
-from avtflock._signals import signals_deferred
 from avtflock.errors import InputError
 from avtflock.estimation import registry
 from avtflock.estimation.channels import estimator_record
@@ -294,11 +293,11 @@ def simulate(
     recording = _loop.Recording(k_rec, *(rec[k] for k in _loop.Recording._fields[1:]))
     loop = _loop.run_chunk_parallel if use_cells else _loop.run_chunk
     blocks = numba.get_num_threads() if use_cells else 1
-    with signals_deferred():  # compile or load the loop (zero steps): LLVM must not be cut
-        loop(
-            0, 0, n_steps, dt, state, world, obstacles, controller, *records, recording, 0,
-            use_cells, blocks,
-        )  # fmt: skip
+    # compile or load the loop (zero steps) first; Ctrl-C meanwhile is held (avtflock._signals)
+    loop(
+        0, 0, n_steps, dt, state, world, obstacles, controller, *records, recording, 0,
+        use_cells, blocks,
+    )  # fmt: skip
     chunk = chunk_steps(n)
     row = 0
     for k0 in range(0, n_steps + 1, chunk):
