@@ -8,6 +8,7 @@ import typer
 
 from avtflock.cli._commands import animate, export, report, run, scenarios, show
 from avtflock.cli._experiments import compare, sweep
+from avtflock.cli._replay import replay
 
 __all__ = ["app"]
 
@@ -27,5 +28,5 @@ app = typer.Typer(
     "moving filters, Kalman filters, EKF) and the paper's PI flocking.",
     pretty_exceptions_enable=False,
 )
-for _command in (run, scenarios, show, sweep, animate, report, export, compare):
+for _command in (run, scenarios, show, sweep, animate, report, export, compare, replay):
     app.command()(_command)

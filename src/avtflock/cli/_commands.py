@@ -349,24 +349,34 @@ def report(
 def export(
     run_dir: Annotated[Path, typer.Argument(help="A run directory written by `avtflock run`.")],
     fmt: Annotated[
-        str, typer.Option("--format", help="csv (one tidy file per signal) or mcap (Foxglove).")
+        str,
+        typer.Option(
+            "--format",
+            help="csv (one tidy file per signal), mcap (Foxglove) or rangelog (for `avtflock "
+            "replay`; needs simulation.record_dt = simulation.dt).",
+        ),
     ] = "csv",
     out_dir: Annotated[
-        Path | None, typer.Option("--out", help="Output directory (default: RUN_DIR/export).")
+        Path | None,
+        typer.Option("--out", help="Output directory (default: RUN_DIR/export, RUN_DIR/rangelog)."),
     ] = None,
 ) -> None:
-    """Export a run as tidy CSV files or as an MCAP file (topics per robot, for Foxglove)."""
+    """Export a run as tidy CSV files, an MCAP file (topics per robot, for Foxglove) or a
+    range log (ranges, odometry, GPS fixes and truth, replayable with `avtflock replay`)."""
     from rich.markup import escape
 
-    from avtflock.io.export import MCAP_FILE, export_csv, export_mcap
+    from avtflock.io.export import MCAP_FILE, export_csv, export_mcap, export_rangelog
 
-    if fmt not in ("csv", "mcap"):
-        _fail(escape(f"--format {fmt!r}: must be one of csv, mcap"))
+    if fmt not in ("csv", "mcap", "rangelog"):
+        _fail(escape(f"--format {fmt!r}: must be one of csv, mcap, rangelog"))
     result = _run_dir_result(run_dir)
-    target = out_dir if out_dir is not None else run_dir / "export"
+    default = run_dir / ("rangelog" if fmt == "rangelog" else "export")
+    target = out_dir if out_dir is not None else default
     try:
         if fmt == "csv":
             paths = export_csv(result, target)
+        elif fmt == "rangelog":
+            paths = export_rangelog(result, target)
         else:
             paths = [export_mcap(result, target / MCAP_FILE)]
     except OSError as exc:

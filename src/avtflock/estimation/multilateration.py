@@ -43,6 +43,7 @@ __all__ = [
     "range_residual_cost",
     "refine_positions",
     "refine_row",
+    "refine_with_bias_row",
     "residual_cost",
 ]
 
@@ -90,6 +91,7 @@ class MultilaterationRecord(NamedTuple):
     refine: int  # REFINE_CODES
     refine_iterations: int
     huber_scale: float
+    range_bias: bool = False  # also estimate a common range bias (refine_with_bias_row)
 
 
 @kernel(inline="always")
@@ -172,15 +174,22 @@ def multilaterate_row(
 
 @kernel
 def residual_cost(
-    anchors: np.ndarray, ranges: np.ndarray, m: int, x: float, y: float, huber: bool, s: float
+    anchors: np.ndarray,
+    ranges: np.ndarray,
+    m: int,
+    x: float,
+    y: float,
+    huber: bool,
+    s: float,
+    bias: float = 0.0,
 ) -> float:
-    """Σ_j ρ(‖x − a_j‖ − r_j) over the first m anchors: ρ(e) = e²/2, or Huber's e²/2 for
-    |e| ≤ s and s·(|e| − s/2) beyond."""
+    """Σ_j ρ(‖x − a_j‖ + b − r_j) over the first m anchors (b: a range bias common to all,
+    0 by default): ρ(e) = e²/2, or Huber's e²/2 for |e| ≤ s and s·(|e| − s/2) beyond."""
     total = 0.0
     for a in range(m):
         dx = x - anchors[a, 0]
         dy = y - anchors[a, 1]
-        e = math.sqrt(dx * dx + dy * dy) - ranges[a]
+        e = math.sqrt(dx * dx + dy * dy) + bias - ranges[a]
         if huber and abs(e) > s:
             total += s * (abs(e) - 0.5 * s)
         else:
@@ -250,6 +259,89 @@ def refine_row(
                 break
             scale *= 0.5
     return x, y
+
+
+@kernel
+def refine_with_bias_row(
+    anchors: np.ndarray,
+    ranges: np.ndarray,
+    m: int,
+    x: float,
+    y: float,
+    iterations: int,
+    huber: bool,
+    s: float,
+) -> tuple[float, float, float]:
+    """Gauss–Newton on (x, y, b) for ranges with a common bias b: r_j = ‖x − a_j‖ + b + noise
+    (a UWB radio's antenna delay, the same on every link, like a GNSS receiver's clock bias).
+    Needs m ≥ 4 anchors (three unknowns and one to spare), else returns (x, y, 0) unchanged.
+
+    Starts at b = 0 from (x, y) refined first by :func:`refine_row` (from the linear solution
+    of eq. (18)-(20), whose error under a bias is large enough to lead the joint iteration
+    astray: on the libRSF log, 1.3 m worst case instead of 0.5 m); each step solves the
+    3 × 3 normal equations (Jᵀ W J) δ = −Jᵀ W e, J_j = [(x − a_j)ᵀ / ‖x − a_j‖, 1], by
+    Cramer's rule, with the step halving of :func:`refine_row` on :func:`residual_cost`
+    (Huber weights as there). A singular normal matrix (anchors that cannot separate b from
+    the position) keeps the current point.
+    """
+    b = 0.0
+    if m < 4:
+        return x, y, b
+    x, y = refine_row(anchors, ranges, m, x, y, iterations, huber, s)
+    for _ in range(iterations):
+        a11 = a12 = a13 = a22 = a23 = a33 = 0.0
+        g1 = g2 = g3 = 0.0
+        for a in range(m):
+            dx = x - anchors[a, 0]
+            dy = y - anchors[a, 1]
+            h = math.sqrt(dx * dx + dy * dy)
+            if not h > 0.0:
+                continue
+            jx = dx / h
+            jy = dy / h
+            e = h + b - ranges[a]
+            wgt = min(1.0, s / max(abs(e), 1e-300)) if huber else 1.0
+            a11 += wgt * jx * jx
+            a12 += wgt * jx * jy
+            a13 += wgt * jx
+            a22 += wgt * jy * jy
+            a23 += wgt * jy
+            a33 += wgt
+            g1 += wgt * jx * e
+            g2 += wgt * jy * e
+            g3 += wgt * e
+        c11 = a22 * a33 - a23 * a23  # cofactors of the symmetric normal matrix
+        c12 = a13 * a23 - a12 * a33
+        c13 = a12 * a23 - a13 * a22
+        det = a11 * c11 + a12 * c12 + a13 * c13
+        if not det > 1e-12 * (a11 + a22 + a33) ** 3:
+            break
+        c22 = a11 * a33 - a13 * a13
+        c23 = a12 * a13 - a11 * a23
+        c33 = a11 * a22 - a12 * a12
+        sx = -(c11 * g1 + c12 * g2 + c13 * g3) / det
+        sy = -(c12 * g1 + c22 * g2 + c23 * g3) / det
+        sb = -(c13 * g1 + c23 * g2 + c33 * g3) / det
+        if not (math.isfinite(sx) and math.isfinite(sy) and math.isfinite(sb)):
+            break
+        if math.sqrt(sx * sx + sy * sy + sb * sb) < SMALL_STEP:
+            x += sx
+            y += sy
+            b += sb
+            continue
+        cost = residual_cost(anchors, ranges, m, x, y, huber, s, b)
+        scale = 1.0
+        for _ in range(MAX_STEP_HALVINGS + 1):
+            tx = x + scale * sx
+            ty = y + scale * sy
+            tb = b + scale * sb
+            if residual_cost(anchors, ranges, m, tx, ty, huber, s, tb) < cost:
+                x = tx
+                y = ty
+                b = tb
+                break
+            scale *= 0.5
+    return x, y, b
 
 
 # ----------------------------------------------------------------- Python entry points

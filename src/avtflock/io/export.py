@@ -549,3 +549,83 @@ def export_mcap(result: SimulationResult, path: str | Path) -> Path:
             )
         w.finish()
     return out
+
+
+# ---------------------------------------------------------------------------------------------
+# Range log (the avtflock range-log format of avtflock.io.rangelog, for `avtflock replay`)
+# ---------------------------------------------------------------------------------------------
+
+
+def rangelog_of(result: SimulationResult) -> Any:
+    """The run as a :class:`~avtflock.io.rangelog.RangeLog`: every range a robot measured
+    (with the peer's GPS fix as the position it knows), the odometry each robot measured
+    (its applied inputs plus the run's own counter-based odometry noise, so a replay
+    dead-reckons exactly as the engine did; heading as known to the robots: the true one),
+    the GPS fixes (the beliefs of robots with GPS) and the truth (offset points, heading).
+    Robot ids are 1-based. Needs a sample at every step (``simulation.record_dt`` =
+    ``simulation.dt``) and the ranges recorded (at most the dense-mode robot count)."""
+    from avtflock.io.rangelog import RangeLog
+    from avtflock.sensing.noise import stream_key
+    from avtflock.sensing.ranging import odometry_reading, sensor_record
+
+    sc = result.scenario
+    dt = sc.simulation.dt
+    if sc.record_every != 1:
+        raise InputError(
+            f"a range log needs a sample at every step: simulation.record_dt = "
+            f"{sc.simulation.record_dt:g} s, simulation.dt = {dt:g} s (rerun with "
+            f"--set simulation.record_dt={dt:g})"
+        )
+    n = result.n_robots
+    if result.range_measured.shape[2] != n:
+        raise InputError(
+            f"this run recorded no ranges ({n} robots: large swarms do not record them); "
+            "a range log needs them"
+        )
+    t = result.t
+    k = np.rint(t / dt).astype(np.int64)
+    ti, ri, pj = np.nonzero(np.isfinite(result.range_measured))
+    fix = result.q_belief  # a robot with GPS believes its fix
+    ranges_xy = np.where(result.gps[ti, pj][:, None], fix[ti, pj], np.nan)
+    sr = sensor_record(sc.sensors.range, sc.sensors.gps, sc.sensors.odometry)
+    key = np.uint64(stream_key(result.seed))
+    odo = np.empty((t.size, n, 2))
+    for a in range(t.size):
+        for i in range(n):
+            odo[a, i] = odometry_reading(
+                key, int(k[a]), i, result.inputs[a, i, 0], result.inputs[a, i, 1], sr
+            )
+    gt, gr = np.nonzero(result.gps)
+    tt = np.repeat(t, n)
+    rr = np.tile(np.arange(n), t.size)
+    start = {
+        int(i + 1): [float(result.q_true[0, i, 0]), float(result.q_true[0, i, 1]),
+                     float(result.theta[0, i])]
+        for i in range(n)
+    }  # fmt: skip
+    return RangeLog(
+        source=f"avtflock run: scenario {sc.name!r}, seed {result.seed}, estimator "
+        f"{sc.estimator.kind}",
+        ranges_t=t[ti], ranges_robot=ri + 1, ranges_peer=pj + 1,
+        ranges_value=result.range_measured[ti, ri, pj], ranges_peer_xy=ranges_xy,
+        odom_t=tt, odom_robot=rr + 1, odom_v=odo[:, :, 0].ravel(),
+        odom_omega=odo[:, :, 1].ravel(), odom_heading=result.theta.ravel(),
+        gps_t=t[gt], gps_robot=gr + 1, gps_xy=fix[gt, gr],
+        truth_t=tt, truth_robot=rr + 1, truth_xy=result.q_true.reshape(-1, 2),
+        truth_theta=result.theta.ravel(), offset=sc.robots.offset,
+        meta={
+            "start": start,
+            "gps_timeout": 0.5 * dt,  # a fix holds for its own step only, as in the engine
+            "integrator": sc.robots.integrator,
+            "range_variance": sc.sensors.range.noise_std**2,
+            "gps_std": sc.sensors.gps.noise_std,
+        },
+    )  # fmt: skip
+
+
+def export_rangelog(result: SimulationResult, out_dir: str | Path) -> list[Path]:
+    """Write the run as an avtflock range log (:func:`rangelog_of`) into ``out_dir``."""
+    from avtflock.io.rangelog import write_rangelog
+
+    out = write_rangelog(rangelog_of(result), out_dir)
+    return sorted(p for p in Path(out).iterdir() if p.is_file())

@@ -37,6 +37,7 @@ from avtflock.estimation.multilateration import (
     MultilaterationRecord,
     multilaterate_row,
     refine_row,
+    refine_with_bias_row,
 )
 from avtflock.model.controllers import ObstacleArrays, controller_command, controller_prepare
 from avtflock.model.flocking import FlockingRecord
@@ -384,6 +385,10 @@ def _run_chunk_impl(
                         anchors, use_v, m, bx, by, mr.refine_iterations, huber,
                         mr.huber_scale,
                     )  # fmt: skip
+                if ok and mr.range_bias:
+                    bx, by, _ = refine_with_bias_row(
+                        anchors, use_v, m, bx, by, mr.refine_iterations, huber, mr.huber_scale
+                    )
                 if ok:
                     belief[i, 0] = bx
                     belief[i, 1] = by

@@ -453,6 +453,7 @@ def scenario_records(scenario: Scenario) -> _loop.Records:
             REFINE_CODES[e.refine],
             int(e.refine_iterations),
             float(e.huber_scale),
+            bool(e.range_bias),
         ),  # fmt: skip
         estimator_params=registry.parameter_record(estimator_sections(scenario), s.range),
     )

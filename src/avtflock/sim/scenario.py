@@ -153,6 +153,11 @@ class EstimatorSettings:
         Huber with scale ``huber_scale`` (iteratively reweighted).
     refine_iterations : int, 1 … 100
     huber_scale : float > 0, m (from a scenario file: 1.345 × the range noise σ unless set)
+    range_bias : bool
+        Range-level kinds only: then also estimate a range bias common to all of a robot's
+        links, by Gauss–Newton on (x, y, b) with ≥ 4 anchors
+        (:func:`~avtflock.estimation.multilateration.refine_with_bias_row`; after
+        ``refine``, with its iterations and Huber scale). Real UWB ranges are biased.
     """
 
     kind: EstimatorKind = "avt"
@@ -161,6 +166,7 @@ class EstimatorSettings:
     refine: RefineKind = "none"
     refine_iterations: Annotated[int, STRICT, Ge(1), Le(100)] = 5
     huber_scale: Annotated[float, Gt(0)] = 0.05
+    range_bias: bool = False
 
 
 def _estimator_class() -> type:

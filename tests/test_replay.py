@@ -1,0 +1,174 @@
+"""avtflock replay: a simulated run exported as a range log and replayed reproduces the run's
+estimates (replay and engine share their kernels); the libRSF log's numbers; the CLI."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from avtflock import load_scenario, simulate
+from avtflock.experiments import replay as rp
+from avtflock.io.export import rangelog_of
+from avtflock.io.rangelog import read_librsf, read_rangelog, write_rangelog
+from tests.helpers import run_cli
+
+DATA = Path(__file__).parent / "data" / "librsf-indoor-uwb"
+LIBRSF = DATA / "Indoor_UWB_Input.txt"
+
+# 40 s of the paper with robot 3 losing GPS at 20 s: GPS loss, multilateration with
+# 5 then 4 anchors, every sample recorded (a range log needs every step).
+SHORT = {
+    "simulation.duration": 40.0,
+    "simulation.record_dt": 0.02,
+    "simulation.settle_time": 10.0,
+    "sensors.gps.lost_at": {"3": 20.0},
+}
+
+
+@pytest.fixture(scope="module", params=["raw", "avt", "kf", "ekf"])
+def exported(request, tmp_path_factory):
+    kind = request.param
+    overrides = {**SHORT, "estimator.kind": kind}
+    if kind == "raw":
+        overrides["estimator.refine"] = "gauss-newton"
+    sc = load_scenario("paper", overrides)
+    result = simulate(sc, seed=3)
+    path = write_rangelog(rangelog_of(result), tmp_path_factory.mktemp(kind) / "log")
+    return result, read_rangelog(path)
+
+
+def test_export_then_replay_reproduces_the_runs_estimates(exported) -> None:
+    """Every estimate of every robot without GPS, at every step, to 1e-9 m."""
+    result, log = exported
+    rep = rp.replay_log(log, result.scenario)
+    k = np.rint(rep.t / result.scenario.simulation.dt).astype(int)
+    assert np.array_equal(result.t[k], rep.t)  # one sample per step
+    robot = rep.robot - 1
+    sim = result.q_belief[k, robot]
+    estimated = ~result.gps[k, robot]
+    assert estimated[rep.robot == 6].sum() == 2001  # robot 6 all along
+    assert estimated[rep.robot == 3].sum() == 1001  # robot 3 from 20 s on
+    assert np.all(np.isfinite(rep.xy[estimated]))
+    np.testing.assert_allclose(rep.xy[estimated], sim[estimated], rtol=0, atol=1e-9)
+    modes = result.mode[k, robot]
+    np.testing.assert_array_equal(rep.mode, modes)
+
+
+def test_range_log_of_a_run_knows_what_the_robots_knew(exported) -> None:
+    result, log = exported
+    assert log.meta["gps_timeout"] == pytest.approx(0.01)
+    assert set(log.meta["start"]) == {str(i) for i in range(1, 7)}
+    assert 6 not in set(log.gps_robot.tolist())  # robot 6 never has GPS
+    assert log.gps_t[log.gps_robot == 3].max() < 20.0
+    assert log.offset == result.scenario.robots.offset
+
+
+def test_export_needs_every_step(tmp_path) -> None:
+    from avtflock.errors import InputError
+
+    sc = load_scenario("paper", {"simulation.duration": 1.0})
+    with pytest.raises(InputError, match="record_dt"):
+        rangelog_of(simulate(sc, seed=0))
+
+
+# --- the libRSF log --------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def librsf():
+    log = read_librsf(LIBRSF)
+    return log, rp.prepare(log)
+
+
+def _rmse(librsf, kind: str, sets: dict | None = None, defaults: bool = True) -> float:
+    log, p = librsf
+    sc, _ = rp.scenario_for(log, p, kind, "paper", sets or {}, use_log_defaults=defaults)
+    return rp.score(log, rp.replay_log(log, sc, p))["position_rmse_m"]
+
+
+def test_raw_matches_the_independent_latest_range_least_squares(librsf) -> None:
+    """An independent script (data README): latest range per anchor + eq. 18-20: 0.215 m."""
+    assert _rmse(librsf, "raw") == pytest.approx(0.215, abs=0.001)
+
+
+def test_a_common_range_bias_state_recovers_most_of_the_bias(librsf) -> None:
+    """(x, y, b) Gauss–Newton with 4 anchors: the issue's plain-script 0.152 m."""
+    got = _rmse(librsf, "raw", {"estimator.range_bias": True})
+    assert got == pytest.approx(0.152, abs=0.003)
+
+
+def test_the_papers_avt_tuning_is_3_5_times_worse_than_raw_and_log_defaults_help(librsf) -> None:
+    paper = _rmse(librsf, "avt", defaults=False)
+    assert 0.75 <= paper <= 0.80  # data README: 0.76-0.80 m
+    assert _rmse(librsf, "avt") < 0.6 * paper
+
+
+def test_log_defaults_never_read_the_truth(librsf) -> None:
+    log, p = librsf
+    from dataclasses import replace
+
+    blind = replace(log, truth_t=log.truth_t[:0], truth_robot=log.truth_robot[:0],
+                    truth_xy=log.truth_xy[:0], truth_theta=log.truth_theta[:0])  # fmt: skip
+    assert rp.log_defaults(blind, p) == rp.log_defaults(log, p)
+
+
+def test_link_residuals_show_the_positive_uwb_bias(librsf) -> None:
+    log, _ = librsf
+    links = rp.link_residuals(log)
+    assert set(links) == {"0->105", "0->107", "0->108", "0->109"}
+    for d in links.values():
+        assert 0.05 < d["bias_m"] < 0.17 and 0.04 < d["sigma_m"] < 0.17
+        assert 0.0 <= d["outlier_fraction"] < 0.1
+
+
+def test_replay_cli_writes_tables_and_figures(tmp_path) -> None:
+    out = tmp_path / "r"
+    proc = run_cli("replay", str(LIBRSF), "--estimators", "raw,ekf", "--out", str(out))
+    assert proc.returncode == 0, proc.stderr
+    assert "log defaults" in proc.stderr and "start point taken from the truth" in proc.stderr
+    metrics = json.loads((out / "metrics.json").read_text())
+    raw = metrics["estimators"]["raw"]
+    assert raw["position_rmse_m"] == pytest.approx(0.215, abs=0.001)
+    assert set(raw["robots"]) == {"0"}
+    assert set(metrics["links"]) == {"0->105", "0->107", "0->108", "0->109"}
+    header = (out / "compare.csv").read_text().splitlines()[0].split(",")
+    assert header[:2] == ["estimator", "position_rmse_m"] and "us_per_reading" in header
+    for name in ("trajectory.png", "error.png", "residuals.png", "compare.png"):
+        assert (out / name).read_bytes()[:4] == b"\x89PNG"
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["/nonexistent/log.txt"], "no such file"),
+        ([str(LIBRSF), "--estimator", "nope"], "--estimator 'nope'"),
+        ([str(LIBRSF), "--estimator", "cooperative"], "--estimator 'cooperative'"),
+        ([str(LIBRSF), "--set", "estimator.avt.delta_max=-1"], "estimator.avt.delta_max"),
+    ],
+)
+def test_replay_cli_bad_input_is_one_line_and_exit_2(tmp_path, args, needle) -> None:
+    proc = run_cli("replay", *args, "--out", str(tmp_path / "o"), "--no-plots")
+    assert proc.returncode == 2, proc.stderr
+    assert needle in proc.stderr and "Traceback" not in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) <= 3  # notes may precede the one error line
+
+
+def test_a_log_without_truth_replays_without_error_metrics(tmp_path) -> None:
+    log = read_librsf(LIBRSF, truth_path=None)
+    from dataclasses import replace
+
+    blind = replace(log, truth_t=log.truth_t[:0], truth_robot=log.truth_robot[:0],
+                    truth_xy=log.truth_xy[:0], truth_theta=log.truth_theta[:0],
+                    meta={**log.meta, "start": {"0": [1.65, 2.22]}})  # fmt: skip
+    d = write_rangelog(blind, tmp_path / "blind")
+    proc = run_cli("replay", str(d), "--estimator", "raw", "--out", str(tmp_path / "o"))
+    assert proc.returncode == 0, proc.stderr
+    assert "no truth in the log" in proc.stderr
+    metrics = json.loads((tmp_path / "o" / "metrics.json").read_text())
+    assert metrics["has_truth"] is False
+    assert "position_rmse_m" not in metrics["estimators"]["raw"]
+    assert not math.isnan(metrics["estimators"]["raw"]["us_per_reading"])
