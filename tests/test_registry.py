@@ -14,11 +14,14 @@ from avtflock.sensing.ranging import RangeSensorParams
 
 
 def test_the_estimators_in_report_order_with_unique_names():
-    assert registry.ESTIMATOR_KINDS == ("raw", "avt", "mean", "median", "kf", "ekf", "cooperative")
+    assert registry.ESTIMATOR_KINDS == (
+        "raw", "avt", "mean", "median", "kf", "ekf", "cooperative", "pose-ekf"
+    )  # fmt: skip
     assert sorted(registry.KIND_CODES.values()) == list(range(len(registry.ESTIMATORS)))
-    assert set(registry.RANGE_LEVEL_KINDS) | set(registry.POSITION_LEVEL_KINDS) == set(
-        registry.ESTIMATOR_KINDS
-    )
+    levels = (registry.RANGE_LEVEL_KINDS, registry.POSITION_LEVEL_KINDS, registry.POSE_LEVEL_KINDS)
+    assert sum(len(k) for k in levels) == len(registry.ESTIMATOR_KINDS)
+    assert set().union(*levels) == set(registry.ESTIMATOR_KINDS)
+    assert registry.POSE_LEVEL_KINDS == ("pose-ekf",)
     assert registry.get("kf").level == "range"
     with pytest.raises(KeyError, match="one of raw, avt"):
         registry.get("kalman")
@@ -30,6 +33,7 @@ def test_sections_and_their_parameter_classes():
         "moving": registry.get("mean").params,
         "kf": registry.get("kf").params,
         "ekf": registry.get("ekf").params,
+        "pose_ekf": registry.get("pose-ekf").params,
     }
     assert registry.get("median").params is registry.get("mean").params  # one shared table
 

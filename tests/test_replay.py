@@ -29,7 +29,7 @@ SHORT = {
 }
 
 
-@pytest.fixture(scope="module", params=["raw", "avt", "kf", "ekf"])
+@pytest.fixture(scope="module", params=["raw", "avt", "kf", "ekf", "pose-ekf"])
 def exported(request, tmp_path_factory):
     kind = request.param
     overrides = {**SHORT, "estimator.kind": kind}

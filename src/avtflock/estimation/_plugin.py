@@ -15,6 +15,10 @@ The step loop knows three levels of estimator and nothing else about them:
     (N, 3)), predicted with odometry, ``predict(cov, i, theta, dt, offset, p)``, and updated
     with each range, ``update(mean, cov, i, ax, ay, anchor_cov, j, anchor_is_estimate,
     reading, p)`` (anchor_cov[j] is the anchor's covariance when it is itself an estimate).
+``"pose"``
+    A Gaussian belief over the robot's offset point, heading and a common range bias
+    (:mod:`avtflock.estimation.pose_ekf`, the only one): it does not use the robot's heading,
+    it estimates it from odometry and ranges. The loops call its kernels directly.
 
 ``p`` is one record holding every registered estimator's parameters, one field per TOML
 section (``p.avt.delta_min`` is ``estimator.avt.delta_min``); a kernel reads its own
@@ -28,7 +32,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Literal
 
-Level = Literal["raw", "range", "position"]
+Level = Literal["raw", "range", "position", "pose"]
 
 
 def _no_state(params: Any) -> int:
@@ -82,8 +86,8 @@ class Estimator:
     ranges_to_estimates: bool = False
 
     def __post_init__(self) -> None:
-        if self.level not in ("raw", "range", "position"):
-            raise ValueError(f"{self.name}: level must be raw, range or position")
+        if self.level not in ("raw", "range", "position", "pose"):
+            raise ValueError(f"{self.name}: level must be raw, range, position or pose")
         needs = {"range": ("start", "update"), "position": ("update", "predict")}
         for name in needs.get(self.level, ()):
             if getattr(self, name) is None:

@@ -26,7 +26,9 @@ from avtflock.estimation.registry import (
     get,
 )
 
-LEVEL_RAW, LEVEL_RANGE, LEVEL_POSITION = (LEVEL_CODES[k] for k in ("raw", "range", "position"))
+LEVEL_RAW, LEVEL_RANGE, LEVEL_POSITION, LEVEL_POSE = (
+    LEVEL_CODES[k] for k in ("raw", "range", "position", "pose")
+)
 
 
 class EstimatorRecord(NamedTuple):

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from avtflock.estimation import avt, ekf, rangefilters
+from avtflock.estimation import avt, ekf, pose_ekf, rangefilters
 from avtflock.estimation._plugin import Estimator
 
 ESTIMATORS: tuple[Estimator, ...] = (
@@ -24,17 +24,22 @@ ESTIMATORS: tuple[Estimator, ...] = (
     rangefilters.RANGE_KF,
     ekf.EKF,
     ekf.COOPERATIVE,
+    pose_ekf.POSE_EKF,
 )
 
 #: Every estimator name, in registry order.
 ESTIMATOR_KINDS: tuple[str, ...] = tuple(e.name for e in ESTIMATORS)
 #: Range-level estimators (a filter per range channel, or none: raw), then multilateration.
-RANGE_LEVEL_KINDS: tuple[str, ...] = tuple(e.name for e in ESTIMATORS if e.level != "position")
+RANGE_LEVEL_KINDS: tuple[str, ...] = tuple(
+    e.name for e in ESTIMATORS if e.level in ("raw", "range")
+)
 #: Position-level estimators: a filter over the robot's position, fed with ranges and odometry.
 POSITION_LEVEL_KINDS: tuple[str, ...] = tuple(e.name for e in ESTIMATORS if e.level == "position")
+#: Pose-level estimators: position, heading (no compass) and range bias, with odometry.
+POSE_LEVEL_KINDS: tuple[str, ...] = tuple(e.name for e in ESTIMATORS if e.level == "pose")
 #: The code of each estimator in the compiled loop.
 KIND_CODES: dict[str, int] = {e.name: code for code, e in enumerate(ESTIMATORS)}
-LEVEL_CODES: dict[str, int] = {"raw": 0, "range": 1, "position": 2}
+LEVEL_CODES: dict[str, int] = {"raw": 0, "range": 1, "position": 2, "pose": 3}
 
 
 def get(name: str) -> Estimator:

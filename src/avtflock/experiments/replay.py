@@ -193,6 +193,7 @@ def log_defaults(log: RangeLog, p: Prepared) -> dict[str, Any]:
         out["estimator.avt.tolerance"] = 0.5 * sigma
         out["sensors.range.noise_std"] = sigma
         out["estimator.ekf.measurement_variance"] = float(var)
+        out["estimator.pose_ekf.measurement_variance"] = float(var)
         out["estimator.kf.measurement_variance"] = float(var)
     return out
 

@@ -31,6 +31,7 @@ import tomli_w
 from pydantic import TypeAdapter, ValidationError
 
 from avtflock.errors import InputError
+from avtflock.estimation import registry
 from avtflock.estimation.registry import RANGE_LEVEL_KINDS
 from avtflock.model.obstacles import Circle
 from avtflock.model.reference import PointSegment, WaypointSegment
@@ -186,6 +187,10 @@ DERIVED_KEYS: dict[str, tuple[str, Callable[[Scenario], float]]] = {
     ),
     "estimator.kf.measurement_variance": ("sensors.range.noise_std²", _range_variance),
     "estimator.ekf.measurement_variance": (
+        "sensors.range.noise_std² + sensors.gps.noise_std²",
+        _range_gps_variance,
+    ),
+    "estimator.pose_ekf.measurement_variance": (
         "sensors.range.noise_std² + sensors.gps.noise_std²",
         _range_gps_variance,
     ),
@@ -469,6 +474,26 @@ def _warn_doubtful(sc: Scenario) -> None:
             "the raw ranges (keep delta_min <= 0.2 x noise_std)",
             ScenarioWarning,
             stacklevel=3,
+        )
+    _warn_ranging_schedule(sc)
+
+
+def _warn_ranging_schedule(sc: Scenario) -> None:
+    """Ranging slower than the estimator expects: channels that restart, raw without ranges."""
+    rng, dt, kind = sc.sensors.range, sc.simulation.dt, sc.estimator.kind
+    robin = rng.schedule == "round-robin"
+    level = registry.get(kind).level
+    if robin and level == "raw":
+        _warn(
+            f'sensors.range.schedule = "round-robin" reads one partner per slot, but estimator.'
+            f"kind = {kind!r} multilaterates one step's readings: robots dead-reckon throughout"
+        )
+    gap = max(dt, 1.0 / rng.rate_hz) * (rng.max_anchors if robin else 1)
+    if level == "range" and gap >= sc.estimator.reset_after:
+        _warn(
+            f"sensors.range: a partner is read every {'up to ' * robin}{gap:g} s (rate_hz, "
+            f"schedule), not less than estimator.reset_after = {sc.estimator.reset_after} s: "
+            "range channels restart at every reading"
         )
 
 

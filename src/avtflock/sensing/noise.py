@@ -37,6 +37,14 @@ STREAM_DROPOUT = 2
 STREAM_GPS_X = 3
 STREAM_GPS_Y = 5
 STREAM_ODOMETRY = 7  # j = 0: forward speed, j = 1: turn rate
+STREAM_RANGE_BIAS = 9  # constant bias of link {i, j}: step 0, (min, max) of the pair
+STREAM_OUTLIER = 11  # uniform: does reading (k, i, j) carry an NLOS excess?
+STREAM_OUTLIER_SIZE = 12  # uniform: the excess's exponential draw
+STREAM_ODOMETRY_SCALE = 13  # constant wheel-scale error of robot i: step 0, j = 0
+# Student-t range noise: attempt m of the χ² (gamma) draw of reading (k, i, j) uses the
+# normal of streams STREAM_STUDENT_GAMMA + 3m (and + 1) and the uniform of + 3m + 2; the
+# streams from STREAM_STUDENT_GAMMA on (ranging.STUDENT_MAX_ATTEMPTS attempts) are reserved.
+STREAM_STUDENT_GAMMA = 1000
 TWO_POW_53 = float(2**53)
 
 

@@ -21,20 +21,25 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from numbers import Integral, Real
 from types import MappingProxyType
-from typing import Annotated, NamedTuple
+from typing import Annotated, Literal, NamedTuple
 
 import numpy as np
 from annotated_types import Ge, Gt, Le, Lt
 from numpy.typing import NDArray
 
 from avtflock._jit import kernel
-from avtflock.model.limits import STRICT
+from avtflock.model.limits import INF_ALLOWED, STRICT
 from avtflock.sensing.noise import (
     STREAM_DROPOUT,
     STREAM_GPS_X,
     STREAM_GPS_Y,
     STREAM_ODOMETRY,
+    STREAM_ODOMETRY_SCALE,
+    STREAM_OUTLIER,
+    STREAM_OUTLIER_SIZE,
+    STREAM_RANGE_BIAS,
     STREAM_RANGE_NOISE,
+    STREAM_STUDENT_GAMMA,
     counter_normal,
     counter_uniform,
 )
@@ -48,6 +53,8 @@ __all__ = [
     "gps_fix",
     "odometry_reading",
     "range_reading",
+    "ranging_slot",
+    "round_robin_select",
     "select_nearest",
     "sensor_record",
 ]
@@ -77,6 +84,43 @@ class RangeSensorParams:
         true distance, ties by index; with ``preferred`` partners — GPS robots, for the
         cooperative estimator — first) — a bound real ranging radios have, and what keeps a
         large swarm's estimation O(N). Dropout applies after this selection.
+    bias_mean : float, default 0.0
+        Mean in m of the constant bias of a link (e.g. antenna delay).
+    bias_std : float ≥ 0, default 0.0
+        Spread in m of the link biases: link {i, j} reads ``b_ij = bias_mean + bias_std ·
+        z_ij`` too long, z_ij a standard normal drawn once per run (the same at every step,
+        the same for i → j and j → i, another for every link and seed).
+    noise : {"gaussian", "student-t"}, default "gaussian"
+        Distribution of the additive noise; "student-t": heavy-tailed, a Student-t variate of
+        ``dof`` degrees of freedom scaled so that its standard deviation is ``noise_std``
+        (``t · sqrt((dof − 2) / dof)``; t = z · sqrt(dof / V), z the Gaussian draw of the same
+        reading, V ~ χ²_dof by Marsaglia–Tsang).
+    dof : float > 2, default 4.0
+        Degrees of freedom of the "student-t" noise (unused when Gaussian).
+    outlier_prob : float in [0, 1), default 0.0
+        Probability that a reading is a non-line-of-sight outlier, independently per reading.
+    outlier_mean : float > 0, default 0.5
+        Mean in m of an outlier's excess: it reads ``Exponential(outlier_mean)`` too long.
+    resolution : float ≥ 0, default 0.0
+        Readings are rounded to the nearest multiple of this, in m (halves up; 0: not rounded).
+    rate_hz : float > 0, default inf
+        Ranging rate in Hz (inf, the default: every step). Every robot ranges at step 0 and at
+        the steps where ``floor(t · rate_hz)`` increments (t = k · dt; the same phase for all
+        robots), i.e. every ``1 / rate_hz`` s when that is a multiple of dt, else at the first
+        step after each multiple; a rate ≥ 1 / dt ranges every step. Between ranging steps a
+        robot has no new reading (its range channels hold their last value).
+    schedule : {"all", "round-robin"}, default "all"
+        "all": a robot reads all of its selected partners in a ranging slot; "round-robin": it
+        reads one of them (a UWB radio ranges one partner at a time), the ``(s mod n)``-th in
+        increasing robot index of its n selected partners, s the number of ranging slots
+        before this one (the step with ``rate_hz`` unset) — so with an unchanged selection each
+        partner is read once every n slots.
+
+    Notes
+    -----
+    A reading is ``max(0, d + σ ε + b_ij + e)``, rounded to ``resolution``, or lost
+    (dropout): ε the unit-variance noise, e the outlier excess (0 but with
+    ``outlier_prob``).
 
     References
     ----------
@@ -87,6 +131,15 @@ class RangeSensorParams:
     max_range: Annotated[float, Gt(0)] = 5.0
     dropout: Annotated[float, Ge(0), Lt(1)] = 0.0
     max_anchors: Annotated[int, STRICT, Ge(1)] = 8
+    bias_mean: float = 0.0
+    bias_std: Annotated[float, Ge(0)] = 0.0
+    noise: Literal["gaussian", "student-t"] = "gaussian"
+    dof: Annotated[float, Gt(2)] = 4.0
+    outlier_prob: Annotated[float, Ge(0), Lt(1)] = 0.0
+    outlier_mean: Annotated[float, Gt(0)] = 0.5
+    resolution: Annotated[float, Ge(0)] = 0.0
+    rate_hz: Annotated[float, INF_ALLOWED, Gt(0)] = math.inf
+    schedule: Literal["all", "round-robin"] = "all"
 
 
 @dataclass(frozen=True)
@@ -143,16 +196,24 @@ class OdometryParams:
         Standard deviation in m/s of the Gaussian noise on the measured forward speed.
     omega_noise_std : float ≥ 0, default 0.0
         Standard deviation in rad/s of the Gaussian noise on the measured turn rate.
+    scale_std : float ≥ 0, default 0.0
+        Spread of the wheel-scale error: robot i measures ``(1 + s_i) · v`` (then the noise),
+        s_i ~ N(0, scale_std²) drawn once per robot and run (dimensionless; 0.01 = 1 %).
+    omega_bias : float, default 0.0
+        Constant in rad/s added to every robot's measured turn rate (a gyro bias: the
+        dead-reckoned heading drifts, when the heading is estimated from odometry).
 
     Notes
     -----
     Dead reckoning (every estimator, when it has too few anchors) and the EKF's prediction
-    integrate the *measured* inputs; the heading is taken as known (compass). With both zero
-    dead reckoning is exact. The paper does not model odometry.
+    integrate the *measured* inputs; the heading is taken as known (compass). With all four
+    zero dead reckoning is exact. The paper does not model odometry.
     """
 
     v_noise_std: Annotated[float, Ge(0)] = 0.0
     omega_noise_std: Annotated[float, Ge(0)] = 0.0
+    scale_std: Annotated[float, Ge(0)] = 0.0
+    omega_bias: float = 0.0
 
 
 def _frozen_times(name: str, value: object) -> np.ndarray:
@@ -330,8 +391,14 @@ class GPSSchedule:
         return (self.available_from <= t) & (t < self.available_until)
 
 
+#: Most attempts of the gamma draw of a Student-t reading (Marsaglia–Tsang accepts > 95 % of
+#: attempts for a shape ≥ 1: a draw needing more has probability < 1e-40).
+STUDENT_MAX_ATTEMPTS = 32
+
+
 class SensorRecord(NamedTuple):
-    """The sensor parameters the compiled kernels take (:func:`sensor_record`)."""
+    """The sensor parameters the compiled kernels take (:func:`sensor_record`); the fields
+    after ``odometry_omega_std`` default to their feature being off."""
 
     range_noise_std: float
     max_range: float
@@ -340,6 +407,16 @@ class SensorRecord(NamedTuple):
     gps_noise_std: float
     odometry_v_std: float
     odometry_omega_std: float
+    range_bias_mean: float = 0.0
+    range_bias_std: float = 0.0
+    range_t_dof: float = 0.0  # Student-t degrees of freedom; 0: Gaussian noise
+    outlier_prob: float = 0.0
+    outlier_mean: float = 0.5
+    range_resolution: float = 0.0
+    range_rate_hz: float = math.inf  # inf: every step
+    round_robin: bool = False
+    odometry_scale_std: float = 0.0
+    odometry_omega_bias: float = 0.0
 
 
 def sensor_record(
@@ -349,7 +426,11 @@ def sensor_record(
     return SensorRecord(
         float(ranges.noise_std), float(ranges.max_range), float(ranges.dropout),
         int(ranges.max_anchors), float(gps.noise_std), float(odometry.v_noise_std),
-        float(odometry.omega_noise_std),
+        float(odometry.omega_noise_std), float(ranges.bias_mean), float(ranges.bias_std),
+        float(ranges.dof) if ranges.noise == "student-t" else 0.0, float(ranges.outlier_prob),
+        float(ranges.outlier_mean), float(ranges.resolution), float(ranges.rate_hz),
+        ranges.schedule == "round-robin", float(odometry.scale_std),
+        float(odometry.omega_bias),
     )  # fmt: skip
 
 
@@ -381,16 +462,115 @@ def select_nearest(
         selected[a] = rank < max_anchors
 
 
+@kernel
+def ranging_slot(k: int, dt: float, sr: SensorRecord):
+    """Whether robots range at step k, and the slot counter s (ranging slots before this one):
+    every step (s = k) when ``rate_hz · dt ≥ 1`` (``rate_hz`` unset: inf), else at k = 0 and
+    where ``s = floor(k·dt·rate_hz)`` increments (1e-9 guards the rounding of k·dt·rate)."""
+    rate = sr.range_rate_hz
+    if rate * dt >= 1.0:
+        return True, k
+    s = int(math.floor(k * dt * rate + 1e-9))
+    if k == 0:
+        return True, 0
+    return s > int(math.floor((k - 1) * dt * rate + 1e-9)), s
+
+
+@kernel
+def round_robin_select(
+    cand_j: NDArray[np.int64], ncand: int, selected: NDArray[np.bool_], slot: int
+) -> None:
+    """Keep in ``selected[:ncand]`` one of the n selected candidates: the ``(slot mod n)``-th
+    in increasing robot index ``cand_j`` (one two-way ranging exchange per slot)."""
+    n_sel = 0
+    for a in range(ncand):
+        if selected[a]:
+            n_sel += 1
+    if n_sel <= 1:
+        return
+    want = slot % n_sel
+    keep = -1
+    for a in range(ncand):
+        if not selected[a]:
+            continue
+        rank = 0  # selected candidates of lower robot index
+        for b in range(ncand):
+            if selected[b] and cand_j[b] < cand_j[a]:
+                rank += 1
+        if rank == want:
+            keep = a
+            break
+    for a in range(ncand):
+        selected[a] = a == keep
+
+
+@kernel
+def student_t_unit(key: np.uint64, k: int, i: int, j: int, z: float, dof: float) -> float:
+    """A unit-variance Student-t variate of ``dof`` (> 2) degrees of freedom for reading
+    (k, i, j): ``z · sqrt((dof − 2) / V)``, z the reading's standard normal, V ~ χ²_dof = 2 G,
+    G ~ Gamma(dof/2, 1) by Marsaglia & Tsang (2000) on counter-based draws of (k, i, j), one
+    stream triple per attempt (shape > 1: no boost needed)."""
+    d = 0.5 * dof - 1.0 / 3.0
+    c = 1.0 / math.sqrt(9.0 * d)
+    g = d  # fallback after STUDENT_MAX_ATTEMPTS rejections (probability < 1e-40)
+    for m in range(STUDENT_MAX_ATTEMPTS):
+        x = counter_normal(key, STREAM_STUDENT_GAMMA + 3 * m, k, i, j)
+        v = 1.0 + c * x
+        if v <= 0.0:
+            continue
+        v = v * v * v
+        u = counter_uniform(key, STREAM_STUDENT_GAMMA + 3 * m + 2, k, i, j)
+        if u < 1.0 - 0.0331 * x * x * x * x or u <= 0.0:
+            g = d * v
+            break
+        if math.log(u) < 0.5 * x * x + d * (1.0 - v + math.log(v)):
+            g = d * v
+            break
+    return z * math.sqrt((dof - 2.0) / (2.0 * g))
+
+
+@kernel(inline="always")
+def link_bias(key: np.uint64, i: int, j: int, sr: SensorRecord) -> float:
+    """The constant bias b_ij = bias_mean + bias_std · z of link {i, j} (z: step 0, the pair
+    in increasing order — the same both ways and at every step)."""
+    if sr.range_bias_std == 0.0:
+        return sr.range_bias_mean
+    return sr.range_bias_mean + sr.range_bias_std * counter_normal(
+        key, STREAM_RANGE_BIAS, 0, min(i, j), max(i, j)
+    )
+
+
+@kernel(inline="always")
+def outlier_excess(key: np.uint64, k: int, i: int, j: int, sr: SensorRecord) -> float:
+    """The NLOS excess of reading (k, i, j): ``−outlier_mean · log(1 − u')`` (exponential)
+    with probability ``outlier_prob`` (u < outlier_prob), else 0."""
+    if sr.outlier_prob > 0.0 and counter_uniform(key, STREAM_OUTLIER, k, i, j) < sr.outlier_prob:
+        return -sr.outlier_mean * math.log1p(-counter_uniform(key, STREAM_OUTLIER_SIZE, k, i, j))
+    return 0.0
+
+
 @kernel(inline="always")
 def range_reading(
     key: np.uint64, k: int, i: int, j: int, distance: float, sr: SensorRecord
 ) -> float:
-    """Robot i's reading of its distance to j at step k: max(0, d_ij + σ z_ij), or NaN when
-    dropped (u_ij < dropout); z, u are the counter-based draws of (k, i, j) (paper §4.1-4.3)."""
+    """Robot i's reading of its distance to j at step k: max(0, d_ij + σ ε + b_ij + e),
+    rounded to ``range_resolution``, or NaN when dropped (u_ij < dropout); ε is z_ij (Gaussian)
+    or a unit-variance Student-t built on it, b_ij the link bias, e the outlier excess; all
+    counter-based draws of (k, i, j) (paper §4.1-4.3; :class:`RangeSensorParams`)."""
     if sr.dropout > 0.0 and counter_uniform(key, STREAM_DROPOUT, k, i, j) < sr.dropout:
         return np.nan
     z = counter_normal(key, STREAM_RANGE_NOISE, k, i, j)
-    return max(0.0, distance + sr.range_noise_std * z)
+    if sr.range_t_dof > 0.0:
+        z = student_t_unit(key, k, i, j, z, sr.range_t_dof)
+    r = distance + sr.range_noise_std * z
+    if sr.range_bias_mean != 0.0 or sr.range_bias_std != 0.0:
+        r += link_bias(key, i, j, sr)
+    if sr.outlier_prob > 0.0:
+        r += outlier_excess(key, k, i, j, sr)
+    r = max(0.0, r)
+    if sr.range_resolution > 0.0:
+        r = sr.range_resolution * math.floor(r / sr.range_resolution + 0.5)
+    return r
 
 
 @kernel(inline="always")
@@ -403,9 +583,15 @@ def gps_fix(key: np.uint64, k: int, i: int, x: float, y: float, sr: SensorRecord
 
 @kernel(inline="always")
 def odometry_reading(key: np.uint64, k: int, i: int, v: float, w: float, sr: SensorRecord):
-    """Robot i's odometry at step k: its applied [v, ω] plus N(0, σ_v²), N(0, σ_ω²) noise."""
+    """Robot i's odometry at step k of its applied [v, ω]: ``(1 + s_i) v + σ_v z_v`` and
+    ``ω + ω_bias + σ_ω z_ω`` (s_i ~ N(0, scale_std²) once per robot: step 0, stream
+    STREAM_ODOMETRY_SCALE; z counter-based normals of (k, i))."""
+    if sr.odometry_scale_std > 0.0:
+        v *= 1.0 + sr.odometry_scale_std * counter_normal(key, STREAM_ODOMETRY_SCALE, 0, i, 0)
     if sr.odometry_v_std > 0.0:
         v += sr.odometry_v_std * counter_normal(key, STREAM_ODOMETRY, k, i, 0)
     if sr.odometry_omega_std > 0.0:
         w += sr.odometry_omega_std * counter_normal(key, STREAM_ODOMETRY, k, i, 1)
+    if sr.odometry_omega_bias != 0.0:
+        w += sr.odometry_omega_bias
     return v, w

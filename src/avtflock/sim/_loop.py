@@ -25,6 +25,7 @@ from numba import prange
 
 from avtflock._jit import kernel
 from avtflock.estimation.channels import (
+    LEVEL_POSE,
     LEVEL_POSITION,
     LEVEL_RANGE,
     LEVEL_RAW,
@@ -39,6 +40,7 @@ from avtflock.estimation.multilateration import (
     refine_row,
     refine_with_bias_row,
 )
+from avtflock.estimation.pose_ekf import pose_ekf_fix, pose_predict, pose_update
 from avtflock.model.controllers import ObstacleArrays, controller_command, controller_prepare
 from avtflock.model.flocking import FlockingRecord
 from avtflock.model.unicycle import UnicycleRecord, integrate_row, offset_inputs, offset_point
@@ -47,6 +49,8 @@ from avtflock.sensing.ranging import (
     gps_fix,
     odometry_reading,
     range_reading,
+    ranging_slot,
+    round_robin_select,
     select_nearest,
 )
 from avtflock.sim._cells import build_cells, cell_walk, sort_by_key
@@ -86,6 +90,8 @@ class State(NamedTuple):
     last_seen: np.ndarray  # (N, C) time of each channel's last reading, s
     chan_buf: np.ndarray  # (N, C, B) state of each channel's range filter
     cov: np.ndarray  # (N, 3) EKF covariance [P_xx, P_xy, P_yy]
+    pose_state: np.ndarray  # (N, 4) pose EKF [x, y, θ, b]; (0, 4) for the other estimators
+    pose_cov: np.ndarray  # (N, 16) its covariance, row-major; (0, 16)
     slot_anchor: np.ndarray  # (N, S) anchor of each channel slot (cell mode); (N, 0) dense
 
 
@@ -161,7 +167,7 @@ def _record(
                 rec.range_measured[row, i, j] = read_v[i, a]
                 if er.level == LEVEL_RAW:
                     rec.range_filtered[row, i, j] = read_v[i, a]
-                elif er.level == LEVEL_POSITION:  # the range the estimate implies
+                elif er.level >= LEVEL_POSITION:  # the range the estimate implies
                     ax = fix[j, 0] if avail[j] else st.predicted[j, 0]
                     ay = fix[j, 1] if avail[j] else st.predicted[j, 1]
                     rec.range_filtered[row, i, j] = math.hypot(belief[i, 0] - ax, belief[i, 1] - ay)
@@ -219,6 +225,9 @@ def _run_chunk_impl(
     n = pose.shape[0]
     channels = er.level == LEVEL_RANGE
     pos_level = er.level == LEVEL_POSITION
+    pose_level = er.level == LEVEL_POSE
+    pose_state = st.pose_state
+    pose_cov = st.pose_cov
     refine = mr.refine > 0
     huber = mr.refine > 1
     gps_var = sr.gps_noise_std * sr.gps_noise_std
@@ -270,7 +279,9 @@ def _run_chunk_impl(
                 fix[i, 0] = np.nan
                 fix[i, 1] = np.nan
         # Ranging of GPS-denied robots to their nearest partners — GPS robots, and for the
-        # cooperative EKF the others after them — each reading into its range channel.
+        # cooperative EKF the others after them — each reading into its range channel — at the
+        # steps of the ranging rate, all selected partners or one of them (round-robin).
+        ranging_now, slot = ranging_slot(k, dt, sr)
         if use_cells:  # (dense runs visit all pairs: no cell list to build)
             _, g_starts, g_order, gx0, gy0, gcell, gnx, gny = build_cells(q, partner, sr.max_range)
         else:
@@ -281,7 +292,7 @@ def _run_chunk_impl(
             selected = selected_t[block]
             for i in range(block * n // n_blocks, (block + 1) * n // n_blocks):
                 n_read[i] = 0
-                if avail[i]:
+                if avail[i] or not ranging_now:
                     continue
                 ncand = 0
                 if use_cells:
@@ -302,6 +313,8 @@ def _run_chunk_impl(
                                 cand_d[ncand] = true
                                 ncand += 1
                 select_nearest(cand_j, cand_d, ncand, max_anchors, avail, selected)
+                if sr.round_robin:
+                    round_robin_select(cand_j, ncand, selected, slot)
                 for a in range(ncand):
                     if not selected[a]:
                         continue
@@ -336,8 +349,27 @@ def _run_chunk_impl(
                         cov[i, 0] = gps_var
                         cov[i, 1] = 0.0
                         cov[i, 2] = gps_var
+                    if pose_level:
+                        pose_ekf_fix(pose_state, pose_cov, i, fix[i, 0], fix[i, 1], gps_var)
                     continue
                 m = 0
+                if pose_level:  # pose EKF: sequential range updates, by anchor index
+                    for a in range(n_read[i]):
+                        use_j[m] = read_j[i, a]
+                        use_v[m] = read_v[i, a]
+                        m += 1
+                    sort_by_key(use_j, use_v, 0, m)
+                    used = 0
+                    for a in range(m):
+                        j = use_j[a]
+                        if pose_update(
+                            pose_state, pose_cov, i, fix[j, 0], fix[j, 1], use_v[a], params
+                        ):
+                            used += 1
+                    belief[i, 0] = pose_state[i, 0]
+                    belief[i, 1] = pose_state[i, 1]
+                    mode[i] = MODE_MULTILATERATION if used > 0 else MODE_DEAD_RECKONING
+                    continue
                 if pos_level:  # EKF: sequential range updates, by anchor index
                     for a in range(n_read[i]):
                         use_j[m] = read_j[i, a]
@@ -466,6 +498,14 @@ def _run_chunk_impl(
             predicted[i, 0], predicted[i, 1] = offset_point(
                 believed_pose[i, 0], believed_pose[i, 1], believed_pose[i, 2], ur.offset
             )
+        if pose_level:  # the pose EKF predicts with the odometry (its own heading)
+            for i in range(n):
+                pose_predict(
+                    pose_state, pose_cov, i, odometry[i, 0], odometry[i, 1], dt, ur.offset, params
+                )
+                if not avail[i]:
+                    predicted[i, 0] = pose_state[i, 0]
+                    predicted[i, 1] = pose_state[i, 1]
         if pos_level:  # EKF covariance prediction
             for i in range(n):
                 position_predict(cov, i, pose[i, 2], dt, ur.offset, er, params)

@@ -30,6 +30,7 @@ import numpy as np
 
 from avtflock._jit import kernel
 from avtflock.estimation.channels import (
+    LEVEL_POSE,
     LEVEL_POSITION,
     LEVEL_RANGE,
     LEVEL_RAW,
@@ -44,6 +45,7 @@ from avtflock.estimation.multilateration import (
     refine_row,
     refine_with_bias_row,
 )
+from avtflock.estimation.pose_ekf import pose_ekf_fix, pose_predict, pose_start, pose_update
 from avtflock.model.unicycle import integrate_row, offset_point
 from avtflock.sim._cells import sort_by_key
 
@@ -79,6 +81,9 @@ def replay_events(
     channels = er.level == LEVEL_RANGE
     raw = er.level == LEVEL_RAW
     pos_level = er.level == LEVEL_POSITION
+    pose_level = er.level == LEVEL_POSE
+    pstate = np.zeros((n if pose_level else 0, 4))
+    pcov = np.zeros((n if pose_level else 0, 16))
     refine = mr.refine > 0
     huber = mr.refine > 1
     est = np.empty((n, 2))
@@ -106,6 +111,10 @@ def replay_events(
         cov[i, 0] = initial_var
         cov[i, 1] = 0.0
         cov[i, 2] = initial_var
+        if pose_level:
+            pose_start(
+                pstate, pcov, i, start_pose[i, 0], start_pose[i, 1], start_pose[i, 2], params
+            )
     for e in range(ev_t.shape[0]):
         t = ev_t[e]
         i = ev_robot[e]
@@ -132,6 +141,8 @@ def replay_events(
             heading[i] = pose[0, 2]
         if pos_level and dt > 0.0:
             position_predict(cov, i, th if th == th else 0.0, dt, offset, er, params)
+        if pose_level and dt > 0.0 and odo[i, 0] == odo[i, 0]:
+            pose_predict(pstate, pcov, i, odo[i, 0], odo[i, 1], dt, offset, params)
         last_t[i] = t
         k = ev_odom[e]
         if k >= 0:
@@ -148,7 +159,7 @@ def replay_events(
                 last_seen[i, p] = t
             elif channels:
                 channel_step(chan_value, chan_buf, last_seen, i, p, z, t, er, params)
-            else:
+            else:  # position and pose level: updates after the prediction, by peer order
                 use_j[m] = p
                 use_v[m] = z
                 m += 1
@@ -160,7 +171,22 @@ def replay_events(
                 cov[i, 0] = gps_var
                 cov[i, 1] = 0.0
                 cov[i, 2] = gps_var
+            if pose_level:
+                pose_ekf_fix(pstate, pcov, i, fix_xy[i, 0], fix_xy[i, 1], gps_var)
             out_mode[e] = MODE_GPS
+        elif pose_level:
+            sort_by_key(use_j, use_v, 0, m)
+            used = 0
+            for a in range(m):
+                p = use_j[a]
+                ok, ax, ay = _peer_position(
+                    p, chan_xy, i, peer_robot, fix_t, fix_xy, t, gps_timeout
+                )
+                if ok and pose_update(pstate, pcov, i, ax, ay, use_v[a], params):
+                    used += 1
+            est[i, 0] = pstate[i, 0]
+            est[i, 1] = pstate[i, 1]
+            out_mode[e] = MODE_MULTILATERATION if used > 0 else MODE_DEAD_RECKONING
         elif pos_level:
             est[i, 0] = px
             est[i, 1] = py
@@ -212,6 +238,8 @@ def replay_events(
         out_xy[e, 1] = est[i, 1]
         for c in range(3):
             out_cov[e, c] = cov[i, c] if pos_level else np.nan
+        if pose_level:
+            out_cov[e, 0], out_cov[e, 1], out_cov[e, 2] = pcov[i, 0], pcov[i, 1], pcov[i, 5]
 
 
 @kernel(inline="always")

@@ -1,0 +1,257 @@
+"""Pose EKF of one robot without a compass: state s = [x, y, θ, b] (offset point, heading, a
+range bias common to all links), driven by odometry, updated by ranges with gating and Huber
+weights. The ``pose-ekf`` estimator; compiled kernels on robot i's rows.
+
+Motion (the offset point q of eq. (14) of a unicycle, eq. (13), (15); bias a random walk):
+
+    q̇ = [v cos θ − l ω sin θ, v sin θ + l ω cos θ],  θ̇ = ω,  ḃ = 0
+
+- Predict over Δt with the measured [v, ω] (Euler): s ← s + Δt f(s, u),
+  P ← F P Fᵀ + Δt² G Σ_u Gᵀ + Δt diag(q_p, q_p, q_θ, q_b), F = I + Δt ∂f/∂s, G = ∂f/∂u,
+  Σ_u = diag(σ_v², σ_ω²).
+- Update with a range z to an anchor a: h(s) = ‖q − a‖ + b, H = [(q − a)ᵀ/‖q − a‖, 0, 1],
+  S = H P Hᵀ + R, ν = z − h. Gate: rejected when ν²/S > g² (``gate`` > 0; g = 3: 99.7 % of
+  the Gaussian innovations pass). Huber: with |ν|/√S > k the measurement variance is inflated
+  by |ν|/(k √S) (the EKF form of Huber's M-estimator: the influence of a large innovation is
+  bounded). K = P Hᵀ / S, s ← s + K ν, P ← (I − K H) P (I − K H)ᵀ + K R Kᵀ (Joseph form).
+
+With ``bias_std`` = 0 the bias stays 0 and the filter is a plain pose EKF. The covariance of
+robot i is the row ``cov[i]`` of 16 entries (the 4 × 4 matrix, row-major).
+
+References
+----------
+Thrun, Burgard & Fox, *Probabilistic Robotics* (2005), §7.4 (EKF localisation); Huber (1964)
+and Zoubir et al., *Robust Estimation in Signal Processing* (2012) for the robust update;
+Kaplan & Hegarty, *Understanding GPS* (2006) for the common clock-bias state.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Annotated, NamedTuple
+
+import numpy as np
+from annotated_types import Ge, Gt
+
+from avtflock._jit import kernel
+from avtflock.estimation._plugin import Estimator
+
+#: Below this distance (m) from an anchor a range carries no direction: no update.
+MIN_ANCHOR_DISTANCE = 1e-9
+STATE = 4
+
+
+class PoseEKFRecord(NamedTuple):
+    """:class:`PoseEKFParams` for the compiled kernels (module docstring's symbols)."""
+
+    initial_std: float  # σ_0, m
+    initial_heading_std: float  # σ_θ, rad
+    bias_std: float  # σ_b, m (0: no bias state)
+    position_noise: float  # q_p, m²/s
+    heading_noise: float  # q_θ, rad²/s
+    bias_noise: float  # q_b, m²/s
+    measurement_variance: float  # R, m²
+    odometry_v_std: float  # σ_v, m/s
+    odometry_omega_std: float  # σ_ω, rad/s
+    gate: float  # g (0: no gating)
+    huber: float  # k (0: no Huber weights)
+
+
+@dataclass(frozen=True)
+class PoseEKFParams:
+    """``[estimator.pose_ekf]``: the pose EKF (module docstring).
+
+    Attributes
+    ----------
+    initial_std : float ≥ 0, m — prior std of the start position (known: small).
+    initial_heading_std : float > 0, rad — prior std of the heading (unknown: large).
+    bias_std : float ≥ 0, m — prior std of the common range bias (0: no bias state).
+    position_noise : float > 0, m²/s — q_p; heading_noise : float ≥ 0, rad²/s — q_θ;
+    bias_noise : float ≥ 0, m²/s — q_b (a slowly drifting bias).
+    measurement_variance : float > 0, m² — R.
+    odometry_v_std, odometry_omega_std : float ≥ 0 — σ_v (m/s), σ_ω (rad/s) assumed.
+    gate : float ≥ 0 — Mahalanobis gate g in innovation σ (0: none).
+    huber : float ≥ 0 — Huber threshold k in innovation σ (0: none).
+    """
+
+    initial_std: Annotated[float, Ge(0)] = 0.05
+    initial_heading_std: Annotated[float, Gt(0)] = math.pi
+    bias_std: Annotated[float, Ge(0)] = 0.2
+    position_noise: Annotated[float, Gt(0)] = 0.01
+    heading_noise: Annotated[float, Ge(0)] = 0.5
+    bias_noise: Annotated[float, Ge(0)] = 1e-5
+    measurement_variance: Annotated[float, Gt(0)] = 0.0025
+    odometry_v_std: Annotated[float, Ge(0)] = 0.02
+    odometry_omega_std: Annotated[float, Ge(0)] = 0.5
+    gate: Annotated[float, Ge(0)] = 0.0
+    huber: Annotated[float, Ge(0)] = 2.0
+
+    def record(self) -> PoseEKFRecord:
+        return PoseEKFRecord(
+            float(self.initial_std), float(self.initial_heading_std), float(self.bias_std),
+            float(self.position_noise), float(self.heading_noise), float(self.bias_noise),
+            float(self.measurement_variance), float(self.odometry_v_std),
+            float(self.odometry_omega_std), float(self.gate), float(self.huber),
+        )  # fmt: skip
+
+
+@kernel
+def pose_ekf_start(
+    state: np.ndarray, cov: np.ndarray, i: int, x: float, y: float, heading: float,
+    pr: PoseEKFRecord,
+) -> None:  # fmt: skip
+    """Robot i's prior: at (x, y) with std σ_0, heading ``heading`` (0 if unknown, NaN) with
+    std σ_θ, bias 0 with std σ_b."""
+    for a in range(16):
+        cov[i, a] = 0.0
+    state[i, 0] = x
+    state[i, 1] = y
+    state[i, 2] = heading if heading == heading else 0.0
+    state[i, 3] = 0.0
+    cov[i, 0] = pr.initial_std * pr.initial_std
+    cov[i, 5] = pr.initial_std * pr.initial_std
+    cov[i, 10] = pr.initial_heading_std * pr.initial_heading_std
+    cov[i, 15] = pr.bias_std * pr.bias_std
+
+
+@kernel
+def pose_ekf_predict(
+    state: np.ndarray, cov: np.ndarray, i: int, v: float, w: float, dt: float, offset: float,
+    pr: PoseEKFRecord,
+) -> None:  # fmt: skip
+    """Robot i's prediction over dt with the measured [v, ω] (module docstring), in place."""
+    th = state[i, 2]
+    c = math.cos(th)
+    s = math.sin(th)
+    state[i, 0] += dt * (v * c - offset * w * s)
+    state[i, 1] += dt * (v * s + offset * w * c)
+    state[i, 2] += dt * w
+    # F = I + dt ∂f/∂s: only the θ column is non-trivial
+    f02 = dt * (-v * s - offset * w * c)
+    f12 = dt * (v * c - offset * w * s)
+    p = cov[i]
+    # P ← F P Fᵀ with F = I + e0 f02 e2ᵀ + e1 f12 e2ᵀ: rows 0, 1 += f·row 2, then columns
+    for col in range(STATE):
+        p[0 * 4 + col] += f02 * p[2 * 4 + col]
+        p[1 * 4 + col] += f12 * p[2 * 4 + col]
+    for row in range(STATE):
+        p[row * 4 + 0] += f02 * p[row * 4 + 2]
+        p[row * 4 + 1] += f12 * p[row * 4 + 2]
+    # + dt² G Σ_u Gᵀ, G = [[c, −l s], [s, l c], [0, 1], [0, 0]]
+    sv = pr.odometry_v_std * pr.odometry_v_std
+    sw = pr.odometry_omega_std * pr.odometry_omega_std
+    g = ((c, -offset * s), (s, offset * c), (0.0, 1.0))
+    for r in range(3):
+        for q in range(3):
+            p[r * 4 + q] += dt * dt * (g[r][0] * g[q][0] * sv + g[r][1] * g[q][1] * sw)
+    p[0] += pr.position_noise * dt
+    p[5] += pr.position_noise * dt
+    p[10] += pr.heading_noise * dt
+    p[15] += pr.bias_noise * dt
+
+
+@kernel
+def pose_ekf_update(
+    state: np.ndarray, cov: np.ndarray, i: int, ax: float, ay: float, z: float,
+    pr: PoseEKFRecord,
+) -> bool:  # fmt: skip
+    """One range update of robot i (module docstring); False when gated out or too close."""
+    dx = state[i, 0] - ax
+    dy = state[i, 1] - ay
+    d = math.sqrt(dx * dx + dy * dy)
+    if not d > MIN_ANCHOR_DISTANCE:
+        return False
+    h0 = dx / d
+    h1 = dy / d
+    use_bias = pr.bias_std > 0.0
+    h3 = 1.0 if use_bias else 0.0
+    b = state[i, 3] if use_bias else 0.0
+    p = cov[i]
+    ph = np.empty(STATE)  # P Hᵀ
+    for r in range(STATE):
+        ph[r] = p[r * 4 + 0] * h0 + p[r * 4 + 1] * h1 + p[r * 4 + 3] * h3
+    hph = h0 * ph[0] + h1 * ph[1] + h3 * ph[3]
+    r_var = pr.measurement_variance
+    nu = z - (d + b)
+    s_ = hph + r_var
+    if pr.gate > 0.0 and nu * nu > pr.gate * pr.gate * s_:
+        return False
+    if pr.huber > 0.0:
+        t = abs(nu) / math.sqrt(s_)
+        if t > pr.huber:
+            r_var = r_var * t / pr.huber
+            s_ = hph + r_var
+    k = np.empty(STATE)
+    for r in range(STATE):
+        k[r] = ph[r] / s_
+        state[i, r] += k[r] * nu
+    if not use_bias:
+        state[i, 3] = 0.0
+    # Joseph form: P ← (I − K H) P (I − K H)ᵀ + K R Kᵀ
+    hv = (h0, h1, 0.0, h3)
+    a = np.empty((STATE, STATE))
+    for r in range(STATE):
+        for q in range(STATE):
+            a[r, q] = (1.0 if r == q else 0.0) - k[r] * hv[q]
+    ap = np.empty((STATE, STATE))
+    for r in range(STATE):
+        for q in range(STATE):
+            acc = 0.0
+            for m in range(STATE):
+                acc += a[r, m] * p[m * 4 + q]
+            ap[r, q] = acc
+    for r in range(STATE):
+        for q in range(STATE):
+            acc = 0.0
+            for m in range(STATE):
+                acc += ap[r, m] * a[q, m]
+            p[r * 4 + q] = acc + k[r] * r_var * k[q]
+    return True
+
+
+POSE_EKF = Estimator(
+    name="pose-ekf",
+    level="pose",
+    summary="EKF of position, heading and a common range bias, with odometry; no compass",
+    section="pose_ekf",
+    params=PoseEKFParams,
+    record=lambda params, sensors: params.record(),
+    initial_std=lambda params: params.initial_std,
+)
+
+
+@kernel(inline="always")
+def pose_ekf_fix(state: np.ndarray, cov: np.ndarray, i: int, x: float, y: float, var: float):
+    """A GPS fix replaces robot i's position (variance ``var`` per axis, uncorrelated with its
+    heading and bias, which are kept)."""
+    state[i, 0] = x
+    state[i, 1] = y
+    for r in range(2):
+        for q in range(STATE):
+            cov[i, r * 4 + q] = 0.0
+            cov[i, q * 4 + r] = 0.0
+    cov[i, 0] = var
+    cov[i, 5] = var
+
+
+# The loops pass the estimators' parameter record as its (1,) array (numba's parallel loops
+# take no structured scalars): these read ``[estimator.pose_ekf]`` from it.
+
+
+@kernel
+def pose_start(state, cov, i, x, y, heading, params) -> None:
+    """:func:`pose_ekf_start` with the parameters of ``[estimator.pose_ekf]``."""
+    pose_ekf_start(state, cov, i, x, y, heading, params[0].pose_ekf)
+
+
+@kernel
+def pose_predict(state, cov, i, v, w, dt, offset, params) -> None:
+    """:func:`pose_ekf_predict` with the parameters of ``[estimator.pose_ekf]``."""
+    pose_ekf_predict(state, cov, i, v, w, dt, offset, params[0].pose_ekf)
+
+
+@kernel
+def pose_update(state, cov, i, ax, ay, z, params) -> bool:
+    """:func:`pose_ekf_update` with the parameters of ``[estimator.pose_ekf]``."""
+    return pose_ekf_update(state, cov, i, ax, ay, z, params[0].pose_ekf)
