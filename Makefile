@@ -33,6 +33,7 @@ test: $(VENV)/.installed-test
 
 bench: $(VENV)/.installed  # benchmarks/run.py: tables into benchmarks/results.md (not in test)
 	$(BIN)/python benchmarks/run.py
+	$(BIN)/python benchmarks/replay.py
 
 lint: $(VENV)/.installed-test
 	$(PIP) ruff

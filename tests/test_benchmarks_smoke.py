@@ -146,3 +146,16 @@ def test_run_quick_end_to_end_records_wall_rss_and_report_size(tmp_path):
     (run,) = raw["e2e"]["runs"]
     assert run["ok"] and run["exit_code"] == 0 and run["peak_rss_mb"] > 50
     assert run["report_mb"] > 4 and "report.html" in run["files"]
+
+
+def test_replay_benchmark_quick_runs_and_prints_its_tables():
+    """`benchmarks/replay.py --quick`: the libRSF table with every replayable estimator and a
+    2-minute synthetic 20-robot log (nothing timed here)."""
+    proc = subprocess.run(
+        [sys.executable, str(BENCH / "replay.py"), "--quick"],
+        capture_output=True, text=True, timeout=900,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert "| pose-ekf |" in proc.stdout and "24,000 readings" in proc.stdout
+    raw = re.search(r"\| raw \| [\d.]+ \| ([\d.]+) \|", proc.stdout)
+    assert raw and abs(float(raw.group(1)) - 0.215) < 0.002

@@ -580,3 +580,28 @@ def test_refinement_never_raises_the_cost_on_near_collinear_anchors():
         after = range_residual_cost(refined, a, r, v, scale)
         assert np.all(after <= before * (1 + 1e-9) + 1e-15)
         assert np.mean(after < before * (1 - 1e-6)) > 0.5  # and it does improve most of them
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    st.floats(-1e3, 1e3, allow_nan=False),
+    st.floats(-1e3, 1e3, allow_nan=False),
+    st.floats(-1e3, 1e3, allow_nan=False),
+)
+def test_triangular_singular_values_equal_numpy_svd(f, g, h) -> None:
+    """(s_max, s_min) of [[f, g], [0, h]] == numpy's SVD to a few ulps of s_max, also when the
+    two are nearly equal (where the closed form from RᵀR's eigenvalues loses half its digits;
+    hypothesis found a cond of 1.0000116 that it got wrong by 3e-12)."""
+    from avtflock.estimation.multilateration import triangular_singular_values
+
+    want = np.linalg.svd(np.array([[f, g], [0.0, h]]), compute_uv=False)
+    got = triangular_singular_values(f, g, h)
+    scale = max(want[0], 1e-300)
+    assert got[0] == pytest.approx(want[0], rel=1e-14, abs=1e-300)
+    assert abs(got[1] - want[1]) <= 1e-14 * scale
+
+
+def test_condition_of_nearly_orthogonal_anchors_is_accurate() -> None:
+    anchors = np.array([[5.25, 5.25], [0.0, 5.25], [5.25, 6.103515625e-05]])
+    x, _ = eq18_system(anchors, np.zeros(3))
+    assert multilateration_condition(anchors) == pytest.approx(np.linalg.cond(x), rel=1e-14)

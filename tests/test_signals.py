@@ -14,6 +14,20 @@ import pytest
 from avtflock._signals import signals_deferred
 
 
+def _as_in_a_terminal() -> None:
+    """A shell starts background jobs (CI) with SIGINT ignored; Python then never raises
+    KeyboardInterrupt. Restore the default so the child behaves as in a terminal."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+@pytest.fixture(autouse=True)
+def ctrl_c_raises():
+    """In this process too: Ctrl-C raises KeyboardInterrupt during each test."""
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, old)
+
+
 def test_a_signal_inside_the_block_is_delivered_after_it() -> None:
     reached_end = False
     with pytest.raises(KeyboardInterrupt):
@@ -34,6 +48,13 @@ def test_a_signal_sent_from_another_thread_is_held_too() -> None:
             t.join()
             reached_end = True
     assert reached_end
+
+
+def test_an_ignored_signal_stays_ignored() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    with signals_deferred():
+        os.kill(os.getpid(), signal.SIGINT)
+    assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
 
 
 def test_handlers_are_restored_and_nothing_pending_means_nothing_raised() -> None:
@@ -70,7 +91,7 @@ def test_ctrl_c_during_a_numba_compile_waits_for_the_compile(tmp_path) -> None:
     )
     out = subprocess.run(
         [sys.executable, "-c", script], capture_output=True, text=True, timeout=300,
-        env={**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)},
+        env={**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}, preexec_fn=_as_in_a_terminal,
     )  # fmt: skip
     assert out.returncode == 0, out.stderr
     assert "interrupted after compile; overloads: 1" in out.stdout, out.stdout
@@ -84,6 +105,7 @@ def test_ctrl_c_while_the_cli_starts_is_one_line_and_130(tmp_path) -> None:
     proc = subprocess.Popen(
         [sys.executable, "-m", "avtflock.cli", "run", "paper", "--out", str(tmp_path / "x")],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path,
+        preexec_fn=_as_in_a_terminal,
     )  # fmt: skip
     time.sleep(0.3)
     proc.send_signal(signal.SIGINT)

@@ -103,6 +103,40 @@ def _ml_row(anchors, ranges, ref: int, j: int) -> tuple[float, float, float]:
     return -2.0 * sx, -2.0 * sy, y
 
 
+@kernel(inline="always")
+def triangular_singular_values(f: float, g: float, h: float) -> tuple[float, float]:
+    """Singular values (s_max, s_min) of the upper-triangular [[f, g], [0, h]], accurate to a
+    few ulps even when they are nearly equal (the textbook closed form from the eigenvalues
+    of RᵀR loses half the digits there: sqrt of a cancelling discriminant). The two-by-two
+    case of the Demmel–Kahan analysis (LAPACK's ``dlas2``): with m = max(|f|, |h|),
+    n = min(|f|, |h|), s_min = n·c and s_max = m / c, c = 2 / (√((1 + n/m)² + (g/m)²) +
+    √((1 − n/m)² + (g/m)²)), rescaled by |g| when |g| ≥ m so that nothing overflows."""
+    fa = abs(f)
+    ga = abs(g)
+    ha = abs(h)
+    mn = min(fa, ha)
+    mx = max(fa, ha)
+    if mn == 0.0:
+        if mx == 0.0:
+            return ga, 0.0
+        big = max(mx, ga)
+        small = min(mx, ga)
+        return big * math.sqrt(1.0 + (small / big) ** 2), 0.0
+    if ga < mx:
+        a_s = 1.0 + mn / mx
+        a_t = (mx - mn) / mx
+        a_u = (ga / mx) ** 2
+        c = 2.0 / (math.sqrt(a_s * a_s + a_u) + math.sqrt(a_t * a_t + a_u))
+        return mx / c, mn * c
+    a_u = mx / ga
+    if a_u == 0.0:  # |g| dominates beyond the range of doubles
+        return ga, (mn * mx) / ga
+    a_s = 1.0 + mn / mx
+    a_t = (mx - mn) / mx
+    c = 1.0 / (math.sqrt(1.0 + (a_s * a_u) ** 2) + math.sqrt(1.0 + (a_t * a_u) ** 2))
+    return ga / (c + c), 2.0 * (mn * c) * a_u
+
+
 @kernel
 def multilaterate_row(
     anchors: np.ndarray, ranges: np.ndarray, usable: np.ndarray, max_cond: float
@@ -111,9 +145,10 @@ def multilaterate_row(
 
     Returns (ok, x, y, cond). Coordinates are shifted to the first usable anchor. X (M−1 × 2)
     is factored X = QR by Gram–Schmidt with one re-orthogonalisation ("twice is enough"),
-    streaming over the rows without allocating; cond(X) = cond(R) from R's singular values in
-    closed form; then R b = Qᵀy. No normal equations, no inverse. Not ok (NaN position) with
-    fewer than 3 usable anchors or cond(X) > ``max_cond`` (cond = inf when X is singular).
+    streaming over the rows without allocating; cond(X) = cond(R) from R's singular values
+    (:func:`triangular_singular_values`); then R b = Qᵀy. No normal equations, no inverse.
+    Not ok (NaN position) with fewer than 3 usable anchors or cond(X) > ``max_cond`` (cond =
+    inf when X is singular).
     """
     m = anchors.shape[0]
     count = 0
@@ -159,10 +194,7 @@ def multilaterate_row(
             r22 += v * v
             qy2 += v * y
     r22 = math.sqrt(r22)
-    total = r11 * r11 + r12 * r12 + r22 * r22
-    det = abs(r11 * r22)
-    s1 = math.sqrt(0.5 * (total + math.sqrt(max(total * total - 4.0 * det * det, 0.0))))
-    s2 = det / s1
+    s1, s2 = triangular_singular_values(r11, r12, r22)
     cond = s1 / s2 if s2 > 0.0 else np.inf
     if not s2 > 0.0 or s1 / s2 > max_cond:
         return False, np.nan, np.nan, cond

@@ -74,20 +74,19 @@ def prepare(log: RangeLog, start: Mapping[int, Sequence[float]] | None = None) -
     robots = np.unique(np.concatenate([log.ranges_robot, log.odom_robot, log.gps_robot]))
     r_index = {int(r): k for k, r in enumerate(robots)}
     peers = np.unique(log.ranges_peer)
-    p_index = {int(p): k for k, p in enumerate(peers)}
     gps_robots = set(int(r) for r in np.unique(log.gps_robot))
     peer_robot = np.array(
         [r_index[int(p)] if int(p) in gps_robots and int(p) in r_index else -1 for p in peers],
         dtype=np.int64,
     )
     # range rows sorted by (t, robot, peer): one epoch's readings are contiguous, peer-ordered
-    rr = np.array([r_index[int(r)] for r in log.ranges_robot], dtype=np.int64)
-    rp = np.array([p_index[int(p)] for p in log.ranges_peer], dtype=np.int64)
+    rr = np.searchsorted(robots, log.ranges_robot).astype(np.int64)
+    rp = np.searchsorted(peers, log.ranges_peer).astype(np.int64)
     order = np.lexsort((rp, rr, log.ranges_t))
     range_t, range_robot, range_peer = log.ranges_t[order], rr[order], rp[order]
     range_value = np.ascontiguousarray(log.ranges_value[order], dtype=float)
     range_xy = np.ascontiguousarray(log.ranges_peer_xy[order], dtype=float)
-    orr = np.array([r_index[int(r)] for r in log.odom_robot], dtype=np.int64)
+    orr = np.searchsorted(robots, log.odom_robot).astype(np.int64)
     # epochs: unique (t, robot) over ranges and odometry
     ep_t = np.concatenate([range_t, log.odom_t])
     ep_r = np.concatenate([range_robot, orr])
@@ -112,7 +111,7 @@ def prepare(log: RangeLog, start: Mapping[int, Sequence[float]] | None = None) -
         hit = pos < sorted_o.size
         hit[hit] = (sorted_o[pos[hit]]["f0"] == ep_t[hit]) & (sorted_o[pos[hit]]["f1"] == ep_r[hit])
         odom[hit] = oo[pos[hit]]
-    gr = np.array([r_index[int(r)] for r in log.gps_robot], dtype=np.int64)
+    gr = np.searchsorted(robots, log.gps_robot).astype(np.int64)
     # events: GPS fixes first at equal times, then epochs
     kind = np.concatenate([np.zeros(gr.size, np.int8), np.ones(n_ep, np.int8)])
     t_all = np.concatenate([log.gps_t, ep_t])
@@ -169,11 +168,15 @@ def log_defaults(log: RangeLog, p: Prepared) -> dict[str, Any]:
     its truth). AVT: Δ_max = the top odometry speed × the median channel interval (a range
     changes by at most the relative speed times the time between two readings; fixed
     anchors: the robot's own speed), tolerance = half the stated range σ; channels restart
-    after 2.5 median intervals of silence (at least the paper's 1 s); without a heading in
-    the log, the EKF's process noise is that of a random walk at the top speed, (v_top Δt)²
-    per epoch interval Δt. The stated range variance (if any) sets the filters' measurement
-    variance. Keys the log cannot inform are left at the base scenario's values."""
+    after 2.5 median intervals of silence (at least the paper's 1 s); the range sensor's
+    reach (the AVT's search space) covers the log's longest range with 20 % to spare;
+    without a heading in the log, the EKF's process noise is that of a random walk at the
+    top speed, (v_top Δt)² per epoch interval Δt. The stated range variance (if any) sets the
+    filters' measurement variance. Keys the log cannot inform are left at the base
+    scenario's values."""
     out: dict[str, Any] = {}
+    if log.ranges_value.size:  # the range-level filters search [0, max_range + 6σ]
+        out["sensors.range.max_range"] = float(np.ceil(1.2 * log.ranges_value.max()))
     gap = _median_channel_interval(p)
     if math.isfinite(gap) and gap > 0:
         out["estimator.reset_after"] = max(1.0, 2.5 * gap)
