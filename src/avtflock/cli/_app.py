@@ -8,6 +8,7 @@ import typer
 
 from avtflock.cli._commands import animate, export, report, run, scenarios, show
 from avtflock.cli._experiments import compare, sweep
+from avtflock.cli._fit import fit_sensor
 from avtflock.cli._replay import replay
 
 __all__ = ["app"]
@@ -30,3 +31,4 @@ app = typer.Typer(
 )
 for _command in (run, scenarios, show, sweep, animate, report, export, compare, replay):
     app.command()(_command)
+app.command("fit-sensor")(fit_sensor)
