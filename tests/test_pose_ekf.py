@@ -579,10 +579,10 @@ def test_noise_free_ranges_with_a_common_bias_recover_it(
 def test_straight_line_with_exact_odometry_and_ranges_keeps_the_position(
     start, heading, v, offset, bias_std
 ):
-    """Known start and heading, exact odometry (ω = 0), exact ranges from 3 anchors after
+    """Known start and heading, exact odometry (ω = 0), exact ranges from 3 far anchors after
     every step: the estimate stays on the closed-form line q₀ + v t (cos θ, sin θ) to 1e-9
     over 200 steps, with default gate and Huber weights on, heading and bias unmoved."""
-    anchors = np.array([[10.0, 0.0], [-6.0, 8.0], [-5.0, -9.0]])
+    anchors = np.array([[50.0, 0.0], [-30.0, 40.0], [-25.0, -45.0]])  # off any path
     pr = _record(bias_std=bias_std, gate=3.0, huber=2.0)
     state, cov = np.zeros((1, 4)), np.zeros((1, 16))
     pose_ekf_start(state, cov, 0, float(start[0]), float(start[1]), heading, pr)

@@ -172,3 +172,22 @@ def test_a_log_without_truth_replays_without_error_metrics(tmp_path) -> None:
     assert metrics["has_truth"] is False
     assert "position_rmse_m" not in metrics["estimators"]["raw"]
     assert not math.isnan(metrics["estimators"]["raw"]["us_per_reading"])
+
+
+def test_pose_ekf_with_odometry_calibrated_on_the_first_10_s(librsf) -> None:
+    """The issue's target: <= 0.12 m RMSE on the last 20 s with an odometry calibration
+    fitted on the first 10 s of truth (fit-sensor: ω × -0.57, the wheels swapped), the pose
+    EKF's default parameters (nothing tuned on the scored part). Without calibration it is
+    0.165 m (heading unobservable with the wheel convention reversed) — above the 0.14 m
+    target for truth-free replay, stated in the README."""
+    from avtflock.experiments.fit_sensor import fit_sensor
+
+    log, p = librsf
+    fit = fit_sensor(log, t_to=10.0)
+    assert fit.omega_scale < 0  # left/right swapped
+    cal = rp.calibrated(log, fit.v_scale, fit.omega_scale)
+    pc = rp.prepare(cal)
+    sc, _ = rp.scenario_for(cal, pc, "pose-ekf", "paper", {})
+    scored = rp.score(cal, rp.replay_log(cal, sc, pc), t_from=10.0)
+    assert scored["position_rmse_m"] <= 0.12
+    assert 0.15 <= _rmse(librsf, "pose-ekf") <= 0.18  # uncalibrated: measured 0.165

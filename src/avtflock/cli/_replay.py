@@ -72,6 +72,24 @@ def replay(
     truth: Annotated[
         Path | None, typer.Option(help="Ground-truth file of a libRSF log (default: _GT sibling).")
     ] = None,
+    v_scale: Annotated[
+        float,
+        typer.Option(
+            help="Odometry calibration: multiply the log's speeds by this (see "
+            "`avtflock fit-sensor`; labelled as fitted on truth)."
+        ),
+    ] = 1.0,
+    omega_scale: Annotated[
+        float,
+        typer.Option(
+            help="Odometry calibration: multiply the log's turn rates by this "
+            "(negative: left and right wheels swapped)."
+        ),
+    ] = 1.0,
+    score_from: Annotated[
+        float,
+        typer.Option(help="Score only from this time on, s (e.g. after a calibration window)."),
+    ] = float("-inf"),
     out_dir: Annotated[
         str | None,
         typer.Option("--out", metavar="DIR", help="Run directory (default: results/replay-<log>)."),
@@ -95,7 +113,18 @@ def replay(
 
     kinds = _kinds(estimator, estimators)
     overrides = _parse_sets(sets)
+    for name, value in (("--v-scale", v_scale), ("--omega-scale", omega_scale)):
+        if not math.isfinite(value) or value == 0.0:
+            _fail(f"{name} {value!r}: must be a finite number other than 0")
     log = load_log(log_path, truth=truth)
+    labels = []
+    if v_scale != 1.0 or omega_scale != 1.0:
+        log = rp.calibrated(log, v_scale, omega_scale)
+        labels.append(
+            f"odometry calibrated: v × {v_scale:g}, ω × {omega_scale:g} (fitted on the truth)"
+        )
+    if math.isfinite(score_from):
+        labels.append(f"scored from t = {score_from:g} s on")
     prepared = rp.prepare(log)
     scenarios = {}
     chosen = {}
@@ -123,7 +152,7 @@ def replay(
     with err.status(f"replaying {prepared.n_readings} readings …"):
         for kind in kinds:
             results.append(rp.replay_log(log, scenarios[kind], prepared))
-    scores = {r.estimator: rp.score(log, r) for r in results}
+    scores = {r.estimator: rp.score(log, r, t_from=score_from) for r in results}
     links = rp.link_residuals(log)
     target = (
         Path(out_dir)
@@ -132,7 +161,7 @@ def replay(
         / ("replay-" + (log_path.stem if log_path.is_file() else log_path.name))
     )
     with run_directory(target) as stage:
-        files = rp.write_replay(stage, log, prepared, results, scores, links, chosen)
+        files = rp.write_replay(stage, log, prepared, results, scores, links, chosen, labels)
         if plots:
             files += _figures(stage, log, results, links, rp.compare_rows(results, scores))
     table = Table(title=f"{escape(log_path.name)}: {prepared.n_readings} range readings")
@@ -145,6 +174,8 @@ def replay(
             f"{row['us_per_reading']:.2f}",
         )  # fmt: skip
     out.print(table)
+    for label in labels:
+        out.print(f"[bold]{escape(label)}[/]")
     out.print(
         f"Results in [bold]{escape(str(target))}[/]: {', '.join(p.name for p in files)}",
         soft_wrap=True,

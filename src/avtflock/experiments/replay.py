@@ -16,6 +16,7 @@ starts, as in the simulator. Scores and residuals use the truth, nothing else do
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import math
 import time
@@ -280,6 +281,15 @@ def replay_log(log: RangeLog, scenario: Scenario, p: Prepared | None = None) -> 
     )  # fmt: skip
 
 
+def calibrated(log: RangeLog, v_scale: float = 1.0, omega_scale: float = 1.0) -> RangeLog:
+    """The log with its odometry calibrated: speeds × ``v_scale``, turn rates × ``omega_scale``
+    (from :func:`avtflock.experiments.fit_sensor.fit_sensor`: fitted on the truth)."""
+    notes = (*log.notes, f"odometry calibrated: v × {v_scale:g}, ω × {omega_scale:g}")
+    return dataclasses.replace(
+        log, odom_v=log.odom_v * v_scale, odom_omega=log.odom_omega * omega_scale, notes=notes
+    )
+
+
 def truth_at(log: RangeLog, robot_ids: np.ndarray, t: np.ndarray) -> np.ndarray:
     """The truth of each (robot, t), linearly interpolated in time; NaN outside its span."""
     out = np.full((t.size, 2), np.nan)
@@ -400,7 +410,7 @@ def compare_rows(results: Sequence[ReplayResult], scores: Mapping[str, Mapping[s
 def write_replay(
     out: Path, log: RangeLog, p: Prepared, results: Sequence[ReplayResult],
     scores: Mapping[str, Mapping[str, Any]], links: Mapping[str, Mapping[str, Any]],
-    chosen: Mapping[str, Mapping[str, Any]],
+    chosen: Mapping[str, Mapping[str, Any]], labels: Sequence[str] = (),
 ) -> list[Path]:  # fmt: skip
     """Write the replay's tables into ``out`` (an empty staging directory): ``metrics.json``,
     ``estimates.csv`` and, for several estimators, ``compare.csv`` / ``compare.md``. (The
@@ -412,6 +422,7 @@ def write_replay(
         "robots": [int(r) for r in p.robots],
         "peers": [int(x) for x in p.peers],
         "has_truth": bool(log.has_truth),
+        "labels": list(labels),
         "notes": list(log.notes) + list(p.notes)
         + ([] if log.has_truth else ["no truth in the log: no error metrics"]),
         "estimators": {
@@ -443,7 +454,8 @@ def write_replay(
             w = csv.DictWriter(f, fieldnames=list(rows[0]))
             w.writeheader()
             w.writerows(rows)
-        (out / "compare.md").write_text(compare_markdown(rows) + "\n")
+        caption = "".join(f"*{label}*\n\n" for label in labels)
+        (out / "compare.md").write_text(caption + compare_markdown(rows) + "\n")
         written += [out / "compare.csv", out / "compare.md"]
     return written
 
