@@ -372,6 +372,7 @@ def test_every_readme_command_as_written(tmp_path):
     work = tmp_path / "readme"
     work.mkdir()
     shutil.copytree(ROOT / "examples", work / "examples")
+    shutil.copytree(ROOT / "tests" / "data", work / "tests" / "data")  # the real UWB log
     env = _env(_console_script(tmp_path))
 
     times: list[tuple[float, Command]] = []
