@@ -549,3 +549,32 @@ def test_tolerance_validation() -> None:
         AVTParams(**_GOOD, tolerance=-0.1)  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="tolerance"):
         AdaptiveValueTracker(**_GOOD).track(1.0, tolerance=-1e-9)  # type: ignore[arg-type]
+
+
+def test_auto_delta_max_follows_a_range_that_a_fixed_bound_cannot() -> None:
+    """estimator.avt.delta_max = "auto": Δ_max = max_rate · Δt per reading. A range growing at
+    0.4 m/s read every 0.5 s (0.2 m per reading, as on the libRSF log): with max_rate 0.5 m/s
+    the tracker keeps up (its sign feedback saws around the ramp, but its error stays below
+    2.5 readings' change once past the start-up); the paper's fixed Δ_max = 0.05 m falls behind by
+    0.15 m per reading."""
+    from avtflock.estimation import registry
+    from avtflock.estimation.avt import AVTFilterParams, avt_channel_start, avt_channel_update
+    from avtflock.sensing.ranging import RangeSensorParams
+
+    sensors = RangeSensorParams(noise_std=0.05, max_range=20.0)
+
+    def track(avt: AVTFilterParams) -> float:
+        params = {name: cls() for name, cls in registry.sections().items()}
+        rec = registry.parameter_record({**params, "avt": avt}, sensors)[0]
+        s = np.zeros(3)
+        avt_channel_start(s, 1.0, rec)
+        worst = 0.0
+        for k in range(1, 40):
+            v = avt_channel_update(s, 1.0 + 0.2 * k, 0.5, rec)
+            if k >= 20:  # after the start-up (Δ doubles from Δ_min: ~7 readings to 0.25 m)
+                worst = max(worst, abs(v - (1.0 + 0.2 * k)))
+        return worst
+
+    auto = AVTFilterParams(delta_min=0.002, delta_max="auto", max_rate=0.5)
+    assert track(auto) <= 2.5 * 0.2
+    assert track(AVTFilterParams(delta_min=0.002, delta_max=0.05)) > 5.0  # 39 × 0.15 m behind

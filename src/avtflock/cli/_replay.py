@@ -146,7 +146,10 @@ def replay(
         err.print("note: no truth in the log: no error metrics", soft_wrap=True)
     picked = {k: v for c in chosen.values() for k, v in c.items()}
     if picked:
-        shown = ", ".join(f"{k} = {v:.4g}" for k, v in sorted(picked.items()))
+        shown = ", ".join(
+            f"{k} = {v:.4g}" if isinstance(v, float) else f"{k} = {v}"
+            for k, v in sorted(picked.items())
+        )
         err.print(f"log defaults (from its rates and speeds): {escape(shown)}", soft_wrap=True)
     results = []
     with err.status(f"replaying {prepared.n_readings} readings …"):

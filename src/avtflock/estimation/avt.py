@@ -52,7 +52,7 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass
-from typing import Annotated, NamedTuple
+from typing import Annotated, Literal, NamedTuple
 
 from annotated_types import Ge, Gt
 
@@ -538,32 +538,69 @@ class AVTFilterParams:
 
     Attributes
     ----------
-    delta_min, delta_max : float, m — step bounds, 0 < Δ_min < Δ_max (Δ_min is the precision:
-        keep it well below the range noise).
+    delta_min : float > 0, m — the precision Δ_min (keep it well below the range noise).
+    delta_max : float > Δ_min, m, or ``"auto"`` — the step bound Δ_max. ``"auto"``: at each
+        reading, Δ_max = max(max_rate · Δt, 2 Δ_min), Δt the time since the channel's last
+        reading — the most a range can change in that time. Derivation: r = ‖q_i − q_j‖, so
+        ṙ = (q_i − q_j)ᵀ(q̇_i − q̇_j) / r and |ṙ| ≤ ‖q̇_i − q̇_j‖ ≤ ‖q̇_i‖ + ‖q̇_j‖ (Cauchy–
+        Schwarz, triangle inequality); integrating, |r(t + Δt) − r(t)| ≤ (v_i + v_j) Δt. A
+        tracker whose step can reach that bound can follow any feasible range; one whose
+        Δ_max is smaller lags whenever the robots move faster than Δ_max / Δt (the
+        libRSF log: 0.2 m between two readings of one anchor against the paper's 0.05 m).
+    max_rate : float > 0, m/s — the bound on |ṙ| that ``"auto"`` uses: the sum of the two
+        robots' top speeds (from a scenario file: 2 × ``robots.speed_max`` unless set; for a
+        fixed anchor the robot's own top speed is enough).
     increase_factor, decrease_factor : float > 1 — λ_inc, λ_dec.
     boost_after_preserve : bool — the reference library's variant of the step rule.
     tolerance : float ≥ 0, m — |error| ≤ tolerance gives PRESERVE.
     """
 
     delta_min: Annotated[float, Gt(0)] = 0.001
-    delta_max: Annotated[float, Gt(0)] = 0.05
+    delta_max: Annotated[float, Gt(0)] | Literal["auto"] = 0.05
+    max_rate: Annotated[float, Gt(0)] = 0.6
     increase_factor: Annotated[float, Gt(1)] = DEFAULT_INCREASE_FACTOR
     decrease_factor: Annotated[float, Gt(1)] = DEFAULT_DECREASE_FACTOR
     boost_after_preserve: bool = False
     tolerance: Annotated[float, Ge(0)] = 0.0
 
+    @property
+    def auto(self) -> bool:
+        return self.delta_max == "auto"
+
     def tracker_params(self, sensors) -> AVTParams:
-        """The AVTParams of a channel: values searched in [0, max_range + 6σ] (a range)."""
+        """The AVTParams of a channel: values searched in [0, max_range + 6σ] (a range); with
+        ``delta_max = "auto"`` Δ_max is that whole span (the kernel bounds each step)."""
+        v_max = sensors.max_range + V_MAX_NOISE_SIGMAS * sensors.noise_std
         return AVTParams(
             v_min=0.0,
-            v_max=sensors.max_range + V_MAX_NOISE_SIGMAS * sensors.noise_std,
+            v_max=v_max,
             delta_min=self.delta_min,
-            delta_max=self.delta_max,
+            delta_max=max(v_max, 2.0 * self.delta_min) if self.auto else self.delta_max,
             increase_factor=self.increase_factor,
             decrease_factor=self.decrease_factor,
             boost_after_preserve=self.boost_after_preserve,
             tolerance=self.tolerance,
         )
+
+    def record(self, sensors) -> AVTFilterRecord:
+        """The numbers the channel kernels read as ``p.avt``."""
+        return AVTFilterRecord(*self.tracker_params(sensors).record(), self.auto,
+                               float(self.max_rate))  # fmt: skip
+
+
+class AVTFilterRecord(NamedTuple):
+    """:class:`AVTFilterParams` for the channel kernels: the tracker's record, then "auto"."""
+
+    v_min: float
+    v_max: float
+    delta_min: float
+    delta_max: float
+    increase_factor: float
+    decrease_factor: float
+    boost_after_preserve: bool
+    tolerance: float
+    auto_delta_max: bool
+    max_rate: float  # m/s
 
 
 @kernel
@@ -578,8 +615,17 @@ def avt_channel_start(s, reading: float, p) -> float:
 
 @kernel
 def avt_channel_update(s, reading: float, dt: float, p) -> float:
-    """One more reading: :func:`avt_update` on the channel's state; returns v."""
-    v, d, f = avt_update(s[0], s[1], int(s[2]), reading, p.avt)
+    """One more reading, ``dt`` after the channel's last: :func:`avt_update` on the channel's
+    state (with ``delta_max = "auto"``: Δ_max = max(max_rate · dt, 2 Δ_min)); returns v."""
+    a = p.avt
+    if a.auto_delta_max:
+        ar = AVTRecord(
+            a.v_min, a.v_max, a.delta_min, max(a.max_rate * dt, 2.0 * a.delta_min),
+            a.increase_factor, a.decrease_factor, a.boost_after_preserve, a.tolerance,
+        )  # fmt: skip
+        v, d, f = avt_update(s[0], s[1], int(s[2]), reading, ar)
+    else:
+        v, d, f = avt_update(s[0], s[1], int(s[2]), reading, a)
     s[0] = v
     s[1] = d
     s[2] = f
@@ -592,7 +638,7 @@ AVT = Estimator(
     summary="Adaptive Value Tracker per range channel (paper §4.2, Algorithm 1)",
     section="avt",
     params=AVTFilterParams,
-    record=lambda params, sensors: params.tracker_params(sensors).record(),
+    record=lambda params, sensors: params.record(sensors),
     state_size=lambda params: 3,
     start=avt_channel_start,
     update=avt_channel_update,

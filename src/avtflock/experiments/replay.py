@@ -184,7 +184,10 @@ def log_defaults(log: RangeLog, p: Prepared) -> dict[str, Any]:
         speeds = np.abs(log.odom_v)
         top = float(speeds.max()) if speeds.size and np.isfinite(speeds).any() else math.nan
         if math.isfinite(top) and top > 0:
-            out["estimator.avt.delta_max"] = max(top * gap, 0.004)
+            # Δ_max bounded per reading by the most the range can change since the last one
+            fixed = bool(np.all(p.peer_robot < 0))  # only the robot moves
+            out["estimator.avt.delta_max"] = "auto"
+            out["estimator.avt.max_rate"] = top if fixed else 2.0 * top
             if log.odom_heading.size == 0 or np.isnan(log.odom_heading).all():
                 # no heading: the EKF cannot dead-reckon and predicts a random walk, whose
                 # variance grows by (v_top · Δt)² per epoch interval Δt

@@ -107,7 +107,7 @@ def _check_keys(sc: Scenario) -> str | None:
     if not 0 <= lo <= hi:
         return f"sensors.gps.loss_window: need 0 <= start <= end (got [{lo}, {hi}])"
     est = sc.estimator
-    if est.avt.delta_min >= est.avt.delta_max:
+    if not est.avt.auto and est.avt.delta_min >= est.avt.delta_max:
         return (
             "estimator.avt.delta_min: need delta_min < delta_max "
             f"(got {est.avt.delta_min} >= {est.avt.delta_max})"
@@ -186,6 +186,10 @@ DERIVED_KEYS: dict[str, tuple[str, Callable[[Scenario], float]]] = {
         lambda sc: max(HUBER_K * sc.sensors.range.noise_std, MIN_HUBER_SCALE),
     ),
     "estimator.kf.measurement_variance": ("sensors.range.noise_std²", _range_variance),
+    "estimator.avt.max_rate": (
+        "2 × robots.speed_max (2 m/s if unbounded)",
+        lambda sc: 2.0 * sc.robots.speed_max if math.isfinite(sc.robots.speed_max) else 2.0,
+    ),
     "estimator.ekf.measurement_variance": (
         "sensors.range.noise_std² + sensors.gps.noise_std²",
         _range_gps_variance,
