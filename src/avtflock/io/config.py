@@ -64,10 +64,22 @@ _UNKNOWN = ("extra_forbidden", "unexpected_keyword_argument")
 _MISSING = ("missing", "missing_argument", "missing_keyword_only_argument")
 
 
+def _key_of(e: Any) -> str:
+    """The dotted key of a pydantic error, without the tags of validators and union members
+    (``function-after[…]``, ``constrained-float``, ``literal['auto']``)."""
+    return ".".join(
+        str(p) for p in e["loc"] if not (isinstance(p, str) and ("-" in p or "[" in p))
+    )
+
+
 def _format_error(err: ValidationError) -> str:
-    e = err.errors(include_url=False)[0]
-    loc = ".".join(str(p) for p in e["loc"] if not str(p).startswith("function-after"))
+    errors = err.errors(include_url=False)
+    e = errors[0]
+    loc = _key_of(e)
     msg = e["msg"].removeprefix("Value error, ").replace("Tuple should", "List should")
+    union = [x for x in errors if _key_of(x) == loc]
+    if len(union) > 1:  # a value of a union (a number or "auto"): what each member wanted
+        msg = " or ".join(dict.fromkeys(x["msg"] for x in union))
     if e["type"] in _UNKNOWN:
         return f"{loc}: unknown key (not a scenario parameter; see `avtflock show`)"
     if e["type"] in _MISSING:
