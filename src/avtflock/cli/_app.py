@@ -26,7 +26,8 @@ app = typer.Typer(
     add_completion=False,
     no_args_is_help=False,
     help="Flocking of unicycle robots when some have no GPS: range-only localisation (AVT, "
-    "moving filters, Kalman filters, EKF) and the paper's PI flocking.",
+    "moving filters, Kalman filters, EKF, pose EKF) and the paper's PI flocking; replay of "
+    "recorded range logs.",
     pretty_exceptions_enable=False,
 )
 for _command in (run, scenarios, show, sweep, animate, report, export, compare, replay):

@@ -24,17 +24,18 @@ def fit_sensor(
         Path | None, typer.Option(help="Ground-truth file of a libRSF log (default: _GT sibling).")
     ] = None,
     t_from: Annotated[
-        float, typer.Option("--from", metavar="S", help="Fit on readings from this time on [s].")
+        float, typer.Option("--from", metavar="S", help="Fit on readings from this time on, s.")
     ] = -math.inf,
     t_to: Annotated[
-        float, typer.Option("--to", metavar="S", help="Fit on readings up to this time [s].")
+        float, typer.Option("--to", metavar="S", help="Fit on readings up to this time, s.")
     ] = math.inf,
     out_file: Annotated[
         Path | None,
         typer.Option("--out", metavar="FILE.toml", help="Also write the TOML block to this file."),
     ] = None,
 ) -> None:
-    """Estimate [sensors.range] and [sensors.odometry] from a log with ground truth.
+    """Estimate the range and odometry model (sensors.range, sensors.odometry) from a log with
+    ground truth, as a TOML block to paste into a scenario.
 
     Range bias (per link), noise σ, tails, outliers, resolution, rate and schedule from the
     range residuals; odometry noise, turn-rate bias and a calibration (v and ω scales, the
