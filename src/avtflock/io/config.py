@@ -67,9 +67,7 @@ _MISSING = ("missing", "missing_argument", "missing_keyword_only_argument")
 def _key_of(e: Any) -> str:
     """The dotted key of a pydantic error, without the tags of validators and union members
     (``function-after[…]``, ``constrained-float``, ``literal['auto']``)."""
-    return ".".join(
-        str(p) for p in e["loc"] if not (isinstance(p, str) and ("-" in p or "[" in p))
-    )
+    return ".".join(str(p) for p in e["loc"] if not (isinstance(p, str) and ("-" in p or "[" in p)))
 
 
 def _format_error(err: ValidationError) -> str:
