@@ -94,7 +94,9 @@ def _textbook_update(s, p, anchor, z, r, use_bias=True):
 
 
 def _record(**kw):
-    return PoseEKFParams(**kw).record()
+    """The kernels' record; with a bias state unless told otherwise (the tests' textbook
+    filter has one; the estimator's default is off)."""
+    return PoseEKFParams(**{"bias_std": 0.2, **kw}).record()
 
 
 def _rows(s: np.ndarray, p: np.ndarray, n: int = 3, i: int = 1):
@@ -611,18 +613,37 @@ def test_straight_line_with_exact_odometry_and_ranges_keeps_the_position(
     y=_coord,
     var=st.floats(1e-6, 1.0),
 )
-def test_fix_sets_position_and_variance_and_decouples(s, p, x, y, var):
-    """pose_ekf_fix: position (x, y) with variance var per axis, no correlation with each other
-    nor with heading / bias; heading, bias and their 2×2 block kept; other rows untouched."""
+def test_fix_is_the_textbook_update_with_the_position_measured(s, p, x, y, var):
+    """pose_ekf_fix: the textbook Kalman update with z = (x, y), H = [I₂, 0], R = var·I₂ (as
+    two scalar updates, which for a diagonal R is the same); the heading and bias move by
+    their correlation with the position; other rows untouched."""
     state, cov = _rows(s, p)
     before_s, before_c = state.copy(), cov.copy()
     pose_ekf_fix(state, cov, 1, x, y, var)
-    np.testing.assert_array_equal(state[1], [x, y, s[2], s[3]])
-    want = np.zeros((4, 4))
-    want[0, 0] = want[1, 1] = var
-    want[2:, 2:] = p[2:, 2:]
-    np.testing.assert_array_equal(_mat(cov[1]), want)
+    h = np.zeros((2, 4))
+    h[0, 0] = h[1, 1] = 1.0
+    r = var * np.eye(2)
+    k = p @ h.T @ np.linalg.inv(h @ p @ h.T + r)
+    want_s = s + k @ (np.array([x, y]) - s[:2])
+    a = np.eye(4) - k @ h
+    want_p = a @ p @ a.T + k @ r @ k.T
+    scale = 1.0 + float(np.abs(p).max()) + float(np.abs(s).max()) + abs(x) + abs(y)
+    np.testing.assert_allclose(state[1], want_s, rtol=1e-8, atol=1e-8 * scale)
+    np.testing.assert_allclose(_mat(cov[1]), want_p, rtol=1e-8, atol=1e-8 * scale)
     for j in (0, 2):
         np.testing.assert_array_equal(state[j], before_s[j])
         np.testing.assert_array_equal(cov[j], before_c[j])
     _assert_sym_psd(_mat(cov[1]))
+
+
+def test_an_exact_fix_sets_the_position_and_corrects_the_heading():
+    """σ_GPS = 0: the position becomes the fix (variance ~1e-12) and a heading correlated with
+    the position (a robot that moved) is corrected by the fix — what a robot losing GPS needs."""
+    state = np.array([[0.0, 0.0, 0.3, 0.0]])
+    p = np.diag([0.01, 0.01, 0.5, 0.0])
+    p[1, 2] = p[2, 1] = 0.05  # y error correlated with the heading error (moving along x)
+    cov = p.reshape(1, 16).copy()
+    pose_ekf_fix(state, cov, 0, 0.0, 0.1, 0.0)
+    np.testing.assert_allclose(state[0, :2], [0.0, 0.1], atol=1e-9)
+    assert state[0, 2] == pytest.approx(0.3 + 0.05 / 0.01 * 0.1, rel=1e-6)
+    assert _mat(cov[0])[2, 2] < 0.5 - 0.05**2 / 0.01 + 1e-6

@@ -66,7 +66,11 @@ class PoseEKFParams:
     ----------
     initial_std : float ≥ 0, m — prior std of the start position (known: small).
     initial_heading_std : float > 0, rad — prior std of the heading (unknown: large).
-    bias_std : float ≥ 0, m — prior std of the common range bias (0: no bias state).
+    bias_std : float ≥ 0, m — prior std of the common range bias (0, the default: no bias
+        state). Off by default: on ``paper`` a bias state started at GPS loss with every
+        anchor on one side (robot 3 at 600 s) traded bias against range and diverged in 3 of
+        20 seeds; `avtflock replay` turns it on (0.2 m) for logs whose anchors are fixed
+        around the robot (a UWB radio's delay, observable there).
     position_noise : float > 0, m²/s — q_p; heading_noise : float ≥ 0, rad²/s — q_θ;
     bias_noise : float ≥ 0, m²/s — q_b (a slowly drifting bias).
     measurement_variance : float > 0, m² — R.
@@ -77,7 +81,7 @@ class PoseEKFParams:
 
     initial_std: Annotated[float, Ge(0)] = 0.05
     initial_heading_std: Annotated[float, Gt(0)] = math.pi
-    bias_std: Annotated[float, Ge(0)] = 0.2
+    bias_std: Annotated[float, Ge(0)] = 0.0
     position_noise: Annotated[float, Gt(0)] = 0.01
     heading_noise: Annotated[float, Ge(0)] = 0.5
     bias_noise: Annotated[float, Ge(0)] = 1e-5
@@ -151,6 +155,45 @@ def pose_ekf_predict(
     p[15] += pr.bias_noise * dt
 
 
+@kernel(inline="always")
+def _joseph_update(
+    state: np.ndarray, cov: np.ndarray, i: int, h0: float, h1: float, h2: float, h3: float,
+    nu: float, r_var: float,
+) -> None:  # fmt: skip
+    """The scalar Kalman update of robot i with the measurement row H = [h0, h1, h2, h3],
+    innovation ν and variance R: K = P Hᵀ / S, s ← s + K ν,
+    P ← (I − K H) P (I − K H)ᵀ + K R Kᵀ (Joseph form: symmetric and PSD by construction)."""
+    p = cov[i]
+    hv = (h0, h1, h2, h3)
+    ph = np.empty(STATE)
+    for r in range(STATE):
+        ph[r] = p[r * 4 + 0] * h0 + p[r * 4 + 1] * h1 + p[r * 4 + 2] * h2 + p[r * 4 + 3] * h3
+    s_ = h0 * ph[0] + h1 * ph[1] + h2 * ph[2] + h3 * ph[3] + r_var
+    if not s_ > 0.0:
+        return
+    k = np.empty(STATE)
+    for r in range(STATE):
+        k[r] = ph[r] / s_
+        state[i, r] += k[r] * nu
+    a = np.empty((STATE, STATE))
+    for r in range(STATE):
+        for q in range(STATE):
+            a[r, q] = (1.0 if r == q else 0.0) - k[r] * hv[q]
+    ap = np.empty((STATE, STATE))
+    for r in range(STATE):
+        for q in range(STATE):
+            acc = 0.0
+            for m in range(STATE):
+                acc += a[r, m] * p[m * 4 + q]
+            ap[r, q] = acc
+    for r in range(STATE):
+        for q in range(STATE):
+            acc = 0.0
+            for m in range(STATE):
+                acc += ap[r, m] * a[q, m]
+            p[r * 4 + q] = acc + k[r] * r_var * k[q]
+
+
 @kernel
 def pose_ekf_update(
     state: np.ndarray, cov: np.ndarray, i: int, ax: float, ay: float, z: float,
@@ -182,31 +225,9 @@ def pose_ekf_update(
         if t > pr.huber:
             r_var = r_var * t / pr.huber
             s_ = hph + r_var
-    k = np.empty(STATE)
-    for r in range(STATE):
-        k[r] = ph[r] / s_
-        state[i, r] += k[r] * nu
+    _joseph_update(state, cov, i, h0, h1, 0.0, h3, nu, r_var)
     if not use_bias:
         state[i, 3] = 0.0
-    # Joseph form: P ← (I − K H) P (I − K H)ᵀ + K R Kᵀ
-    hv = (h0, h1, 0.0, h3)
-    a = np.empty((STATE, STATE))
-    for r in range(STATE):
-        for q in range(STATE):
-            a[r, q] = (1.0 if r == q else 0.0) - k[r] * hv[q]
-    ap = np.empty((STATE, STATE))
-    for r in range(STATE):
-        for q in range(STATE):
-            acc = 0.0
-            for m in range(STATE):
-                acc += a[r, m] * p[m * 4 + q]
-            ap[r, q] = acc
-    for r in range(STATE):
-        for q in range(STATE):
-            acc = 0.0
-            for m in range(STATE):
-                acc += ap[r, m] * a[q, m]
-            p[r * 4 + q] = acc + k[r] * r_var * k[q]
     return True
 
 
@@ -221,18 +242,20 @@ POSE_EKF = Estimator(
 )
 
 
+#: Floor of a GPS fix's variance (m²) in its update: an exact fix (σ = 0) stays a valid update.
+MIN_FIX_VARIANCE = 1e-12
+
+
 @kernel(inline="always")
 def pose_ekf_fix(state: np.ndarray, cov: np.ndarray, i: int, x: float, y: float, var: float):
-    """A GPS fix replaces robot i's position (variance ``var`` per axis, uncorrelated with its
-    heading and bias, which are kept)."""
-    state[i, 0] = x
-    state[i, 1] = y
-    for r in range(2):
-        for q in range(STATE):
-            cov[i, r * 4 + q] = 0.0
-            cov[i, q * 4 + r] = 0.0
-    cov[i, 0] = var
-    cov[i, 5] = var
+    """A GPS fix of robot i as a measurement of its position (H = [1, 0, 0, 0], then
+    [0, 1, 0, 0]; variance ``var`` per axis, at least MIN_FIX_VARIANCE): the position goes to
+    the fix and, through the covariance the motion built up, the heading is corrected too —
+    so that a robot that loses GPS knows its heading (a reset of the position alone would
+    leave the heading as uncertain as at the start)."""
+    r_var = max(var, MIN_FIX_VARIANCE)
+    _joseph_update(state, cov, i, 1.0, 0.0, 0.0, 0.0, x - state[i, 0], r_var)
+    _joseph_update(state, cov, i, 0.0, 1.0, 0.0, 0.0, y - state[i, 1], r_var)
 
 
 # The loops pass the estimators' parameter record as its (1,) array (numba's parallel loops

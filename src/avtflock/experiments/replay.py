@@ -173,7 +173,8 @@ def log_defaults(log: RangeLog, p: Prepared) -> dict[str, Any]:
     reach (the AVT's search space) covers the log's longest range with 20 % to spare;
     without a heading in the log, the EKF's process noise is that of a random walk at the
     top speed, (v_top Δt)² per epoch interval Δt. The stated range variance (if any) sets the
-    filters' measurement variance. Keys the log cannot inform are left at the base
+    filters' measurement variance; with fixed anchors only, the pose EKF estimates a common
+    range bias (prior std 0.2 m). Keys the log cannot inform are left at the base
     scenario's values."""
     out: dict[str, Any] = {}
     if log.ranges_value.size:  # the range-level filters search [0, max_range + 6σ]
@@ -188,6 +189,8 @@ def log_defaults(log: RangeLog, p: Prepared) -> dict[str, Any]:
             fixed = bool(np.all(p.peer_robot < 0))  # only the robot moves
             out["estimator.avt.delta_max"] = "auto"
             out["estimator.avt.max_rate"] = top if fixed else 2.0 * top
+            if fixed:  # anchors around the robot: a common range delay is observable
+                out["estimator.pose_ekf.bias_std"] = 0.2
             if log.odom_heading.size == 0 or np.isnan(log.odom_heading).all():
                 # no heading: the EKF cannot dead-reckon and predicts a random walk, whose
                 # variance grows by (v_top · Δt)² per epoch interval Δt
