@@ -191,3 +191,31 @@ def test_pose_ekf_with_odometry_calibrated_on_the_first_10_s(librsf) -> None:
     scored = rp.score(cal, rp.replay_log(cal, sc, pc), t_from=10.0)
     assert scored["position_rmse_m"] <= 0.12
     assert 0.15 <= _rmse(librsf, "pose-ekf") <= 0.18  # uncalibrated: measured 0.165
+
+
+def test_pose_ekf_uses_each_gps_fix_once() -> None:
+    """GPS at 1 Hz, epochs at 10 Hz, the fix current for 1.5 s: the pose EKF fuses each fix
+    once (its position variance grows between fixes, by q_p per second), not at every epoch
+    (which would shrink it to the fix's variance again and again)."""
+    from avtflock.io.rangelog import RangeLog
+
+    t = np.round(np.arange(0.0, 5.0, 0.1), 10)
+    anchors = np.array([[0.0, 0.0], [4.0, 0.0], [0.0, 4.0]])
+    peer = np.arange(t.size) % 3
+    xy = np.array([1.0, 1.0])
+    log = RangeLog(
+        source="synthetic", ranges_t=t, ranges_robot=np.zeros(t.size, int),
+        ranges_peer=10 + peer, ranges_value=np.linalg.norm(xy - anchors[peer], axis=1),
+        ranges_peer_xy=anchors[peer], odom_t=t, odom_robot=np.zeros(t.size, int),
+        odom_v=np.zeros(t.size), odom_omega=np.zeros(t.size), odom_heading=np.full(t.size, np.nan),
+        gps_t=np.arange(0.0, 5.0, 1.0), gps_robot=np.zeros(5, int), gps_xy=np.tile(xy, (5, 1)),
+        meta={"start": {"0": [1.0, 1.0]}, "gps_std": 0.01},
+    )  # fmt: skip
+    sc = load_scenario("paper", {"estimator.kind": "pose-ekf"})
+    rep = rp.replay_log(log, sc)
+    assert np.all(rep.mode == 0)  # GPS all along
+    pxx = rep.cov[:, 0]
+    at_fix = pxx[np.isin(np.round(rep.t, 10), [1.0, 2.0, 3.0])]
+    later = pxx[np.isin(np.round(rep.t, 10), [1.5, 2.5, 3.5])]
+    q = sc.estimator.pose_ekf.position_noise
+    np.testing.assert_allclose(later - at_fix, 5 * 0.1 * q, rtol=0.05)  # grows by q_p·0.5 s

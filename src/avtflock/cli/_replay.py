@@ -113,6 +113,8 @@ def replay(
 
     kinds = _kinds(estimator, estimators)
     overrides = _parse_sets(sets)
+    if math.isnan(score_from):
+        _fail("--score-from nan: must be a time in s (or -inf: score everything)")
     for name, value in (("--v-scale", v_scale), ("--omega-scale", omega_scale)):
         if not math.isfinite(value) or value == 0.0:
             _fail(f"{name} {value!r}: must be a finite number other than 0")
@@ -138,7 +140,7 @@ def replay(
             except ScenarioError as exc:
                 _fail(str(exc))
     for message in dict.fromkeys(str(w.message) for w in caught):
-        if "delta_min" not in message:  # the paper's noise σ is not this log's
+        if "is not well below sensors.range.noise_std" not in message:  # paper's σ, not the log's
             err.print(f"[yellow]warning:[/] {escape(message)}", soft_wrap=True)
     for note in (*log.notes, *prepared.notes):
         err.print(f"note: {escape(note)}", soft_wrap=True)

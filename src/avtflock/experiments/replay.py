@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from avtflock.errors import InputError
 from avtflock.estimation import registry
 from avtflock.estimation.channels import estimator_record
 from avtflock.estimation.multilateration import REFINE_CODES, MultilaterationRecord
@@ -164,39 +165,54 @@ def _median_channel_interval(p: Prepared) -> float:
     return float(np.median(gaps)) if gaps.size else math.nan
 
 
+def _median_epoch_interval(p: Prepared) -> float:
+    """Median time between two epochs of one robot, s (NaN: none)."""
+    epochs = p.ev_kind == _replay.EVENT_EPOCH
+    t, r = p.ev_t[epochs], p.ev_robot[epochs]
+    o = np.lexsort((t, r))
+    same = np.diff(r[o]) == 0
+    gaps = np.diff(t[o])[same]
+    return float(np.median(gaps)) if gaps.size else math.nan
+
+
 def log_defaults(log: RangeLog, p: Prepared) -> dict[str, Any]:
     """The estimator keys a log implies, from its rates, speeds and stated variances (never
-    its truth). AVT: Δ_max = the top odometry speed × the median channel interval (a range
-    changes by at most the relative speed times the time between two readings; fixed
-    anchors: the robot's own speed), tolerance = half the stated range σ; channels restart
-    after 2.5 median intervals of silence (at least the paper's 1 s); the range sensor's
-    reach (the AVT's search space) covers the log's longest range with 20 % to spare;
-    without a heading in the log, the EKF's process noise is that of a random walk at the
-    top speed, (v_top Δt)² per epoch interval Δt. The stated range variance (if any) sets the
-    filters' measurement variance; with fixed anchors only, the pose EKF estimates a common
-    range bias (prior std 0.2 m). Keys the log cannot inform are left at the base
-    scenario's values."""
+    its truth):
+
+    - ``estimator.reset_after``: 2.5 median intervals between two readings of one channel
+      (at least the paper's 1 s);
+    - ``sensors.range.max_range``: the log's longest range + 20 % (the range filters' search
+      space);
+    - with odometry: ``estimator.avt.delta_max = "auto"`` with ``max_rate`` the top speed of
+      the offset point, √(v² + l²ω²) (twice it when peers are robots) — at each reading
+      Δ_max = max_rate × the time since the channel's last reading, the most the range can
+      have changed (:class:`~avtflock.estimation.avt.AVTFilterParams`); without a heading in
+      the log, the EKF's process noise of a random walk at that speed, (v_top Δt)² per
+      median interval Δt between a robot's own epochs;
+    - with fixed anchors only: the pose EKF's common range-bias state (prior std 0.2 m);
+    - the stated range variance (if any): the filters' measurement variance, the AVT's
+      tolerance (σ/2) and the sensor's σ.
+
+    Keys the log cannot inform are left at the base scenario's values."""
     out: dict[str, Any] = {}
     if log.ranges_value.size:  # the range-level filters search [0, max_range + 6σ]
         out["sensors.range.max_range"] = float(np.ceil(1.2 * log.ranges_value.max()))
     gap = _median_channel_interval(p)
+    fixed = bool(np.all(p.peer_robot < 0))  # only the robots move, the anchors do not
+    if fixed:  # anchors around the robot: a common range delay is observable
+        out["estimator.pose_ekf.bias_std"] = 0.2
     if math.isfinite(gap) and gap > 0:
         out["estimator.reset_after"] = max(1.0, 2.5 * gap)
-        speeds = np.abs(log.odom_v)
-        top = float(speeds.max()) if speeds.size and np.isfinite(speeds).any() else math.nan
+        speeds = np.hypot(log.odom_v, log.offset * log.odom_omega)
+        top = float(np.nanmax(speeds)) if np.isfinite(speeds).any() else math.nan
         if math.isfinite(top) and top > 0:
-            # Δ_max bounded per reading by the most the range can change since the last one
-            fixed = bool(np.all(p.peer_robot < 0))  # only the robot moves
             out["estimator.avt.delta_max"] = "auto"
             out["estimator.avt.max_rate"] = top if fixed else 2.0 * top
-            if fixed:  # anchors around the robot: a common range delay is observable
-                out["estimator.pose_ekf.bias_std"] = 0.2
             if log.odom_heading.size == 0 or np.isnan(log.odom_heading).all():
-                # no heading: the EKF cannot dead-reckon and predicts a random walk, whose
-                # variance grows by (v_top · Δt)² per epoch interval Δt
-                epochs = np.diff(np.unique(p.ev_t))
-                step = float(np.median(epochs)) if epochs.size else gap
-                out["estimator.ekf.process_noise"] = top * top * step
+                step = _median_epoch_interval(p)
+                out["estimator.ekf.process_noise"] = (
+                    top * top * (step if math.isfinite(step) else gap)
+                )
     var = log.meta.get("range_variance")
     if var is not None and math.isfinite(float(var)) and float(var) > 0:
         sigma = math.sqrt(float(var))
@@ -217,7 +233,7 @@ class ReplayResult:
     robot: np.ndarray  # (E,) robot ids
     xy: np.ndarray  # (E, 2) m
     mode: np.ndarray  # (E,) MODE_*
-    cov: np.ndarray  # (E, 3) position-level covariance (NaN for the others)
+    cov: np.ndarray  # (E, 3) position covariance [P_xx, P_xy, P_yy] (NaN: range level)
     seconds: float  # wall time of the compiled replay (after compilation)
     n_readings: int
     parameters: dict[str, Any] = field(default_factory=dict)
@@ -245,7 +261,7 @@ def replay_log(log: RangeLog, scenario: Scenario, p: Prepared | None = None) -> 
     covariance). The compiled loop runs twice: once to compile (or load), once timed."""
     kind = scenario.estimator.kind
     if kind not in REPLAY_KINDS:
-        raise ValueError(
+        raise InputError(
             f"estimator.kind = {kind!r} cannot replay a log (it ranges to other robots' "
             f"broadcast estimates, which a log does not hold); one of {', '.join(REPLAY_KINDS)}"
         )
@@ -359,13 +375,13 @@ def link_residuals(log: RangeLog) -> dict[str, dict[str, Any]]:
             peer[sel] = truth_at(log, log.ranges_peer[sel], log.ranges_t[sel])
     res = log.ranges_value - np.hypot(*(me - peer).T)
     out: dict[str, dict[str, Any]] = {}
-    for rid, pid in sorted(
-        set(zip(log.ranges_robot.tolist(), log.ranges_peer.tolist(), strict=True))
-    ):
-        sel = (log.ranges_robot == rid) & (log.ranges_peer == pid) & np.isfinite(res)
+    ok = np.flatnonzero(np.isfinite(res))
+    order = ok[np.lexsort((log.ranges_t[ok], log.ranges_peer[ok], log.ranges_robot[ok]))]
+    rob, per = log.ranges_robot[order], log.ranges_peer[order]
+    cut = np.flatnonzero((np.diff(rob) != 0) | (np.diff(per) != 0)) + 1
+    for sel in np.split(order, cut) if order.size else []:  # one group per link, sorted
+        rid, pid = int(log.ranges_robot[sel[0]]), int(log.ranges_peer[sel[0]])
         r = res[sel]
-        if r.size == 0:
-            continue
         med = float(np.median(r))
         mad = float(np.median(np.abs(r - med)))
         out[f"{rid}->{pid}"] = {

@@ -21,7 +21,9 @@ a robot whose latest GPS fix is younger than ``gps_timeout``; its position is th
 Differences from a simulation step, where every reading of a step is simultaneous: ``raw``
 uses each channel's latest reading (within ``reset_after``), not only this epoch's; without
 odometry the belief is held between fixes; with an unknown heading the heading is dead
-reckoned from the start heading (integrating ω) when that is known, else the belief is held.
+reckoned from the start heading (integrating ω) when that is known, else the belief is held
+(the pose EKF then predicts a robot standing still: only its noise grows). The pose EKF uses
+each GPS fix once, as a measurement, however many epochs it stays current.
 """
 
 from __future__ import annotations
@@ -92,6 +94,7 @@ def replay_events(
     last_t = np.full(n, np.nan)
     odo = np.full((n, 3), np.nan)  # v, ω, heading held since the robot's last epoch
     fix_t = np.full(n, -np.inf)
+    fused_t = np.full(n, np.nan)  # time of the last fix the pose EKF has used
     fix_xy = np.full((n, 2), np.nan)
     chan_value = np.zeros((n, n_peer))
     last_seen = np.full((n, n_peer), -np.inf)
@@ -141,8 +144,12 @@ def replay_events(
             heading[i] = pose[0, 2]
         if pos_level and dt > 0.0:
             position_predict(cov, i, th if th == th else 0.0, dt, offset, er, params)
-        if pose_level and dt > 0.0 and odo[i, 0] == odo[i, 0]:
-            pose_predict(pstate, pcov, i, odo[i, 0], odo[i, 1], dt, offset, params)
+        if pose_level and dt > 0.0:  # without odometry: standing still, its noise still grows
+            known = odo[i, 0] == odo[i, 0]
+            pose_predict(
+                pstate, pcov, i, odo[i, 0] if known else 0.0, odo[i, 1] if known else 0.0, dt,
+                offset, params,
+            )  # fmt: skip
         last_t[i] = t
         k = ev_odom[e]
         if k >= 0:
@@ -171,8 +178,9 @@ def replay_events(
                 cov[i, 0] = gps_var
                 cov[i, 1] = 0.0
                 cov[i, 2] = gps_var
-            if pose_level:
+            if pose_level and fused_t[i] != fix_t[i]:  # each fix is one measurement, once
                 pose_ekf_fix(pstate, pcov, i, fix_xy[i, 0], fix_xy[i, 1], gps_var)
+                fused_t[i] = fix_t[i]
             out_mode[e] = MODE_GPS
         elif pose_level:
             sort_by_key(use_j, use_v, 0, m)
