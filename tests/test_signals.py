@@ -69,9 +69,19 @@ def test_ctrl_c_during_a_numba_compile_waits_for_the_compile(tmp_path) -> None:
     after the compile: the function is usable afterwards and llvmlite prints nothing."""
     script = textwrap.dedent(
         """
-        import os, signal, threading, time
+        import os, signal
         import avtflock._jit  # installs the compile guard
         from numba import njit
+        from numba.core import event
+
+        class CtrlC(event.Listener):  # Ctrl-C exactly while numba compiles (deterministic)
+            def on_start(self, e):
+                os.kill(os.getpid(), signal.SIGINT)
+
+            def on_end(self, e):
+                pass
+
+        event.register("numba:compile", CtrlC())
 
         def body(x):
             s = 0.0
@@ -80,9 +90,8 @@ def test_ctrl_c_during_a_numba_compile_waits_for_the_compile(tmp_path) -> None:
             return s
 
         f = njit(body)
-        threading.Timer(0.05, os.kill, (os.getpid(), signal.SIGINT)).start()
         try:
-            f(10)                      # compiling takes far longer than 50 ms
+            f(10)
             print("no interrupt")
         except KeyboardInterrupt:
             print("interrupted after compile; overloads:", len(f.overloads))

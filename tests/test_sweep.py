@@ -300,7 +300,7 @@ def _spec(**changes) -> dict:
         ({"grid": {"sensors.range.noise_std": 0.1}}, 'grid."sensors.range.noise_std": expected a'),
         ({"grid": {"sensors.range.noise_std": [0.1, 0.1]}}, "value 0.1 appears twice"),
         ({"grid": {"sensors": {"range": {"noise_std": [0.1]}}}}, '"sensors.range.noise_std"'),
-        ({"grid": {"sensors.range.noise": [0.1]}}, "sensors.range.noise: unknown key"),
+        ({"grid": {"sensors.range.noise_sd": [0.1]}}, "sensors.range.noise_sd: unknown key"),
         ({"grid": {"robots.count": [6, 3]}}, 'grid."robots.count": value 3 rejected'),
         ({"set": {"simulation": {"duration": 5.0}}}, "set.simulation: a table"),
         ({"set": {"simulation.dt": -1.0}}, 'set."simulation.dt": value -1.0 rejected'),
