@@ -182,34 +182,28 @@ def replay_events(
                 pose_ekf_fix(pstate, pcov, i, fix_xy[i, 0], fix_xy[i, 1], gps_var)
                 fused_t[i] = fix_t[i]
             out_mode[e] = MODE_GPS
-        elif pose_level:
+        elif pos_level or pose_level:  # sequential updates after the prediction, by peer
+            if pos_level:
+                est[i, 0] = px
+                est[i, 1] = py
             sort_by_key(use_j, use_v, 0, m)
             used = 0
             for a in range(m):
-                p = use_j[a]
                 ok, ax, ay = _peer_position(
-                    p, chan_xy, i, peer_robot, fix_t, fix_xy, t, gps_timeout
+                    use_j[a], chan_xy, i, peer_robot, fix_t, fix_xy, t, gps_timeout
                 )
-                if ok and pose_update(pstate, pcov, i, ax, ay, use_v[a], params):
-                    used += 1
-            est[i, 0] = pstate[i, 0]
-            est[i, 1] = pstate[i, 1]
-            out_mode[e] = MODE_MULTILATERATION if used > 0 else MODE_DEAD_RECKONING
-        elif pos_level:
-            est[i, 0] = px
-            est[i, 1] = py
-            sort_by_key(use_j, use_v, 0, m)
-            used = 0
-            for a in range(m):
-                p = use_j[a]
-                ok, ax, ay = _peer_position(
-                    p, chan_xy, i, peer_robot, fix_t, fix_xy, t, gps_timeout
-                )
-                if ok:
+                if not ok:
+                    continue
+                if pose_level:
+                    used += pose_update(pstate, pcov, i, ax, ay, use_v[a], params)
+                else:
                     position_update(
                         est, cov, i, ax, ay, no_anchor_cov, 0, False, use_v[a], er, params
                     )
                     used += 1
+            if pose_level:
+                est[i, 0] = pstate[i, 0]
+                est[i, 1] = pstate[i, 1]
             out_mode[e] = MODE_MULTILATERATION if used > 0 else MODE_DEAD_RECKONING
         else:
             m = 0
