@@ -1,8 +1,8 @@
-"""The pose EKF (pose_ekf.py, state [x, y, θ, b]): the compiled kernels against a textbook EKF
-written here with 4×4 NumPy matrices (prediction with F = I + Δt ∂f/∂s and G = ∂f/∂u, the
+"""The pose EKF (pose_ekf.py, state [x, y, θ, b, k, β]): the compiled kernels against a textbook
+EKF written here with 6×6 NumPy matrices (prediction with F = I + Δt ∂f/∂s and G = ∂f/∂u, the
 range update in Joseph form), the Mahalanobis gate, the Huber inflation of R, the covariance
 staying symmetric positive semi-definite, convergence from noise-free ranges (with and without
-the common bias) and the GPS fix."""
+the common bias), the turn-rate scale and bias learnt from ranges, and the GPS fix."""
 
 from __future__ import annotations
 
@@ -15,6 +15,7 @@ from hypothesis import strategies as st
 
 from avtflock.estimation.pose_ekf import (
     MIN_ANCHOR_DISTANCE,
+    STATE,
     PoseEKFParams,
     pose_ekf_fix,
     pose_ekf_predict,
@@ -26,33 +27,41 @@ from avtflock.estimation.pose_ekf import (
 
 
 def _f(s: np.ndarray, v: float, w: float, offset: float) -> np.ndarray:
-    """ṡ = f(s, u) of the offset point, heading and bias (module docstring)."""
-    th = s[2]
+    """ṡ = f(s, u) of the offset point, heading, bias, turn-rate scale k and bias β (module
+    docstring): the true turn rate is k ω_m + β."""
+    th, we = s[2], s[4] * w + s[5]
     return np.array(
         [
-            v * math.cos(th) - offset * w * math.sin(th),
-            v * math.sin(th) + offset * w * math.cos(th),
-            w,
+            v * math.cos(th) - offset * we * math.sin(th),
+            v * math.sin(th) + offset * we * math.cos(th),
+            we,
+            0.0,
+            0.0,
             0.0,
         ]
     )
 
 
 def _df_ds(s: np.ndarray, v: float, w: float, offset: float) -> np.ndarray:
-    th = s[2]
-    jac = np.zeros((4, 4))
-    jac[0, 2] = -v * math.sin(th) - offset * w * math.cos(th)
-    jac[1, 2] = v * math.cos(th) - offset * w * math.sin(th)
+    th, we = s[2], s[4] * w + s[5]
+    jac = np.zeros((6, 6))
+    jac[0, 2] = -v * math.sin(th) - offset * we * math.cos(th)
+    jac[1, 2] = v * math.cos(th) - offset * we * math.sin(th)
+    dwe = np.array([-offset * math.sin(th), offset * math.cos(th), 1.0])  # ∂(q̇, θ̇)/∂ω
+    jac[:3, 4] = dwe * w
+    jac[:3, 5] = dwe
     return jac
 
 
 def _df_du(s: np.ndarray, offset: float) -> np.ndarray:
-    th = s[2]
+    th, k = s[2], s[4]
     return np.array(
         [
-            [math.cos(th), -offset * math.sin(th)],
-            [math.sin(th), offset * math.cos(th)],
-            [0.0, 1.0],
+            [math.cos(th), -offset * k * math.sin(th)],
+            [math.sin(th), offset * k * math.cos(th)],
+            [0.0, k],
+            [0.0, 0.0],
+            [0.0, 0.0],
             [0.0, 0.0],
         ]
     )
@@ -60,20 +69,24 @@ def _df_du(s: np.ndarray, offset: float) -> np.ndarray:
 
 def _textbook_predict(s, p, v, w, dt, offset, pr):
     """Euler step of the mean, P ← F P Fᵀ + Δt² G Σ_u Gᵀ + Δt Q with explicit matrices."""
-    f_mat = np.eye(4) + dt * _df_ds(s, v, w, offset)
+    f_mat = np.eye(6) + dt * _df_ds(s, v, w, offset)
     g = _df_du(s, offset)
     sigma_u = np.diag([pr.odometry_v_std**2, pr.odometry_omega_std**2])
-    q = np.diag([pr.position_noise, pr.position_noise, pr.heading_noise, pr.bias_noise])
+    q = np.diag(
+        [pr.position_noise, pr.position_noise, pr.heading_noise, pr.bias_noise,
+         pr.omega_scale_noise if pr.omega_scale_std > 0 else 0.0,
+         pr.omega_bias_noise if pr.omega_bias_std > 0 else 0.0]
+    )  # fmt: skip
     s_new = s + dt * _f(s, v, w, offset)
     p_new = f_mat @ p @ f_mat.T + dt**2 * g @ sigma_u @ g.T + dt * q
     return s_new, p_new
 
 
 def _innovation(s, p, anchor, z, use_bias):
-    """h, H (1×4), ν and S without R: the range model h = ‖q − a‖ + b."""
+    """h, H (1×6), ν and S without R: the range model h = ‖q − a‖ + b."""
     diff = s[:2] - np.asarray(anchor, dtype=float)
     d = float(np.linalg.norm(diff))
-    jac = np.zeros((1, 4))
+    jac = np.zeros((1, 6))
     jac[0, :2] = diff / d
     jac[0, 3] = 1.0 if use_bias else 0.0
     h = d + (s[3] if use_bias else 0.0)
@@ -85,7 +98,7 @@ def _textbook_update(s, p, anchor, z, r, use_bias=True):
     _, jac, nu, hph = _innovation(s, p, anchor, z, use_bias)
     s_mat = jac @ p @ jac.T + r
     k = p @ jac.T @ np.linalg.inv(s_mat)
-    a = np.eye(4) - k @ jac
+    a = np.eye(6) - k @ jac
     p_new = a @ p @ a.T + k @ (r * np.eye(1)) @ k.T
     return s + (k * nu).ravel(), p_new
 
@@ -100,16 +113,16 @@ def _record(**kw):
 
 
 def _rows(s: np.ndarray, p: np.ndarray, n: int = 3, i: int = 1):
-    """state (n, 4), cov (n, 16) with robot i = (s, P) and the other rows filled with junk."""
-    state = np.full((n, 4), 7.0)
-    cov = np.full((n, 16), -3.0)
+    """state (n, 6), cov (n, 36) with robot i = (s, P) and the other rows filled with junk."""
+    state = np.full((n, 6), 7.0)
+    cov = np.full((n, 36), -3.0)
     state[i] = s
     cov[i] = p.ravel()
     return state, cov
 
 
 def _mat(row: np.ndarray) -> np.ndarray:
-    return row.reshape(4, 4).copy()
+    return row.reshape(6, 6).copy()
 
 
 def _assert_close(got: np.ndarray, want: np.ndarray, rtol: float = 1e-12) -> None:
@@ -125,24 +138,31 @@ def _assert_sym_psd(p: np.ndarray, tol: float = 1e-12) -> None:
 
 @st.composite
 def _spd(draw: st.DrawFn, lo: float = 1e-4, hi: float = 1.0) -> np.ndarray:
-    """A 4×4 SPD matrix: eigenvalues in [lo, hi], a random orthogonal basis."""
-    eig = np.array([draw(st.floats(lo, hi)) for _ in range(4)])
+    """A 6×6 SPD matrix: eigenvalues in [lo, hi], a random orthogonal basis."""
+    eig = np.array([draw(st.floats(lo, hi)) for _ in range(6)])
     seed = draw(st.integers(0, 2**32 - 1))
-    q, _ = np.linalg.qr(np.random.default_rng(seed).standard_normal((4, 4)))
+    q, _ = np.linalg.qr(np.random.default_rng(seed).standard_normal((6, 6)))
     m = q @ np.diag(eig) @ q.T
     return 0.5 * (m + m.T)
 
 
 _coord = st.floats(-10.0, 10.0)
-_state = st.tuples(_coord, _coord, st.floats(-math.pi, math.pi), st.floats(-0.5, 0.5)).map(np.array)
+_state = st.tuples(
+    _coord,
+    _coord,
+    st.floats(-math.pi, math.pi),
+    st.floats(-0.5, 0.5),
+    st.floats(-2.0, 2.0),
+    st.floats(-0.3, 0.3),
+).map(np.array)
 _anchor = st.tuples(_coord, _coord).map(np.array)
 
 
 def test_textbook_jacobians_are_the_derivatives_of_f():
     """The oracle's own ∂f/∂s and ∂f/∂u against central differences of f."""
-    s, v, w, off, eps = np.array([0.3, -1.2, 2.1, 0.05]), 0.7, -0.4, 0.15, 1e-6
+    s, v, w, off, eps = np.array([0.3, -1.2, 2.1, 0.05, 0.8, 0.1]), 0.7, -0.4, 0.15, 1e-6
     num_s = np.column_stack(
-        [(_f(s + eps * e, v, w, off) - _f(s - eps * e, v, w, off)) / (2 * eps) for e in np.eye(4)]
+        [(_f(s + eps * e, v, w, off) - _f(s - eps * e, v, w, off)) / (2 * eps) for e in np.eye(6)]
     )
     np.testing.assert_allclose(_df_ds(s, v, w, off), num_s, atol=1e-9)
     num_u = np.column_stack(
@@ -158,11 +178,16 @@ def test_textbook_jacobians_are_the_derivatives_of_f():
 
 
 def test_start_sets_the_prior_and_unknown_heading_is_zero():
-    pr = _record(initial_std=0.1, initial_heading_std=2.0, bias_std=0.3)
-    state, cov = np.full((2, 4), 5.0), np.full((2, 16), 5.0)
+    pr = _record(
+        initial_std=0.1, initial_heading_std=2.0, bias_std=0.3, omega_scale_std=0.5,
+        omega_bias_std=0.1,
+    )  # fmt: skip
+    state, cov = np.full((2, 6), 5.0), np.full((2, 36), 5.0)
     pose_ekf_start(state, cov, 1, 1.5, -2.0, math.nan, pr)
-    np.testing.assert_array_equal(state[1], [1.5, -2.0, 0.0, 0.0])
-    np.testing.assert_allclose(_mat(cov[1]), np.diag([0.01, 0.01, 4.0, 0.09]), rtol=1e-15)
+    np.testing.assert_array_equal(state[1], [1.5, -2.0, 0.0, 0.0, 1.0, 0.0])
+    np.testing.assert_allclose(
+        _mat(cov[1]), np.diag([0.01, 0.01, 4.0, 0.09, 0.25, 0.01]), rtol=1e-15
+    )
     np.testing.assert_array_equal(state[0], 5.0)
     np.testing.assert_array_equal(cov[0], 5.0)
     pose_ekf_start(state, cov, 0, 0.0, 0.0, 0.7, pr)
@@ -181,12 +206,12 @@ def test_predict_hand_computed():
         position_noise=1e-300, heading_noise=0.0, bias_noise=0.0, odometry_v_std=0.1,
         odometry_omega_std=1.0,
     )  # fmt: skip
-    state = np.zeros((1, 4))
-    cov = np.diag([0.0, 0.0, 0.04, 0.0]).reshape(1, 16)
+    state = np.array([[0.0, 0.0, 0.0, 0.0, 1.0, 0.0]])
+    cov = np.diag([0.0, 0.0, 0.04, 0.0, 0.0, 0.0]).reshape(1, 36)
     pose_ekf_predict(state, cov, 0, 1.0, 0.5, 0.1, 0.2, pr)
-    np.testing.assert_allclose(state[0], [0.1, 0.01, 0.05, 0.0], atol=1e-16)
+    np.testing.assert_allclose(state[0], [0.1, 0.01, 0.05, 0.0, 1.0, 0.0], atol=1e-16)
     col = np.array([-0.01, 0.1, 1.0])
-    want = np.zeros((4, 4))
+    want = np.zeros((6, 6))
     want[:3, :3] = 0.04 * np.outer(col, col)
     want[:3, :3] += 0.01 * np.array([[0.01, 0, 0], [0, 0.04, 0.2], [0, 0.2, 1.0]])
     np.testing.assert_allclose(_mat(cov[0]), want, rtol=1e-13, atol=1e-18)
@@ -230,7 +255,7 @@ def test_predict_with_offset_couples_position_and_heading():
     P = 0 at rest (a turn on the spot moves the offset point): P_xθ = −Δt² l sin θ σ_ω²."""
     pr = _record(odometry_v_std=0.0, odometry_omega_std=0.5, position_noise=1e-6)
     th, dt, off = 0.8, 0.1, 0.3
-    state, cov = np.array([[0.0, 0.0, th, 0.0]]), np.zeros((1, 16))
+    state, cov = np.array([[0.0, 0.0, th, 0.0, 1.0, 0.0]]), np.zeros((1, 36))
     pose_ekf_predict(state, cov, 0, 0.0, 0.0, dt, off, pr)
     p = _mat(cov[0])
     assert p[0, 2] == pytest.approx(-(dt**2) * off * math.sin(th) * 0.25, rel=1e-12)
@@ -244,15 +269,15 @@ def test_predict_with_offset_couples_position_and_heading():
 def test_update_hand_computed():
     """At (0, 0), b = 0, P = diag(0.01, 0.01, 1, 0.04); anchor (1, 0), z = 0.9, R = 0.01.
 
-    H = (−1, 0, 0, 1), S = 0.01 + 0.04 + 0.01 = 0.06, ν = −0.1, K = (−1/6, 0, 0, 2/3):
+    H = (−1, 0, 0, 1, 0, 0), S = 0.01 + 0.04 + 0.01 = 0.06, ν = −0.1, K = (−1/6, 0, 0, 2/3, 0, 0):
     x → 1/60, b → −1/15; P⁺ = P − K S Kᵀ: P_xx = 0.01 − 1/600, P_bb = 0.04 − 0.08/3,
     P_xb = +1/150, θ and y untouched."""
     pr = _record(bias_std=0.2, measurement_variance=0.01, gate=0.0, huber=0.0)
-    state = np.zeros((1, 4))
-    cov = np.diag([0.01, 0.01, 1.0, 0.04]).reshape(1, 16)
+    state = np.array([[0.0, 0.0, 0.0, 0.0, 1.0, 0.0]])
+    cov = np.diag([0.01, 0.01, 1.0, 0.04, 0.0, 0.0]).reshape(1, 36)
     assert pose_ekf_update(state, cov, 0, 1.0, 0.0, 0.9, pr)
-    np.testing.assert_allclose(state[0], [1 / 60, 0.0, 0.0, -1 / 15], atol=1e-15)
-    want = np.diag([0.01 - 1 / 600, 0.01, 1.0, 0.04 - 0.08 / 3])
+    np.testing.assert_allclose(state[0], [1 / 60, 0.0, 0.0, -1 / 15, 1.0, 0.0], atol=1e-15)
+    want = np.diag([0.01 - 1 / 600, 0.01, 1.0, 0.04 - 0.08 / 3, 0.0, 0.0])
     want[0, 3] = want[3, 0] = 1 / 150
     np.testing.assert_allclose(_mat(cov[0]), want, atol=1e-15)
 
@@ -267,7 +292,7 @@ def test_update_hand_computed():
 )
 def test_update_equals_textbook(s, p, anchor, noise, r):
     """gate = huber = 0: pose_ekf_update == the textbook EKF update (h = ‖q − a‖ + b,
-    H = [(q − a)/‖q − a‖, 0, 1], Joseph form); the other rows are untouched; the trace does
+    H = [(q − a)/‖q − a‖, 0, 1, 0, 0], Joseph form); the other rows are untouched; the trace does
     not increase and P stays symmetric PSD."""
     assume(np.linalg.norm(s[:2] - anchor) > 1e-3)
     pr = _record(bias_std=0.2, measurement_variance=r, gate=0.0, huber=0.0)
@@ -301,7 +326,7 @@ def test_update_without_bias_state(s, p3, p_bb, anchor, noise, r):
     assume(np.linalg.norm(s[:2] - anchor) > 1e-3)
     s = s.copy()
     s[3] = 0.0
-    p = np.zeros((4, 4))
+    p = np.zeros((6, 6))
     p[:3, :3] = p3
     p[3, 3] = p_bb
     pr = _record(bias_std=0.0, measurement_variance=r, gate=0.0, huber=0.0)
@@ -340,7 +365,7 @@ def test_without_bias_state_the_bias_stays_zero_even_if_correlated(s, p, anchor,
 
 def test_update_at_the_anchor_does_nothing():
     pr = _record()
-    s, p = np.array([1.0, 2.0, 0.3, 0.1]), np.eye(4) * 0.1
+    s, p = np.array([1.0, 2.0, 0.3, 0.1, 1.0, 0.0]), np.eye(6) * 0.1
     state, cov = _rows(s, p)
     before_s, before_c = state.copy(), cov.copy()
     assert not pose_ekf_update(state, cov, 1, 1.0, 2.0, 0.5, pr)
@@ -479,7 +504,7 @@ def test_sequence_keeps_p_symmetric_psd_and_updates_never_raise_the_trace(
         s = s.copy()
         s[3] = 0.0
     truth = s[:2] + rng.normal(0.0, 0.5, 2)
-    state, cov = s[None, :].copy(), p.reshape(1, 16).copy()
+    state, cov = s[None, :].copy(), p.reshape(1, 36).copy()
     for _ in range(steps):
         v, w, dt = rng.uniform(-1, 1), rng.uniform(-2, 2), 0.05
         pose_ekf_predict(state, cov, 0, v, w, dt, 0.1, pr)
@@ -533,7 +558,7 @@ def test_noise_free_ranges_converge_to_the_true_position(
         initial_std=0.5, bias_std=0.0, position_noise=1e-3, measurement_variance=1e-4,
         gate=0.0, huber=0.0,
     )  # fmt: skip
-    state, cov = np.zeros((1, 4)), np.zeros((1, 16))
+    state, cov = np.zeros((1, 6)), np.zeros((1, 36))
     start = truth + start_err
     pose_ekf_start(state, cov, 0, float(start[0]), float(start[1]), 0.3 + heading_err, pr)
     _iterate_static(state, cov, anchors, truth, 0.0, pr, 300)
@@ -561,7 +586,7 @@ def test_noise_free_ranges_with_a_common_bias_recover_it(
         initial_std=0.5, bias_std=0.3, position_noise=1e-3, bias_noise=1e-6,
         measurement_variance=1e-4, gate=0.0, huber=0.0,
     )  # fmt: skip
-    state, cov = np.zeros((1, 4)), np.zeros((1, 16))
+    state, cov = np.zeros((1, 6)), np.zeros((1, 36))
     start = truth + start_err
     pose_ekf_start(state, cov, 0, float(start[0]), float(start[1]), math.nan, pr)
     _iterate_static(state, cov, anchors, truth, bias, pr, 300)
@@ -586,7 +611,7 @@ def test_straight_line_with_exact_odometry_and_ranges_keeps_the_position(
     over 200 steps, with default gate and Huber weights on, heading and bias unmoved."""
     anchors = np.array([[50.0, 0.0], [-30.0, 40.0], [-25.0, -45.0]])  # off any path
     pr = _record(bias_std=bias_std, gate=3.0, huber=2.0)
-    state, cov = np.zeros((1, 4)), np.zeros((1, 16))
+    state, cov = np.zeros((1, 6)), np.zeros((1, 36))
     pose_ekf_start(state, cov, 0, float(start[0]), float(start[1]), heading, pr)
     dt = 0.05
     direction = np.array([math.cos(heading), math.sin(heading)])
@@ -620,12 +645,12 @@ def test_fix_is_the_textbook_update_with_the_position_measured(s, p, x, y, var):
     state, cov = _rows(s, p)
     before_s, before_c = state.copy(), cov.copy()
     pose_ekf_fix(state, cov, 1, x, y, var)
-    h = np.zeros((2, 4))
+    h = np.zeros((2, 6))
     h[0, 0] = h[1, 1] = 1.0
     r = var * np.eye(2)
     k = p @ h.T @ np.linalg.inv(h @ p @ h.T + r)
     want_s = s + k @ (np.array([x, y]) - s[:2])
-    a = np.eye(4) - k @ h
+    a = np.eye(6) - k @ h
     want_p = a @ p @ a.T + k @ r @ k.T
     scale = 1.0 + float(np.abs(p).max()) + float(np.abs(s).max()) + abs(x) + abs(y)
     np.testing.assert_allclose(state[1], want_s, rtol=1e-8, atol=1e-8 * scale)
@@ -639,11 +664,67 @@ def test_fix_is_the_textbook_update_with_the_position_measured(s, p, x, y, var):
 def test_an_exact_fix_sets_the_position_and_corrects_the_heading():
     """σ_GPS = 0: the position becomes the fix (variance ~1e-12) and a heading correlated with
     the position (a robot that moved) is corrected by the fix — what a robot losing GPS needs."""
-    state = np.array([[0.0, 0.0, 0.3, 0.0]])
-    p = np.diag([0.01, 0.01, 0.5, 0.0])
+    state = np.array([[0.0, 0.0, 0.3, 0.0, 1.0, 0.0]])
+    p = np.diag([0.01, 0.01, 0.5, 0.0, 0.0, 0.0])
     p[1, 2] = p[2, 1] = 0.05  # y error correlated with the heading error (moving along x)
-    cov = p.reshape(1, 16).copy()
+    cov = p.reshape(1, 36).copy()
     pose_ekf_fix(state, cov, 0, 0.0, 0.1, 0.0)
     np.testing.assert_allclose(state[0, :2], [0.0, 0.1], atol=1e-9)
     assert state[0, 2] == pytest.approx(0.3 + 0.05 / 0.01 * 0.1, rel=1e-6)
     assert _mat(cov[0])[2, 2] < 0.5 - 0.05**2 / 0.01 + 1e-6
+
+
+# --- turn-rate scale and bias ----------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("k_true", "beta_true", "kw"),
+    [
+        (1.4, 0.0, {"omega_scale_std": 0.5}),
+        (0.7, 0.0, {"omega_scale_std": 0.5}),
+        (1.0, 0.08, {"omega_bias_std": 0.1}),
+        (1.3, -0.05, {"omega_scale_std": 0.5, "omega_bias_std": 0.1}),
+    ],
+)
+def test_turn_rate_scale_and_bias_are_learnt_from_ranges(k_true, beta_true, kw):
+    """A robot drives a closed curve (v = 0.5, turn rate 0.4 + 0.3 sin t) but its odometry
+    reports ω_m = (ω − β) / k; exact ranges from 4 anchors after every step; start known,
+    heading unknown (σ_θ = π): the filter learns k and β (to 2 %, 5 mrad/s) and the position
+    ends within 2 cm — without those states the same run ends much farther off."""
+    anchors = np.array([[6.0, 0.0], [0.0, 6.0], [-6.0, 0.0], [0.0, -6.0]])
+    dt, steps, offset = 0.05, 2400, 0.1
+
+    def run(extra):
+        pr = _record(
+            bias_std=0.0, initial_std=0.01, position_noise=1e-4, heading_noise=1e-4,
+            measurement_variance=1e-4, odometry_v_std=0.01, odometry_omega_std=0.01,
+            gate=0.0, huber=0.0, **extra,
+        )  # fmt: skip
+        pose = np.array([0.0, 0.0, 0.5])  # the true unicycle [x, y, θ] of the offset point
+        state, cov = np.zeros((1, STATE)), np.zeros((1, STATE * STATE))
+        pose_ekf_start(state, cov, 0, 0.0, 0.0, math.nan, pr)
+        for n in range(steps):
+            w = 0.4 + 0.3 * math.sin(n * dt)
+            v = 0.5
+            pose_ekf_predict(state, cov, 0, v, (w - beta_true) / k_true, dt, offset, pr)
+            th = pose[2]
+            pose += dt * np.array(
+                [v * math.cos(th) - offset * w * math.sin(th),
+                 v * math.sin(th) + offset * w * math.cos(th), w]
+            )  # fmt: skip
+            for a in anchors:
+                pose_ekf_update(state, cov, 0, a[0], a[1], float(np.hypot(*(pose[:2] - a))), pr)
+        return state[0], float(np.hypot(*(state[0, :2] - pose[:2])))
+
+    s, err = run(kw)
+    if "omega_scale_std" in kw:
+        assert s[4] == pytest.approx(k_true, rel=0.02)
+    else:
+        assert s[4] == 1.0
+    if "omega_bias_std" in kw:
+        assert abs(s[5] - beta_true) < 5e-3
+    else:
+        assert s[5] == 0.0
+    assert err < 0.02
+    _, err_plain = run({})
+    assert err_plain > 3 * err

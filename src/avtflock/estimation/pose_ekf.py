@@ -1,22 +1,30 @@
-"""Pose EKF of one robot without a compass: state s = [x, y, θ, b] (offset point, heading, a
-range bias common to all links), driven by odometry, updated by ranges with gating and Huber
-weights. The ``pose-ekf`` estimator; compiled kernels on robot i's rows.
+"""Pose EKF of one robot without a compass: state s = [x, y, θ, b, k, β] (offset point,
+heading, a range bias common to all links, the gyro/odometry turn-rate scale and bias),
+driven by odometry, updated by ranges with gating and Huber weights. The ``pose-ekf``
+estimator; compiled kernels on robot i's rows.
 
-Motion (the offset point q of eq. (14) of a unicycle, eq. (13), (15); bias a random walk):
+Motion (the offset point q of eq. (14) of a unicycle, eq. (13), (15)) with the true turn rate
+ω = k ω_m + β of the measured ω_m (odometry self-calibration, an augmented-state EKF as in
+Martinelli, Tomatis & Siegwart, IROS 2003 / IEEE T-RO 23(5) 2007); b, k, β random walks:
 
-    q̇ = [v cos θ − l ω sin θ, v sin θ + l ω cos θ],  θ̇ = ω,  ḃ = 0
+    ω = k ω_m + β,  q̇ = [v cos θ − l ω sin θ, v sin θ + l ω cos θ],  θ̇ = ω,
+    ḃ = k̇ = β̇ = 0
 
-- Predict over Δt with the measured [v, ω] (Euler): s ← s + Δt f(s, u),
-  P ← F P Fᵀ + Δt² G Σ_u Gᵀ + Δt diag(q_p, q_p, q_θ, q_b), F = I + Δt ∂f/∂s, G = ∂f/∂u,
-  Σ_u = diag(σ_v², σ_ω²).
-- Update with a range z to an anchor a: h(s) = ‖q − a‖ + b, H = [(q − a)ᵀ/‖q − a‖, 0, 1],
+- Predict over Δt with the measured [v, ω_m] (Euler): s ← s + Δt f(s, u),
+  P ← F P Fᵀ + Δt² G Σ_u Gᵀ + Δt diag(q_p, q_p, q_θ, q_b, q_k, q_β), F = I + Δt ∂f/∂s,
+  G = ∂f/∂u, Σ_u = diag(σ_v², σ_ω²). The non-trivial entries of ∂f/∂s:
+  ∂q̇/∂θ = [−v sin θ − l ω cos θ, v cos θ − l ω sin θ], ∂(q̇, θ̇)/∂k = ω_m [−l sin θ, l cos θ, 1],
+  ∂(q̇, θ̇)/∂β = [−l sin θ, l cos θ, 1]; G's ω column is k [−l sin θ, l cos θ, 1].
+- Update with a range z to an anchor a: h(s) = ‖q − a‖ + b, H = [(q − a)ᵀ/‖q − a‖, 0, 1, 0, 0],
   S = H P Hᵀ + R, ν = z − h. Gate: rejected when ν²/S > g² (``gate`` > 0; g = 3: 99.7 % of
   the Gaussian innovations pass). Huber: with |ν|/√S > k the measurement variance is inflated
   by |ν|/(k √S) (the EKF form of Huber's M-estimator: the influence of a large innovation is
   bounded). K = P Hᵀ / S, s ← s + K ν, P ← (I − K H) P (I − K H)ᵀ + K R Kᵀ (Joseph form).
 
-With ``bias_std`` = 0 the bias stays 0 and the filter is a plain pose EKF. The covariance of
-robot i is the row ``cov[i]`` of 16 entries (the 4 × 4 matrix, row-major).
+A state whose prior std is 0 (``bias_std``, ``omega_scale_std``, ``omega_bias_std``; the
+defaults) stays at its prior (b = 0, k = 1, β = 0) with zero covariance — the filter is then
+exactly the plain pose EKF (every extra term is an exact 0). The covariance of robot i is the
+row ``cov[i]`` of 36 entries (the 6 × 6 matrix, row-major).
 
 References
 ----------
@@ -39,7 +47,9 @@ from avtflock.estimation._plugin import Estimator
 
 #: Below this distance (m) from an anchor a range carries no direction: no update.
 MIN_ANCHOR_DISTANCE = 1e-9
-STATE = 4
+#: State size [x, y, θ, b, k, β] and covariance row length.
+STATE = 6
+COV = STATE * STATE
 
 
 class PoseEKFRecord(NamedTuple):
@@ -56,6 +66,10 @@ class PoseEKFRecord(NamedTuple):
     odometry_omega_std: float  # σ_ω, rad/s
     gate: float  # g (0: no gating)
     huber: float  # k (0: no Huber weights)
+    omega_scale_std: float  # σ_k (0: no scale state)
+    omega_bias_std: float  # σ_β, rad/s (0: no turn-rate bias state)
+    omega_scale_noise: float  # q_k, 1/s
+    omega_bias_noise: float  # q_β, rad²/s³
 
 
 @dataclass(frozen=True)
@@ -77,6 +91,12 @@ class PoseEKFParams:
     odometry_v_std, odometry_omega_std : float ≥ 0 — σ_v (m/s), σ_ω (rad/s) assumed.
     gate : float ≥ 0 — Mahalanobis gate g in innovation σ (0: none).
     huber : float ≥ 0 — Huber threshold k in innovation σ (0: none).
+    omega_scale_std : float ≥ 0 — prior std of the turn-rate scale k around 1 (0, the
+        default: no scale state). A wrong wheel base or swapped wheels make k ≠ 1 (the
+        libRSF log: k ≈ −0.57); a prior std ≥ 1 lets the filter find even the sign.
+    omega_bias_std : float ≥ 0, rad/s — prior std of the turn-rate bias β (0: none; a
+        drifting gyro, ``sensors.odometry.omega_bias`` in the simulator).
+    omega_scale_noise : float ≥ 0, 1/s — q_k; omega_bias_noise : float ≥ 0, rad²/s³ — q_β.
     """
 
     initial_std: Annotated[float, Ge(0)] = 0.05
@@ -90,6 +110,10 @@ class PoseEKFParams:
     odometry_omega_std: Annotated[float, Ge(0)] = 0.5
     gate: Annotated[float, Ge(0)] = 0.0
     huber: Annotated[float, Ge(0)] = 2.0
+    omega_scale_std: Annotated[float, Ge(0)] = 0.0
+    omega_bias_std: Annotated[float, Ge(0)] = 0.0
+    omega_scale_noise: Annotated[float, Ge(0)] = 0.0
+    omega_bias_noise: Annotated[float, Ge(0)] = 0.0
 
     def record(self) -> PoseEKFRecord:
         return PoseEKFRecord(
@@ -97,6 +121,8 @@ class PoseEKFParams:
             float(self.position_noise), float(self.heading_noise), float(self.bias_noise),
             float(self.measurement_variance), float(self.odometry_v_std),
             float(self.odometry_omega_std), float(self.gate), float(self.huber),
+            float(self.omega_scale_std), float(self.omega_bias_std),
+            float(self.omega_scale_noise), float(self.omega_bias_noise),
         )  # fmt: skip
 
 
@@ -106,17 +132,21 @@ def pose_ekf_start(
     pr: PoseEKFRecord,
 ) -> None:  # fmt: skip
     """Robot i's prior: at (x, y) with std σ_0, heading ``heading`` (0 if unknown, NaN) with
-    std σ_θ, bias 0 with std σ_b."""
-    for a in range(16):
+    std σ_θ, bias 0 with std σ_b, turn-rate scale 1 with std σ_k and bias 0 with std σ_β."""
+    for a in range(COV):
         cov[i, a] = 0.0
     state[i, 0] = x
     state[i, 1] = y
     state[i, 2] = heading if heading == heading else 0.0
     state[i, 3] = 0.0
-    cov[i, 0] = pr.initial_std * pr.initial_std
-    cov[i, 5] = pr.initial_std * pr.initial_std
-    cov[i, 10] = pr.initial_heading_std * pr.initial_heading_std
-    cov[i, 15] = pr.bias_std * pr.bias_std
+    state[i, 4] = 1.0
+    state[i, 5] = 0.0
+    cov[i, 0 * STATE + 0] = pr.initial_std * pr.initial_std
+    cov[i, 1 * STATE + 1] = pr.initial_std * pr.initial_std
+    cov[i, 2 * STATE + 2] = pr.initial_heading_std * pr.initial_heading_std
+    cov[i, 3 * STATE + 3] = pr.bias_std * pr.bias_std
+    cov[i, 4 * STATE + 4] = pr.omega_scale_std * pr.omega_scale_std
+    cov[i, 5 * STATE + 5] = pr.omega_bias_std * pr.omega_bias_std
 
 
 @kernel
@@ -124,35 +154,57 @@ def pose_ekf_predict(
     state: np.ndarray, cov: np.ndarray, i: int, v: float, w: float, dt: float, offset: float,
     pr: PoseEKFRecord,
 ) -> None:  # fmt: skip
-    """Robot i's prediction over dt with the measured [v, ω] (module docstring), in place."""
+    """Robot i's prediction over dt with the measured [v, ω_m] (module docstring), in place."""
     th = state[i, 2]
+    k = state[i, 4]
     c = math.cos(th)
     s = math.sin(th)
-    state[i, 0] += dt * (v * c - offset * w * s)
-    state[i, 1] += dt * (v * s + offset * w * c)
-    state[i, 2] += dt * w
-    # F = I + dt ∂f/∂s: only the θ column is non-trivial
-    f02 = dt * (-v * s - offset * w * c)
-    f12 = dt * (v * c - offset * w * s)
+    we = k * w + state[i, 5]  # the turn rate the filter believes
+    state[i, 0] += dt * (v * c - offset * we * s)
+    state[i, 1] += dt * (v * s + offset * we * c)
+    state[i, 2] += dt * we
+    # F = I + dt ∂f/∂s: column θ (rows x, y), columns k and β (rows x, y, θ)
+    f02 = dt * (-v * s - offset * we * c)
+    f12 = dt * (v * c - offset * we * s)
+    f05 = dt * (-offset * s)
+    f15 = dt * (offset * c)
+    f25 = dt
+    f04 = f05 * w
+    f14 = f15 * w
+    f24 = f25 * w
     p = cov[i]
-    # P ← F P Fᵀ with F = I + e0 f02 e2ᵀ + e1 f12 e2ᵀ: rows 0, 1 += f·row 2, then columns
+    # P ← F P Fᵀ: rows x, y from the old rows θ, k, β, then row θ; then the same on columns
     for col in range(STATE):
-        p[0 * 4 + col] += f02 * p[2 * 4 + col]
-        p[1 * 4 + col] += f12 * p[2 * 4 + col]
+        p[0 * STATE + col] += (
+            f02 * p[2 * STATE + col] + f04 * p[4 * STATE + col] + f05 * p[5 * STATE + col]
+        )
+        p[1 * STATE + col] += (
+            f12 * p[2 * STATE + col] + f14 * p[4 * STATE + col] + f15 * p[5 * STATE + col]
+        )
+        p[2 * STATE + col] += f24 * p[4 * STATE + col] + f25 * p[5 * STATE + col]
     for row in range(STATE):
-        p[row * 4 + 0] += f02 * p[row * 4 + 2]
-        p[row * 4 + 1] += f12 * p[row * 4 + 2]
-    # + dt² G Σ_u Gᵀ, G = [[c, −l s], [s, l c], [0, 1], [0, 0]]
+        p[row * STATE + 0] += (
+            f02 * p[row * STATE + 2] + f04 * p[row * STATE + 4] + f05 * p[row * STATE + 5]
+        )
+        p[row * STATE + 1] += (
+            f12 * p[row * STATE + 2] + f14 * p[row * STATE + 4] + f15 * p[row * STATE + 5]
+        )
+        p[row * STATE + 2] += f24 * p[row * STATE + 4] + f25 * p[row * STATE + 5]
+    # + dt² G Σ_u Gᵀ, G = [[c, −l k s], [s, l k c], [0, k], 0, 0, 0]
     sv = pr.odometry_v_std * pr.odometry_v_std
     sw = pr.odometry_omega_std * pr.odometry_omega_std
-    g = ((c, -offset * s), (s, offset * c), (0.0, 1.0))
+    g = ((c, -offset * k * s), (s, offset * k * c), (0.0, k))
     for r in range(3):
         for q in range(3):
-            p[r * 4 + q] += dt * dt * (g[r][0] * g[q][0] * sv + g[r][1] * g[q][1] * sw)
-    p[0] += pr.position_noise * dt
-    p[5] += pr.position_noise * dt
-    p[10] += pr.heading_noise * dt
-    p[15] += pr.bias_noise * dt
+            p[r * STATE + q] += dt * dt * (g[r][0] * g[q][0] * sv + g[r][1] * g[q][1] * sw)
+    p[0 * STATE + 0] += pr.position_noise * dt
+    p[1 * STATE + 1] += pr.position_noise * dt
+    p[2 * STATE + 2] += pr.heading_noise * dt
+    p[3 * STATE + 3] += pr.bias_noise * dt
+    if pr.omega_scale_std > 0.0:
+        p[4 * STATE + 4] += pr.omega_scale_noise * dt
+    if pr.omega_bias_std > 0.0:
+        p[5 * STATE + 5] += pr.omega_bias_noise * dt
 
 
 @kernel(inline="always")
@@ -160,14 +212,17 @@ def _joseph_update(
     state: np.ndarray, cov: np.ndarray, i: int, h0: float, h1: float, h2: float, h3: float,
     nu: float, r_var: float,
 ) -> None:  # fmt: skip
-    """The scalar Kalman update of robot i with the measurement row H = [h0, h1, h2, h3],
+    """The scalar Kalman update of robot i with the measurement row H = [h0, h1, h2, h3, 0, 0],
     innovation ν and variance R: K = P Hᵀ / S, s ← s + K ν,
     P ← (I − K H) P (I − K H)ᵀ + K R Kᵀ (Joseph form: symmetric and PSD by construction)."""
     p = cov[i]
-    hv = (h0, h1, h2, h3)
+    hv = (h0, h1, h2, h3, 0.0, 0.0)
     ph = np.empty(STATE)
     for r in range(STATE):
-        ph[r] = p[r * 4 + 0] * h0 + p[r * 4 + 1] * h1 + p[r * 4 + 2] * h2 + p[r * 4 + 3] * h3
+        ph[r] = (
+            p[r * STATE + 0] * h0 + p[r * STATE + 1] * h1 + p[r * STATE + 2] * h2
+            + p[r * STATE + 3] * h3
+        )  # fmt: skip
     s_ = h0 * ph[0] + h1 * ph[1] + h2 * ph[2] + h3 * ph[3] + r_var
     if not s_ > 0.0:
         return
@@ -184,14 +239,14 @@ def _joseph_update(
         for q in range(STATE):
             acc = 0.0
             for m in range(STATE):
-                acc += a[r, m] * p[m * 4 + q]
+                acc += a[r, m] * p[m * STATE + q]
             ap[r, q] = acc
     for r in range(STATE):
         for q in range(STATE):
             acc = 0.0
             for m in range(STATE):
                 acc += ap[r, m] * a[q, m]
-            p[r * 4 + q] = acc + k[r] * r_var * k[q]
+            p[r * STATE + q] = acc + k[r] * r_var * k[q]
 
 
 @kernel
@@ -211,10 +266,12 @@ def pose_ekf_update(
     h3 = 1.0 if use_bias else 0.0
     b = state[i, 3] if use_bias else 0.0
     p = cov[i]
-    ph = np.empty(STATE)  # P Hᵀ
-    for r in range(STATE):
-        ph[r] = p[r * 4 + 0] * h0 + p[r * 4 + 1] * h1 + p[r * 4 + 3] * h3
-    hph = h0 * ph[0] + h1 * ph[1] + h3 * ph[3]
+    # H P Hᵀ (H = [h0, h1, 0, h3, 0, 0])
+    hph = (
+        h0 * (p[0 * STATE + 0] * h0 + p[0 * STATE + 1] * h1 + p[0 * STATE + 3] * h3)
+        + h1 * (p[1 * STATE + 0] * h0 + p[1 * STATE + 1] * h1 + p[1 * STATE + 3] * h3)
+        + h3 * (p[3 * STATE + 0] * h0 + p[3 * STATE + 1] * h1 + p[3 * STATE + 3] * h3)
+    )
     r_var = pr.measurement_variance
     nu = z - (d + b)
     s_ = hph + r_var
@@ -248,8 +305,8 @@ MIN_FIX_VARIANCE = 1e-12
 
 @kernel(inline="always")
 def pose_ekf_fix(state: np.ndarray, cov: np.ndarray, i: int, x: float, y: float, var: float):
-    """A GPS fix of robot i as a measurement of its position (H = [1, 0, 0, 0], then
-    [0, 1, 0, 0]; variance ``var`` per axis, at least MIN_FIX_VARIANCE): the position goes to
+    """A GPS fix of robot i as a measurement of its position (H = [1, 0, 0, …], then
+    [0, 1, 0, …]; variance ``var`` per axis, at least MIN_FIX_VARIANCE): the position goes to
     the fix and, through the covariance the motion built up, the heading is corrected too —
     so that a robot that loses GPS knows its heading (a reset of the position alone would
     leave the heading as uncertain as at the start)."""

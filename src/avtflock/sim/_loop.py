@@ -90,8 +90,8 @@ class State(NamedTuple):
     last_seen: np.ndarray  # (N, C) time of each channel's last reading, s
     chan_buf: np.ndarray  # (N, C, B) state of each channel's range filter
     cov: np.ndarray  # (N, 3) EKF covariance [P_xx, P_xy, P_yy]
-    pose_state: np.ndarray  # (N, 4) pose EKF [x, y, θ, b]; (0, 4) for the other estimators
-    pose_cov: np.ndarray  # (N, 16) its covariance, row-major; (0, 16)
+    pose_state: np.ndarray  # (N, 6) pose EKF [x, y, θ, b, k, β]; (0, 6) for the others
+    pose_cov: np.ndarray  # (N, 36) its covariance, row-major; (0, 36)
     slot_anchor: np.ndarray  # (N, S) anchor of each channel slot (cell mode); (N, 0) dense
 
 

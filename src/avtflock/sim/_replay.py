@@ -47,7 +47,14 @@ from avtflock.estimation.multilateration import (
     refine_row,
     refine_with_bias_row,
 )
-from avtflock.estimation.pose_ekf import pose_ekf_fix, pose_predict, pose_start, pose_update
+from avtflock.estimation.pose_ekf import (
+    COV,
+    STATE,
+    pose_ekf_fix,
+    pose_predict,
+    pose_start,
+    pose_update,
+)
 from avtflock.model.unicycle import integrate_row, offset_point
 from avtflock.sim._cells import sort_by_key
 
@@ -84,8 +91,8 @@ def replay_events(
     raw = er.level == LEVEL_RAW
     pos_level = er.level == LEVEL_POSITION
     pose_level = er.level == LEVEL_POSE
-    pstate = np.zeros((n if pose_level else 0, 4))
-    pcov = np.zeros((n if pose_level else 0, 16))
+    pstate = np.zeros((n if pose_level else 0, STATE))
+    pcov = np.zeros((n if pose_level else 0, COV))
     refine = mr.refine > 0
     huber = mr.refine > 1
     est = np.empty((n, 2))
@@ -241,7 +248,7 @@ def replay_events(
         for c in range(3):
             out_cov[e, c] = cov[i, c] if pos_level else np.nan
         if pose_level:
-            out_cov[e, 0], out_cov[e, 1], out_cov[e, 2] = pcov[i, 0], pcov[i, 1], pcov[i, 5]
+            out_cov[e, 0], out_cov[e, 1], out_cov[e, 2] = pcov[i, 0], pcov[i, 1], pcov[i, STATE + 1]
 
 
 @kernel(inline="always")

@@ -40,7 +40,7 @@ from avtflock.estimation import registry
 from avtflock.estimation.channels import estimator_record
 from avtflock.estimation.ekf import isotropic_covariance
 from avtflock.estimation.multilateration import REFINE_CODES, MultilaterationRecord
-from avtflock.estimation.pose_ekf import pose_start
+from avtflock.estimation.pose_ekf import COV, STATE, pose_start
 from avtflock.model.controllers import CONTROLLER_CODES, ObstacleArrays
 from avtflock.model.obstacles import Obstacles, obstacle_clearance
 from avtflock.sensing.noise import stream_key
@@ -427,9 +427,9 @@ def _initial_state(scenario: Scenario, pose: np.ndarray, slots: int = 0) -> _loo
     l_off = scenario.robots.offset
     predicted = pose[:, :2] + l_off * np.column_stack([np.cos(pose[:, 2]), np.sin(pose[:, 2])])
     prior_std = entry.initial_std(params) if entry.initial_std is not None else 0.0
-    pose_state, pose_cov = np.zeros((0, 4)), np.zeros((0, 16))
+    pose_state, pose_cov = np.zeros((0, STATE)), np.zeros((0, COV))
     if entry.level == "pose":  # the deployment pose is known; its prior spread is the kernel's
-        pose_state, pose_cov = np.zeros((n, 4)), np.zeros((n, 16))
+        pose_state, pose_cov = np.zeros((n, STATE)), np.zeros((n, COV))
         rec = registry.parameter_record(estimator_sections(scenario), scenario.sensors.range)
         for i in range(n):
             pose_start(pose_state, pose_cov, i, predicted[i, 0], predicted[i, 1], pose[i, 2], rec)
