@@ -522,3 +522,42 @@ def test_rangelog_robot_with_odometry_but_no_ranges(tmp_path: Path) -> None:
 def test_load_log_truth_only_for_librsf(tmp_path: Path) -> None:
     d = make_dir(tmp_path)
     raises_at(load_log, d, GT, where=str(d), line=None, contains="libRSF")
+
+
+# --------------------------------------------------------------------------------------------
+# one definition of the directory's tables
+
+
+def test_the_docstring_lists_exactly_the_tables_columns() -> None:
+    """The module docstring (the format's user documentation) names every table of the
+    directory with its header, in the order the reader and the writer use (``_TABLES``)."""
+    import re
+
+    from avtflock.io import rangelog
+
+    pattern = r"^``(\w+\.csv)``(?: \(optional\))?\n\s+header ``([^`]+)``"
+    documented = re.findall(pattern, rangelog.__doc__, flags=re.M)
+    assert documented == [
+        (name, ",".join(c.name for c in cols)) for name, cols in rangelog._TABLES.items()
+    ]
+
+
+def test_the_tables_hold_every_array_of_a_log_once(tmp_path: Path) -> None:
+    """Every array field of RangeLog is written by exactly one table ((n, 2) fields by two
+    columns, parts 0 and 1), ids as integer columns; and the writer's headers are the
+    table definitions."""
+    from avtflock.io import rangelog
+
+    columns = [c for cols in rangelog._TABLES.values() for c in cols]
+    assert sorted({c.field for c in columns}) == sorted(ARRAYS)
+    log = synthetic_log()
+    for c in columns:
+        arr = getattr(log, c.field)
+        assert (c.kind == "i") == (arr.dtype == np.int64), c
+        assert [d.part for d in columns if d.field == c.field] == (
+            [None] if arr.ndim == 1 else [0, 1]
+        ), c
+    d = write_rangelog(log, tmp_path / "log")
+    for name, cols in rangelog._TABLES.items():
+        header = (d / name).read_text().split("\n", 1)[0]
+        assert header == ",".join(c.name for c in cols), name

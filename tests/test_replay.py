@@ -75,6 +75,34 @@ def test_export_needs_every_step(tmp_path) -> None:
         rangelog_of(simulate(sc, seed=0))
 
 
+def test_exported_odometry_is_the_scalar_kernel_at_every_step_and_robot() -> None:
+    """rangelog_of's odometry (odometry_readings: one compiled loop) is bit for bit the
+    engine's scalar kernel odometry_reading called per sample and robot, with every term of
+    the odometry model on (noise, per-robot scale, turn-rate bias)."""
+    from avtflock.sensing.noise import stream_key
+    from avtflock.sensing.ranging import odometry_reading, odometry_readings, sensor_record
+
+    sc = load_scenario("paper", {
+        "simulation.duration": 2.0, "simulation.record_dt": 0.02, "simulation.settle_time": 1.0,
+        "sensors.odometry.scale_std": 0.05, "sensors.odometry.omega_bias": 0.01,
+    })  # fmt: skip
+    result = simulate(sc, seed=5)
+    log = rangelog_of(result)
+    sr = sensor_record(sc.sensors.range, sc.sensors.gps, sc.sensors.odometry)
+    key = np.uint64(stream_key(result.seed))
+    k = np.rint(result.t / sc.simulation.dt).astype(np.int64)
+    n = result.n_robots
+    loop = np.empty((result.t.size, n, 2))
+    for a in range(result.t.size):
+        for i in range(n):
+            u = result.inputs[a, i]
+            loop[a, i] = odometry_reading(key, int(k[a]), i, u[0], u[1], sr)
+    assert np.array_equal(odometry_readings(key, k, result.inputs, sr), loop)
+    assert np.array_equal(log.odom_v, loop[:, :, 0].ravel())
+    assert np.array_equal(log.odom_omega, loop[:, :, 1].ravel())
+    assert not np.array_equal(log.odom_v, result.inputs[:, :, 0].ravel())  # noise is on
+
+
 # --- the libRSF log --------------------------------------------------------------------------
 
 
@@ -141,6 +169,30 @@ def test_replay_cli_writes_tables_and_figures(tmp_path) -> None:
         assert (out / name).read_bytes()[:4] == b"\x89PNG"
 
 
+def test_write_replay_returns_the_errors_and_rows_it_wrote(librsf, tmp_path) -> None:
+    """What the figures and the CLI table use is what estimates.csv and compare.csv hold."""
+    import csv
+
+    log, p = librsf
+    results = []
+    for kind in ("raw", "ekf"):
+        sc, _ = rp.scenario_for(log, p, kind, "paper", {})
+        results.append(rp.replay_log(log, sc, p))
+    scores = {r.estimator: rp.score(log, r) for r in results}
+    files, errors, rows = rp.write_replay(
+        tmp_path, log, p, results, scores, rp.link_residuals(log), {}
+    )
+    assert [f.name for f in files] == ["metrics.json", "estimates.csv", "compare.csv", "compare.md"]
+    assert rows == rp.compare_rows(results, scores)
+    with open(tmp_path / "estimates.csv", newline="") as f:
+        written = list(csv.DictReader(f))
+    for r in results:
+        expected = np.hypot(*(r.xy - rp.truth_at(log, r.robot, r.t)).T)
+        assert np.array_equal(errors[r.estimator], expected, equal_nan=True)
+        column = [float(w["error"] or "nan") for w in written if w["estimator"] == r.estimator]
+        assert np.array_equal(column, errors[r.estimator], equal_nan=True)
+
+
 @pytest.mark.parametrize(
     ("args", "needle"),
     [
@@ -177,9 +229,8 @@ def test_a_log_without_truth_replays_without_error_metrics(tmp_path) -> None:
 def test_pose_ekf_with_odometry_calibrated_on_the_first_10_s(librsf) -> None:
     """The issue's target: <= 0.12 m RMSE on the last 20 s with an odometry calibration
     fitted on the first 10 s of truth (fit-sensor: ω × -0.57, the wheels swapped), the pose
-    EKF's default parameters (nothing tuned on the scored part). Without calibration it is
-    0.165 m (heading unobservable with the wheel convention reversed) — above the 0.14 m
-    target for truth-free replay, stated in the README."""
+    EKF's default parameters and the log defaults (nothing tuned on the scored part):
+    measured 0.109 m."""
     from avtflock.experiments.fit_sensor import fit_sensor
 
     log, p = librsf
@@ -190,7 +241,22 @@ def test_pose_ekf_with_odometry_calibrated_on_the_first_10_s(librsf) -> None:
     sc, _ = rp.scenario_for(cal, pc, "pose-ekf", "paper", {})
     scored = rp.score(cal, rp.replay_log(cal, sc, pc), t_from=10.0)
     assert scored["position_rmse_m"] <= 0.12
-    assert 0.15 <= _rmse(librsf, "pose-ekf") <= 0.18  # uncalibrated: measured 0.165
+
+
+def test_pose_ekf_learns_the_turn_rate_scale_truth_free(librsf) -> None:
+    """The issue's truth-free target, <= 0.14 m with nothing of the truth but the start point:
+    the log defaults give the pose EKF a turn-rate scale state (prior 1 ± 0.5; the log's ω
+    from wheel speeds and a printed wheel base is ~1.6× off): measured 0.110 m. Without that
+    state the heading drifts (measured 0.165 m); the result holds for priors 0.3-0.8
+    (0.107-0.122 m, measured), a prior >= 0.9 finds another local solution (k ~ 1.9-2.5,
+    0.14-0.18 m) — stated in the README."""
+    log, p = librsf
+    assert rp.log_defaults(log, p)["estimator.pose_ekf.omega_scale_std"] == 0.5
+    assert _rmse(librsf, "pose-ekf") <= 0.14
+    no_scale = _rmse(librsf, "pose-ekf", {"estimator.pose_ekf.omega_scale_std": 0.0})
+    assert 0.15 <= no_scale <= 0.18
+    for prior in (0.3, 0.8):
+        assert _rmse(librsf, "pose-ekf", {"estimator.pose_ekf.omega_scale_std": prior}) <= 0.125
 
 
 def test_pose_ekf_uses_each_gps_fix_once() -> None:

@@ -9,20 +9,12 @@ from typing import Annotated
 import typer
 
 from avtflock.cli._common import _fail, err, out
+from avtflock.cli._options import LogWithTruthArgument, TruthOption, print_notes
 
 
 def fit_sensor(
-    log_path: Annotated[
-        Path,
-        typer.Argument(
-            metavar="LOG",
-            help="A libRSF text file (its _GT sibling is the truth) or an avtflock range-log "
-            "directory with truth.csv (`avtflock export RUN --format rangelog`).",
-        ),
-    ],
-    truth: Annotated[
-        Path | None, typer.Option(help="Ground-truth file of a libRSF log (default: _GT sibling).")
-    ] = None,
+    log_path: LogWithTruthArgument,
+    truth: TruthOption = None,
     t_from: Annotated[
         float, typer.Option("--from", metavar="S", help="Fit on readings from this time on, s.")
     ] = -math.inf,
@@ -56,8 +48,7 @@ def fit_sensor(
     if not log.has_truth:
         _fail(f"{log_path} has no ground truth: fit-sensor needs it")
     result = fit(log, t_from, t_to)
-    for note in (*log.notes, *result.notes):
-        err.print(f"note: {escape(note)}", soft_wrap=True)
+    print_notes((*log.notes, *result.notes))
 
     table = Table(title=f"{escape(log_path.name)}: sensor model fitted against the truth")
     for col in ("estimate", "value", "n"):

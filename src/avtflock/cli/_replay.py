@@ -10,6 +10,7 @@ from typing import Annotated
 import typer
 
 from avtflock.cli._common import _fail, _parse_sets, err, out
+from avtflock.cli._options import LogArgument, TruthOption, print_notes
 
 #: Keys a replay may set besides the scenario tree's (none yet: the estimators' keys are it).
 _ALL = "all"
@@ -36,14 +37,7 @@ def _kinds(estimator: str | None, estimators: str | None) -> list[str]:
 
 
 def replay(
-    log_path: Annotated[
-        Path,
-        typer.Argument(
-            metavar="LOG",
-            help="A libRSF text file (its _GT sibling is the truth) or an avtflock range-log "
-            "directory (`avtflock export RUN --format rangelog`).",
-        ),
-    ],
+    log_path: LogArgument,
     estimator: Annotated[
         str | None, typer.Option(help="One estimator kind (see `avtflock scenarios`).")
     ] = None,
@@ -69,9 +63,7 @@ def replay(
             "speeds and stated variances (never its truth) for keys not --set.",
         ),
     ] = True,
-    truth: Annotated[
-        Path | None, typer.Option(help="Ground-truth file of a libRSF log (default: _GT sibling).")
-    ] = None,
+    truth: TruthOption = None,
     v_scale: Annotated[
         float,
         typer.Option(
@@ -142,10 +134,9 @@ def replay(
     for message in dict.fromkeys(str(w.message) for w in caught):
         if "is not well below sensors.range.noise_std" not in message:  # paper's σ, not the log's
             err.print(f"[yellow]warning:[/] {escape(message)}", soft_wrap=True)
-    for note in (*log.notes, *prepared.notes):
-        err.print(f"note: {escape(note)}", soft_wrap=True)
+    print_notes((*log.notes, *prepared.notes))
     if not log.has_truth:
-        err.print("note: no truth in the log: no error metrics", soft_wrap=True)
+        print_notes(["no truth in the log: no error metrics"])
     picked = {k: v for c in chosen.values() for k, v in c.items()}
     if picked:
         shown = ", ".join(
@@ -166,13 +157,15 @@ def replay(
         / ("replay-" + (log_path.stem if log_path.is_file() else log_path.name))
     )
     with run_directory(target) as stage:
-        files = rp.write_replay(stage, log, prepared, results, scores, links, chosen, labels)
+        files, errors, rows = rp.write_replay(
+            stage, log, prepared, results, scores, links, chosen, labels
+        )
         if plots:
-            files += _figures(stage, log, results, links, rp.compare_rows(results, scores))
+            files += _figures(stage, log, results, links, errors, rows)
     table = Table(title=f"{escape(log_path.name)}: {prepared.n_readings} range readings")
     for col in ("estimator", "RMSE (m)", "p95 (m)", "max (m)", "µs/reading"):
         table.add_column(col, justify="left" if col == "estimator" else "right")
-    for row in rp.compare_rows(results, scores):
+    for row in rows:
         table.add_row(
             row["estimator"], *(_fmt(row[k]) for k in ("position_rmse_m", "p95_error_m",
                                                        "max_error_m")),
@@ -191,10 +184,7 @@ def _fmt(x: float) -> str:
     return "—" if not math.isfinite(x) else f"{x:.3f}"
 
 
-def _figures(stage: Path, log, results, links, rows) -> list[Path]:
-    import numpy as np
-
-    from avtflock.experiments.replay import truth_at
+def _figures(stage: Path, log, results, links, errors, rows) -> list[Path]:
     from avtflock.viz import replay_figures as rf
 
     title = Path(log.source).name
@@ -202,10 +192,8 @@ def _figures(stage: Path, log, results, links, rows) -> list[Path]:
     est = {r.estimator: (r.t, r.robot, r.xy) for r in results}
     files = [rf.trajectory_figure(stage / "trajectory.png", est, truth, log.anchors(), title)]
     if log.has_truth:
-        errors = {}
-        for r in results:
-            errors[r.estimator] = (r.t, r.robot, np.hypot(*(r.xy - truth_at(log, r.robot, r.t)).T))
-        files.append(rf.error_figure(stage / "error.png", errors, title))
+        series = {r.estimator: (r.t, r.robot, errors[r.estimator]) for r in results}
+        files.append(rf.error_figure(stage / "error.png", series, title))
     residual = {}
     for key, d in links.items():
         robot, peer = key.split("->")

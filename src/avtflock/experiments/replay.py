@@ -190,6 +190,11 @@ def log_defaults(log: RangeLog, p: Prepared) -> dict[str, Any]:
       the log, the EKF's process noise of a random walk at that speed, (v_top Δt)² per
       median interval Δt between a robot's own epochs;
     - with fixed anchors only: the pose EKF's common range-bias state (prior std 0.2 m);
+    - with odometry but no heading in the log (wheel speeds, no compass): the pose EKF's
+      turn-rate scale state (``estimator.pose_ekf.omega_scale_std`` = 0.5): a turn rate
+      computed from wheel speeds and a printed wheel base is known to about ±50 % (the
+      effective wheel base of a real base differs with slip and tyre contact; the libRSF
+      log's is ~1.6× off), a prior the ranges then sharpen;
     - the stated range variance (if any): the filters' measurement variance, the AVT's
       tolerance (σ/2) and the sensor's σ.
 
@@ -209,6 +214,7 @@ def log_defaults(log: RangeLog, p: Prepared) -> dict[str, Any]:
             out["estimator.avt.delta_max"] = "auto"
             out["estimator.avt.max_rate"] = top if fixed else 2.0 * top
             if log.odom_heading.size == 0 or np.isnan(log.odom_heading).all():
+                out["estimator.pose_ekf.omega_scale_std"] = 0.5
                 step = _median_epoch_interval(p)
                 out["estimator.ekf.process_noise"] = (
                     top * top * (step if math.isfinite(step) else gap)
@@ -433,11 +439,16 @@ def write_replay(
     out: Path, log: RangeLog, p: Prepared, results: Sequence[ReplayResult],
     scores: Mapping[str, Mapping[str, Any]], links: Mapping[str, Mapping[str, Any]],
     chosen: Mapping[str, Mapping[str, Any]], labels: Sequence[str] = (),
-) -> list[Path]:  # fmt: skip
+) -> tuple[list[Path], dict[str, np.ndarray], list[dict[str, Any]]]:  # fmt: skip
     """Write the replay's tables into ``out`` (an empty staging directory): ``metrics.json``,
     ``estimates.csv`` and, for several estimators, ``compare.csv`` / ``compare.md``. (The
-    figures are :mod:`avtflock.viz.replay_figures`'.)"""
+    figures are :mod:`avtflock.viz.replay_figures`', drawn from what this returns.)
+
+    Returns the files written; per estimator, the position error of each of its epochs
+    against the truth (m, shape (E,) as ``result.t``; NaN without truth), as in
+    ``estimates.csv``; and the comparison rows (:func:`compare_rows`)."""
     written = []
+    errors: dict[str, np.ndarray] = {}
     metrics = {
         "log": log.source,
         "readings": p.n_readings,
@@ -463,7 +474,7 @@ def write_replay(
         w.writerow(["estimator", "t", "robot", "x", "y", "mode", "error"])
         for r in results:
             truth = truth_at(log, r.robot, r.t) if log.has_truth else np.full((r.t.size, 2), np.nan)
-            err = np.hypot(*(r.xy - truth).T)
+            err = errors[r.estimator] = np.hypot(*(r.xy - truth).T)
             for k in range(r.t.size):
                 w.writerow([r.estimator, repr(float(r.t[k])), int(r.robot[k]),
                             repr(float(r.xy[k, 0])), repr(float(r.xy[k, 1])),
@@ -479,7 +490,7 @@ def write_replay(
         caption = "".join(f"*{label}*\n\n" for label in labels)
         (out / "compare.md").write_text(caption + compare_markdown(rows) + "\n")
         written += [out / "compare.csv", out / "compare.md"]
-    return written
+    return written, errors, rows
 
 
 def compare_markdown(rows: Sequence[Mapping[str, Any]]) -> str:

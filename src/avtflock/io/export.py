@@ -566,7 +566,7 @@ def rangelog_of(result: SimulationResult) -> Any:
     ``simulation.dt``) and the ranges recorded (at most the dense-mode robot count)."""
     from avtflock.io.rangelog import RangeLog
     from avtflock.sensing.noise import stream_key
-    from avtflock.sensing.ranging import odometry_reading, sensor_record
+    from avtflock.sensing.ranging import odometry_readings, sensor_record
 
     sc = result.scenario
     dt = sc.simulation.dt
@@ -589,12 +589,7 @@ def rangelog_of(result: SimulationResult) -> Any:
     ranges_xy = np.where(result.gps[ti, pj][:, None], fix[ti, pj], np.nan)
     sr = sensor_record(sc.sensors.range, sc.sensors.gps, sc.sensors.odometry)
     key = np.uint64(stream_key(result.seed))
-    odo = np.empty((t.size, n, 2))
-    for a in range(t.size):
-        for i in range(n):
-            odo[a, i] = odometry_reading(
-                key, int(k[a]), i, result.inputs[a, i, 0], result.inputs[a, i, 1], sr
-            )
+    odo = odometry_readings(key, k, np.ascontiguousarray(result.inputs, dtype=np.float64), sr)
     gt, gr = np.nonzero(result.gps)
     tt = np.repeat(t, n)
     rr = np.tile(np.arange(n), t.size)

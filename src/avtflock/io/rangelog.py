@@ -81,7 +81,7 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -112,28 +112,62 @@ class RangeLogError(InputError):
     """A ranging log that cannot be read; one line naming the file (and line) and the fault."""
 
 
-_FLOAT_FIELDS = (
-    "ranges_t",
-    "ranges_value",
-    "ranges_peer_xy",
-    "odom_t",
-    "odom_v",
-    "odom_omega",
-    "odom_heading",
-    "gps_t",
-    "gps_xy",
-    "truth_t",
-    "truth_xy",
-    "truth_theta",
-)
-_INT_FIELDS = ("ranges_robot", "ranges_peer", "odom_robot", "gps_robot", "truth_robot")
-_GROUPS = {
-    "ranges": ("ranges_t", "ranges_robot", "ranges_peer", "ranges_value", "ranges_peer_xy"),
-    "odom": ("odom_t", "odom_robot", "odom_v", "odom_omega", "odom_heading"),
-    "gps": ("gps_t", "gps_robot", "gps_xy"),
-    "truth": ("truth_t", "truth_robot", "truth_xy", "truth_theta"),
+class _Column(NamedTuple):
+    """One column of a table of the range-log directory: its header name; its kind, "f"
+    finite float, "i" integer id, "o" float that may be empty (NaN); the :class:`RangeLog`
+    field it holds and, for an (n, 2) field, which of its two columns."""
+
+    name: str
+    kind: str
+    field: str
+    part: int | None = None
+
+
+#: The tables of the range-log directory (module docstring), in the order they are written:
+#: their columns in header order. The one definition the reader, the writer and the
+#: :class:`RangeLog` field lists below follow.
+_TABLES: dict[str, tuple[_Column, ...]] = {
+    "ranges.csv": (
+        _Column("t", "f", "ranges_t"),
+        _Column("robot", "i", "ranges_robot"),
+        _Column("peer", "i", "ranges_peer"),
+        _Column("range", "f", "ranges_value"),
+        _Column("peer_x", "o", "ranges_peer_xy", 0),
+        _Column("peer_y", "o", "ranges_peer_xy", 1),
+    ),
+    "odometry.csv": (
+        _Column("t", "f", "odom_t"),
+        _Column("robot", "i", "odom_robot"),
+        _Column("v", "f", "odom_v"),
+        _Column("omega", "f", "odom_omega"),
+        _Column("heading", "o", "odom_heading"),
+    ),
+    "gps.csv": (
+        _Column("t", "f", "gps_t"),
+        _Column("robot", "i", "gps_robot"),
+        _Column("x", "f", "gps_xy", 0),
+        _Column("y", "f", "gps_xy", 1),
+    ),
+    "truth.csv": (
+        _Column("t", "f", "truth_t"),
+        _Column("robot", "i", "truth_robot"),
+        _Column("x", "f", "truth_xy", 0),
+        _Column("y", "f", "truth_xy", 1),
+        _Column("theta", "o", "truth_theta"),
+    ),
 }
-_XY_FIELDS = ("ranges_peer_xy", "gps_xy", "truth_xy")
+#: The table written only when the log has ground truth.
+_TRUTH_TABLE = "truth.csv"
+
+# the RangeLog array fields, per table ("ranges", "odom", "gps", "truth": the fields' prefix)
+_GROUPS = {
+    cols[0].field.split("_")[0]: tuple(dict.fromkeys(c.field for c in cols))
+    for cols in _TABLES.values()
+}
+_ALL_COLUMNS = [c for cols in _TABLES.values() for c in cols]
+_INT_FIELDS = tuple(dict.fromkeys(c.field for c in _ALL_COLUMNS if c.kind == "i"))
+_FLOAT_FIELDS = tuple(dict.fromkeys(c.field for c in _ALL_COLUMNS if c.kind != "i"))
+_XY_FIELDS = tuple(dict.fromkeys(c.field for c in _ALL_COLUMNS if c.part is not None))
 
 
 def _empty() -> np.ndarray:
@@ -461,21 +495,6 @@ def read_librsf(input_path: str | Path, truth_path: str | Path | None = None) ->
 # --------------------------------------------------------------------------------------------
 # the avtflock range-log directory
 
-# column kinds: "f" finite float, "i" integer id, "o" float that may be empty (NaN)
-_TABLES: dict[str, tuple[tuple[str, str], ...]] = {
-    "ranges.csv": (
-        ("t", "f"),
-        ("robot", "i"),
-        ("peer", "i"),
-        ("range", "f"),
-        ("peer_x", "o"),
-        ("peer_y", "o"),
-    ),
-    "odometry.csv": (("t", "f"), ("robot", "i"), ("v", "f"), ("omega", "f"), ("heading", "o")),
-    "gps.csv": (("t", "f"), ("robot", "i"), ("x", "f"), ("y", "f")),
-    "truth.csv": (("t", "f"), ("robot", "i"), ("x", "f"), ("y", "f"), ("theta", "o")),
-}
-
 
 def _field_counts_ok(data: bytes, ncols: int) -> bool:
     """Whether every line of ``data`` (header included) has exactly ``ncols`` fields."""
@@ -495,7 +514,7 @@ def _exact_floats(pd: Any) -> dict[str, str]:
 
 
 def _read_csv_fast(
-    path: Path, data: bytes, columns: Sequence[tuple[str, str]]
+    path: Path, data: bytes, columns: Sequence[_Column]
 ) -> dict[str, np.ndarray] | None:
     """The columns of a well-formed table, or None when anything is doubtful (the slow path
     then finds the line to blame, or reads what the fast path refused, e.g. blank lines)."""
@@ -520,7 +539,7 @@ def _read_csv_fast(
     except (ValueError, pd.errors.ParserError):
         return None
     out: dict[str, np.ndarray] = {}
-    for (name, kind), values in zip(columns, df.to_numpy(dtype=np.float64).T, strict=True):
+    for (name, kind, *_), values in zip(columns, df.to_numpy(dtype=np.float64).T, strict=True):
         finite = np.isfinite(values)
         if kind == "o":
             if np.isinf(values).any():
@@ -537,15 +556,15 @@ def _read_csv_fast(
 
 
 def _read_csv_slow(
-    path: Path, text: str, columns: Sequence[tuple[str, str]]
+    path: Path, text: str, columns: Sequence[_Column]
 ) -> tuple[dict[str, np.ndarray], np.ndarray]:
     """Read line by line, raising at the first bad line; blank lines are skipped."""
     where = str(path)
     lists: list[list[Any]] = [[] for _ in columns]
     lines: list[int] = []
     parsers: list[Callable[[str], Any]] = []
-    for _name, kind in columns:
-        parsers.append(int if kind == "i" else float)
+    for c in columns:
+        parsers.append(int if c.kind == "i" else float)
     reader = csv.reader(text.splitlines()[1:])
     for lineno, row in enumerate(reader, start=2):
         if not row or (len(row) == 1 and not row[0].strip()):
@@ -553,9 +572,9 @@ def _read_csv_slow(
         if len(row) != len(columns):
             raise RangeLogError(
                 f"{where}:{lineno}: {len(row)} fields, expected {len(columns)} "
-                f"({','.join(n for n, _ in columns)})"
+                f"({','.join(c.name for c in columns)})"
             )
-        for (name, kind), cell, parse, out in zip(columns, row, parsers, lists, strict=True):
+        for (name, kind, *_), cell, parse, out in zip(columns, row, parsers, lists, strict=True):
             cell = cell.strip()
             if kind == "o" and cell == "":
                 out.append(math.nan)
@@ -572,8 +591,8 @@ def _read_csv_slow(
             out.append(value)
         lines.append(lineno)
     result = {
-        name: np.array(vals, dtype=np.int64 if kind == "i" else np.float64)
-        for (name, kind), vals in zip(columns, lists, strict=True)
+        c.name: np.array(vals, dtype=np.int64 if c.kind == "i" else np.float64)
+        for c, vals in zip(columns, lists, strict=True)
     }
     return result, np.array(lines, dtype=np.int64)
 
@@ -583,7 +602,7 @@ def _read_csv(path: Path) -> tuple[dict[str, np.ndarray], np.ndarray]:
     columns = _TABLES[path.name]
     text = read_text_file(path, RangeLogError)
     header = text.split("\n", 1)[0].strip()
-    expected = ",".join(n for n, _ in columns)
+    expected = ",".join(c.name for c in columns)
     if header.replace(" ", "") != expected:
         raise RangeLogError(f"{path}:1: header {header!r}, expected {expected!r}")
     data = text.encode("utf-8")
@@ -670,6 +689,21 @@ def _directory(path: str | Path) -> Path:
     return p
 
 
+def _fields(
+    cols: dict[str, np.ndarray], columns: Sequence[_Column], order: np.ndarray
+) -> dict[str, np.ndarray]:
+    """The :class:`RangeLog` fields of one table read (its columns by name), rows in ``order``;
+    an (n, 2) field from its two columns."""
+    out: dict[str, np.ndarray] = {}
+    for c in columns:
+        values = cols[c.name][order]
+        if c.part is None:
+            out[c.field] = values
+        else:
+            out.setdefault(c.field, np.empty((order.size, 2)))[:, c.part] = values
+    return out
+
+
 def read_rangelog(path: str | Path) -> RangeLog:
     """Read an avtflock range-log directory (or the path of its ``rangelog.json``)."""
     d = _directory(path)
@@ -687,7 +721,7 @@ def read_rangelog(path: str | Path) -> RangeLog:
         if p.is_file():
             tables[name] = _read_csv(p)
         else:
-            empty = {n: _empty_int() if k == "i" else _empty() for n, k in columns}
+            empty = {c.name: _empty_int() if c.kind == "i" else _empty() for c in columns}
             tables[name] = (empty, _empty_int())
         cols, lines = tables[name]
         _check_times(str(p), cols["t"], cols["robot"], lines)
@@ -695,7 +729,6 @@ def read_rangelog(path: str | Path) -> RangeLog:
     rc, r_lines = tables["ranges.csv"]
     oc, o_lines = tables["odometry.csv"]
     gc, _ = tables["gps.csv"]
-    tc, _ = tables["truth.csv"]
     peer_xy = np.column_stack([rc["peer_x"], rc["peer_y"]]).reshape(-1, 2)
     half = np.flatnonzero(np.isnan(peer_xy).any(axis=1) & ~np.isnan(peer_xy).all(axis=1))
     if len(half):
@@ -716,29 +749,13 @@ def read_rangelog(path: str | Path) -> RangeLog:
         o_lines,
     )
 
-    ro = _sorted_by_time(rc["t"])
-    oo = _sorted_by_time(oc["t"])
-    go = _sorted_by_time(gc["t"])
-    to = _sorted_by_time(tc["t"])
+    fields: dict[str, np.ndarray] = {}
+    for name, columns in _TABLES.items():
+        cols, _ = tables[name]
+        fields.update(_fields(cols, columns, _sorted_by_time(cols["t"])))
     return RangeLog(
         source=str(d),
-        ranges_t=rc["t"][ro],
-        ranges_robot=rc["robot"][ro],
-        ranges_peer=rc["peer"][ro],
-        ranges_value=rc["range"][ro],
-        ranges_peer_xy=peer_xy[ro],
-        odom_t=oc["t"][oo],
-        odom_robot=oc["robot"][oo],
-        odom_v=oc["v"][oo],
-        odom_omega=oc["omega"][oo],
-        odom_heading=oc["heading"][oo],
-        gps_t=gc["t"][go],
-        gps_robot=gc["robot"][go],
-        gps_xy=np.column_stack([gc["x"], gc["y"]]).reshape(-1, 2)[go],
-        truth_t=tc["t"][to],
-        truth_robot=tc["robot"][to],
-        truth_xy=np.column_stack([tc["x"], tc["y"]]).reshape(-1, 2)[to],
-        truth_theta=tc["theta"][to],
+        **fields,
         offset=float(meta.get("offset", 0.0)),
         meta={
             "format": FORMAT,
@@ -749,18 +766,21 @@ def read_rangelog(path: str | Path) -> RangeLog:
     )
 
 
-def _csv_text(header: str, columns: Sequence[tuple[np.ndarray, str]]) -> str:
-    """CSV text: ``columns`` are (array, kind) with kind "i", "f" or "o" (NaN → empty)."""
+def _csv_text(log: RangeLog, columns: Sequence[_Column]) -> str:
+    """The CSV text of one table of ``log`` (ids as integers, floats by ``repr``, NaN of an
+    "o" column empty)."""
     cells: list[list[str]] = []
-    for arr, kind in columns:
-        if kind == "i":
-            cells.append([str(v) for v in arr.tolist()])
-        elif kind == "o":
-            cells.append(["" if v != v else repr(v) for v in arr.tolist()])
+    for c in columns:
+        arr = getattr(log, c.field)
+        values = (arr if c.part is None else arr[:, c.part]).tolist()
+        if c.kind == "i":
+            cells.append([str(v) for v in values])
+        elif c.kind == "o":
+            cells.append(["" if v != v else repr(v) for v in values])
         else:
-            cells.append([repr(v) for v in arr.tolist()])
+            cells.append([repr(v) for v in values])
     body = [",".join(row) for row in zip(*cells, strict=True)]
-    return "\n".join([header, *body]) + "\n"
+    return "\n".join([",".join(c.name for c in columns), *body]) + "\n"
 
 
 def write_rangelog(log: RangeLog, path: str | Path) -> Path:
@@ -768,57 +788,18 @@ def write_rangelog(log: RangeLog, path: str | Path) -> Path:
     files are replaced) and return the directory's path. ``truth.csv`` is written only when
     the log has ground truth (a stale one is removed)."""
     d = Path(path)
-    ranges = _csv_text(
-        "t,robot,peer,range,peer_x,peer_y",
-        [
-            (log.ranges_t, "f"),
-            (log.ranges_robot, "i"),
-            (log.ranges_peer, "i"),
-            (log.ranges_value, "f"),
-            (log.ranges_peer_xy[:, 0], "o"),
-            (log.ranges_peer_xy[:, 1], "o"),
-        ],
-    )
-    odometry = _csv_text(
-        "t,robot,v,omega,heading",
-        [
-            (log.odom_t, "f"),
-            (log.odom_robot, "i"),
-            (log.odom_v, "f"),
-            (log.odom_omega, "f"),
-            (log.odom_heading, "o"),
-        ],
-    )
-    gps = _csv_text(
-        "t,robot,x,y",
-        [(log.gps_t, "f"), (log.gps_robot, "i"), (log.gps_xy[:, 0], "f"), (log.gps_xy[:, 1], "f")],
-    )
-    truth = _csv_text(
-        "t,robot,x,y,theta",
-        [
-            (log.truth_t, "f"),
-            (log.truth_robot, "i"),
-            (log.truth_xy[:, 0], "f"),
-            (log.truth_xy[:, 1], "f"),
-            (log.truth_theta, "o"),
-        ],
-    )
     meta = {"format": FORMAT, "version": FORMAT_VERSION, "offset": log.offset, "source": log.source}
     meta.update({k: log.meta[k] for k in HINTS if k in log.meta})
-    files = {
-        _META_NAME: json.dumps(meta, indent=2) + "\n",
-        "ranges.csv": ranges,
-        "odometry.csv": odometry,
-        "gps.csv": gps,
-    }
-    if log.has_truth:
-        files["truth.csv"] = truth
+    files = {_META_NAME: json.dumps(meta, indent=2) + "\n"}
+    for name, columns in _TABLES.items():
+        if name != _TRUTH_TABLE or log.has_truth:
+            files[name] = _csv_text(log, columns)
     try:
         d.mkdir(parents=True, exist_ok=True)
         for name, text in files.items():
             (d / name).write_text(text, encoding="utf-8")
         if not log.has_truth:
-            (d / "truth.csv").unlink(missing_ok=True)
+            (d / _TRUTH_TABLE).unlink(missing_ok=True)
     except OSError as exc:
         raise RangeLogError(f"{d}: cannot write the range log ({exc.strerror or exc})") from None
     return d

@@ -52,6 +52,7 @@ __all__ = [
     "SensorRecord",
     "gps_fix",
     "odometry_reading",
+    "odometry_readings",
     "range_reading",
     "ranging_slot",
     "round_robin_select",
@@ -595,3 +596,34 @@ def odometry_reading(key: np.uint64, k: int, i: int, v: float, w: float, sr: Sen
     if sr.odometry_omega_bias != 0.0:
         w += sr.odometry_omega_bias
     return v, w
+
+
+@kernel
+def odometry_readings(
+    key: np.uint64, steps: NDArray[np.int64], inputs: NDArray[np.float64], sr: SensorRecord
+) -> NDArray[np.float64]:
+    """Every robot's odometry at each of ``steps``: :func:`odometry_reading` of robot i's
+    applied inputs ``inputs[a, i] = [v, ω]`` at step ``steps[a]``.
+
+    Parameters
+    ----------
+    key : numpy.uint64
+        The run's noise key (:func:`avtflock.sensing.noise.stream_key`).
+    steps : numpy.ndarray of int64, shape (T,)
+        The step k of each row.
+    inputs : numpy.ndarray, shape (T, N, 2)
+        Applied [v, ω] per row and robot, m/s and rad/s.
+    sr : SensorRecord
+
+    Returns
+    -------
+    numpy.ndarray, shape (T, N, 2)
+        The measured [v, ω].
+    """
+    out = np.empty((inputs.shape[0], inputs.shape[1], 2))
+    for a in range(inputs.shape[0]):
+        for i in range(inputs.shape[1]):
+            out[a, i, 0], out[a, i, 1] = odometry_reading(
+                key, steps[a], i, inputs[a, i, 0], inputs[a, i, 1], sr
+            )
+    return out
