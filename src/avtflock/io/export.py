@@ -560,7 +560,8 @@ def rangelog_of(result: SimulationResult) -> Any:
     """The run as a :class:`~avtflock.io.rangelog.RangeLog`: every range a robot measured
     (with the peer's GPS fix as the position it knows), the odometry each robot measured
     (its applied inputs plus the run's own counter-based odometry noise, so a replay
-    dead-reckons exactly as the engine did; heading as known to the robots: the true one),
+    dead-reckons exactly as the engine did; heading as known to the robots: the true one, NaN
+    with ``sensors.odometry.heading = "estimated"``),
     the GPS fixes (the beliefs of robots with GPS) and the truth (offset points, heading).
     Robot ids are 1-based. Needs a sample at every step (``simulation.record_dt`` =
     ``simulation.dt``) and the ranges recorded (at most the dense-mode robot count)."""
@@ -604,7 +605,7 @@ def rangelog_of(result: SimulationResult) -> Any:
         ranges_t=t[ti], ranges_robot=ri + 1, ranges_peer=pj + 1,
         ranges_value=result.range_measured[ti, ri, pj], ranges_peer_xy=ranges_xy,
         odom_t=tt, odom_robot=rr + 1, odom_v=odo[:, :, 0].ravel(),
-        odom_omega=odo[:, :, 1].ravel(), odom_heading=result.theta.ravel(),
+        odom_omega=odo[:, :, 1].ravel(), odom_heading=result.odometry_heading.ravel(),
         gps_t=t[gt], gps_robot=gr + 1, gps_xy=fix[gt, gr],
         truth_t=tt, truth_robot=rr + 1, truth_xy=result.q_true.reshape(-1, 2),
         truth_theta=result.theta.ravel(), offset=sc.robots.offset,

@@ -203,18 +203,26 @@ class OdometryParams:
     omega_bias : float, default 0.0
         Constant in rad/s added to every robot's measured turn rate (a gyro bias: the
         dead-reckoned heading drifts, when the heading is estimated from odometry).
+    heading : {"known", "estimated"}, default "known"
+        What a robot knows of its heading θ. ``"known"`` (a compass): the true θ.
+        ``"estimated"``: only its start heading; from there its belief θ̂ is dead-reckoned
+        with its measured inputs (``pose-ekf``: the EKF's own heading state), and θ̂ replaces
+        θ in its inputs Λ⁻¹(θ̂) u (eq. (16)), its dead reckoning and its EKF's covariance
+        prediction. GPS robots too (a fix gives a position, not a heading).
 
     Notes
     -----
     Dead reckoning (every estimator, when it has too few anchors) and the EKF's prediction
-    integrate the *measured* inputs; the heading is taken as known (compass). With all four
-    zero dead reckoning is exact. The paper does not model odometry.
+    integrate the *measured* inputs, from the true heading (``heading = "known"``) or the
+    believed one (``"estimated"``). With the four error terms zero dead reckoning is exact
+    (and θ̂ = θ). The paper does not model odometry.
     """
 
     v_noise_std: Annotated[float, Ge(0)] = 0.0
     omega_noise_std: Annotated[float, Ge(0)] = 0.0
     scale_std: Annotated[float, Ge(0)] = 0.0
     omega_bias: float = 0.0
+    heading: Literal["known", "estimated"] = "known"
 
 
 def _frozen_times(name: str, value: object) -> np.ndarray:

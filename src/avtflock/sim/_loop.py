@@ -93,6 +93,9 @@ class State(NamedTuple):
     pose_state: np.ndarray  # (N, 6) pose EKF [x, y, θ, b, k, β]; (0, 6) for the others
     pose_cov: np.ndarray  # (N, 36) its covariance, row-major; (0, 36)
     slot_anchor: np.ndarray  # (N, S) anchor of each channel slot (cell mode); (N, 0) dense
+    # (N,) dead-reckoned heading belief θ̂ (sensors.odometry.heading = "estimated"; the pose
+    # EKF steers with its own θ, pose_state[:, 2]); (0,): the heading is known
+    heading: np.ndarray
 
 
 class Recording(NamedTuple):
@@ -101,6 +104,7 @@ class Recording(NamedTuple):
     k_rec: np.ndarray  # (T,) steps recorded
     q_true: np.ndarray
     theta: np.ndarray
+    theta_belief: np.ndarray  # (T, N) the heading θ̂ robots steered with; (T, 0): known
     q_belief: np.ndarray
     gps: np.ndarray
     mode: np.ndarray
@@ -141,7 +145,7 @@ def _channel(
 @kernel
 def _record(
     rec: Recording, row: int, st: State, q, belief, avail, mode, command, inputs, read_j,
-    read_v, n_read, fix, qrx: float, qry: float, t: float, er: EstimatorRecord,
+    read_v, n_read, fix, th_hat, qrx: float, qry: float, t: float, er: EstimatorRecord,
 ) -> None:  # fmt: skip
     """Write one sample (row ``row``) of every series."""
     n = q.shape[0]
@@ -149,6 +153,8 @@ def _record(
         rec.q_true[row, i, 0] = q[i, 0]
         rec.q_true[row, i, 1] = q[i, 1]
         rec.theta[row, i] = st.pose[i, 2]
+        if rec.theta_belief.shape[1] == n:
+            rec.theta_belief[row, i] = th_hat[i]
         rec.q_belief[row, i, 0] = belief[i, 0]
         rec.q_belief[row, i, 1] = belief[i, 1]
         rec.gps[row, i] = avail[i]
@@ -215,7 +221,9 @@ def _run_chunk_impl(
     the same sums. Reference arrays are indexed by ``k − k0``; samples are written at the steps
     in ``rec.k_rec`` from ``row`` on. Returns the next row. At ``k == n_steps`` the step is
     recorded but the robots are not moved (as in the engine). ``n_blocks``: the caller's
-    thread count (one scratch row per block of robots); 1 for the serial build.
+    thread count (one scratch row per block of robots); 1 for the serial build. With
+    ``st.heading`` of shape (N,) the robots steer and dead-reckon with their heading belief
+    θ̂ (``sensors.odometry.heading = "estimated"``), else with the true heading.
     """
     pose = st.pose
     predicted = st.predicted
@@ -228,6 +236,8 @@ def _run_chunk_impl(
     pose_level = er.level == LEVEL_POSE
     pose_state = st.pose_state
     pose_cov = st.pose_cov
+    heading = st.heading
+    estimated = heading.shape[0] == n
     refine = mr.refine > 0
     huber = mr.refine > 1
     gps_var = sr.gps_noise_std * sr.gps_noise_std
@@ -243,6 +253,7 @@ def _run_chunk_impl(
     command = np.empty((n, 2))
     inputs = np.empty((n, 2))
     believed_pose = np.empty((n, 3))
+    th_hat = np.empty(n)  # the heading each robot steers and dead-reckons with this step
     odometry = np.empty((n, 2))
     partner = np.empty(n, dtype=np.bool_)  # who can be ranged to: GPS robots (+ all, coop)
     cov_prior = np.empty((n, 3))
@@ -472,23 +483,34 @@ def _run_chunk_impl(
                 controller, belief, st.velocity, st.integral, own, i, nbr_idx, nbr_start[i],
                 nbr_start[i + 1], obs, n_obs > 0, qrx, qry, vrx, vry, dt, fr,
             )  # fmt: skip
-        # Unicycle inputs [v, ω] = Λ⁻¹(θ) u (eq. (16)), saturated.
+        # Unicycle inputs [v, ω] = Λ⁻¹(θ) u (eq. (16)), saturated, at the heading the robot
+        # knows: the true one, or its belief θ̂ (the pose EKF's, updated this step).
         for i in prange(n):
-            inputs[i, 0], inputs[i, 1] = offset_inputs(pose[i, 2], command[i, 0], command[i, 1], ur)
+            th = pose[i, 2]
+            if estimated:
+                th = pose_state[i, 2] if pose_level else heading[i]
+            th_hat[i] = th
+            inputs[i, 0], inputs[i, 1] = offset_inputs(th, command[i, 0], command[i, 1], ur)
         if row < rec.k_rec.shape[0] and k == rec.k_rec[row]:
             _record(
                 rec, row, st, q, belief, avail, mode, command, inputs, read_j, read_v, n_read,
-                fix, qrx, qry, t, er,
+                fix, th_hat, qrx, qry, t, er,
             )  # fmt: skip
             row += 1
         if k == n_steps:
             break
         # Dead reckoning integrates the measured inputs (odometry: applied + noise) with the
-        # robot's own motion model; then the true motion (eq. (13)).
+        # robot's own motion model, from the pose behind its believed offset point at the
+        # heading it steered with (θ̂ then advances with it); then the true motion (eq. (13)).
         for i in range(n):
-            believed_pose[i, 0] = pose[i, 0] + belief[i, 0] - q[i, 0]
-            believed_pose[i, 1] = pose[i, 1] + belief[i, 1] - q[i, 1]
-            believed_pose[i, 2] = pose[i, 2]
+            if estimated:
+                believed_pose[i, 0], believed_pose[i, 1] = offset_point(
+                    belief[i, 0], belief[i, 1], th_hat[i], -ur.offset
+                )
+            else:
+                believed_pose[i, 0] = pose[i, 0] + belief[i, 0] - q[i, 0]
+                believed_pose[i, 1] = pose[i, 1] + belief[i, 1] - q[i, 1]
+            believed_pose[i, 2] = th_hat[i]
             odometry[i, 0], odometry[i, 1] = odometry_reading(
                 world.key, k, i, inputs[i, 0], inputs[i, 1], sr
             )
@@ -498,6 +520,8 @@ def _run_chunk_impl(
             predicted[i, 0], predicted[i, 1] = offset_point(
                 believed_pose[i, 0], believed_pose[i, 1], believed_pose[i, 2], ur.offset
             )
+            if estimated:
+                heading[i] = believed_pose[i, 2]
         if pose_level:  # the pose EKF predicts with the odometry (its own heading)
             for i in range(n):
                 pose_predict(
@@ -508,7 +532,7 @@ def _run_chunk_impl(
                     predicted[i, 1] = pose_state[i, 1]
         if pos_level:  # EKF covariance prediction
             for i in range(n):
-                position_predict(cov, i, pose[i, 2], dt, ur.offset, er, params)
+                position_predict(cov, i, th_hat[i], dt, ur.offset, er, params)
         for i in prange(n):
             integrate_row(pose, inputs, i, dt, ur.rk4)
         for i in range(n):  # the commanded velocity (the Olfati-Saber law's state)

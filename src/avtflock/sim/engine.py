@@ -15,7 +15,10 @@ Every step, for all robots at once:
    the flocking controllers use. True positions only drive the dynamics and the metrics.
 5. The flocking command u_p becomes unicycle inputs [v, ω] = Λ⁻¹(θ) u_p (eq. (16)),
    saturated, and eq. (13) is integrated over dt. Each robot's next prior is its belief
-   moved by its *measured* inputs (odometry: applied inputs + noise), heading known.
+   moved by its *measured* inputs (odometry: applied inputs + noise). The heading θ of
+   eq. (16) and of that dead reckoning is the true one (``sensors.odometry.heading =
+   "known"``) or the robot's belief θ̂ (``"estimated"``: dead-reckoned from the start
+   heading with the same measured inputs; the pose EKF's own heading state).
 
 Randomness: initial positions come from ``SeedSequence(seed)``; sensor noise (range noise,
 range dropouts, GPS noise, odometry noise) from the counter-based generator of
@@ -265,11 +268,13 @@ def simulate(
     t_n = k_rec.size
     use_cells = _use_cells(neighbours, n)
     n_range = 0 if use_cells else n  # no (N, N) range series for large swarms
+    estimated = scenario.sensors.odometry.heading == "estimated"
     check_memory(scenario, use_cells)
     rec = {
         "t": k_rec * dt,
         "q_true": np.empty((t_n, n, 2)),
         "theta": np.empty((t_n, n)),
+        "theta_belief": np.empty((t_n, n if estimated else 0)),
         "q_belief": np.empty((t_n, n, 2)),
         "gps": np.empty((t_n, n), dtype=bool),
         "mode": np.empty((t_n, n), dtype=np.int8),
@@ -314,7 +319,10 @@ def simulate(
 
     for arr in rec.values():
         arr.setflags(write=False)
-    series = SimulationResult(scenario=scenario, seed=seed, **rec)
+    theta_belief = rec.pop("theta_belief")
+    series = SimulationResult(
+        scenario=scenario, seed=seed, **rec, theta_belief=theta_belief if estimated else None
+    )
     values = compute_metrics(series) if metrics else {}
     values["backend"] = backend
     values["neighbours"] = "cells" if use_cells else "dense"
@@ -345,9 +353,11 @@ class RunTooLargeError(InputError):
 
 
 #: Bytes per robot and recorded sample besides the ranges: q_true, theta, q_belief, command,
-#: inputs (9 float64), gps and mode (2 bytes); with the end-of-run metrics' temporaries about
-#: twice that is in memory at once.
+#: inputs (9 float64), gps and mode (2 bytes), and theta_belief when the heading is estimated
+#: (``_HEADING_BYTES_PER_ROBOT``); with the end-of-run metrics' temporaries about twice that is
+#: in memory at once.
 _SAMPLE_BYTES_PER_ROBOT = 9 * 8 + 2
+_HEADING_BYTES_PER_ROBOT = 8
 _WORKING_FACTOR = 2.0
 
 
@@ -357,7 +367,10 @@ def estimate_memory(scenario: Scenario, cells: bool) -> int:
     record no (N, N) range series."""
     n = scenario.robots.count
     samples = scenario.n_steps // scenario.record_every + 2
-    per_sample = n * _SAMPLE_BYTES_PER_ROBOT + (0 if cells else 2 * 8 * n * n) + 16
+    per_robot = _SAMPLE_BYTES_PER_ROBOT
+    if scenario.sensors.odometry.heading == "estimated":
+        per_robot += _HEADING_BYTES_PER_ROBOT
+    per_sample = n * per_robot + (0 if cells else 2 * 8 * n * n) + 16
     return int(_WORKING_FACTOR * samples * per_sample)
 
 
@@ -433,6 +446,9 @@ def _initial_state(scenario: Scenario, pose: np.ndarray, slots: int = 0) -> _loo
         rec = registry.parameter_record(estimator_sections(scenario), scenario.sensors.range)
         for i in range(n):
             pose_start(pose_state, pose_cov, i, predicted[i, 0], predicted[i, 1], pose[i, 2], rec)
+    # an estimated heading starts at the true start heading (known, as the start point)
+    estimated = scenario.sensors.odometry.heading == "estimated"
+    heading = pose[:, 2].copy() if estimated else np.zeros(0)
     return _loop.State(
         pose=pose,
         predicted=predicted,  # the deployment point is known
@@ -445,6 +461,7 @@ def _initial_state(scenario: Scenario, pose: np.ndarray, slots: int = 0) -> _loo
         pose_state=pose_state,
         pose_cov=pose_cov,
         slot_anchor=np.full((n, slots), -1, dtype=np.int64),
+        heading=heading,
     )
 
 

@@ -213,6 +213,14 @@ def flock_broken(result: SimulationResult) -> bool:
     return isolated or diverged
 
 
+def heading_error(result: SimulationResult) -> NDArray[np.float64] | None:
+    """θ̂ − θ wrapped to [−π, π), (T, N), rad: the heading each robot steered with minus its
+    true heading; None when the heading is known (``sensors.odometry.heading = "known"``)."""
+    if result.theta_belief is None:
+        return None
+    return (result.theta_belief - result.theta + np.pi) % (2.0 * np.pi) - np.pi
+
+
 def _rmse(x: NDArray[np.float64]) -> float | None:
     x = x[np.isfinite(x)]
     return float(np.sqrt(np.mean(x * x))) if x.size else None
@@ -255,6 +263,8 @@ def compute_metrics(result: SimulationResult) -> dict[str, Any]:
         clearance = float(obstacle_clearance(sc.obstacles, q.reshape(-1, 2)).min())
     goal = sc.reference.final_position(sc.simulation.duration)
     dr = result.mode[no_gps] == MODE_DEAD_RECKONING
+    heading = heading_error(result)
+    estimated = {} if heading is None else {"heading_rmse_rad": _rmse(heading)}
     return {
         "scenario": sc.name,
         "seed": result.seed,
@@ -279,6 +289,7 @@ def compute_metrics(result: SimulationResult) -> dict[str, Any]:
         "connected_fraction": connected_frac,
         "flock_broken": flock_broken(result),
         "dead_reckoning_fraction": float(dr.mean()) if dr.size else 0.0,
+        **estimated,  # absent when the heading is known (results as before this key)
         "wall_time_s": result.wall_time_s,
     }
 
@@ -353,6 +364,11 @@ METRIC_MEANINGS: dict[str, tuple[str, str]] = {
         "Fraction of the GPS-denied samples in which a robot had too few usable anchors (or "
         "a degenerate geometry) and dead-reckoned instead of multilaterating; for ekf and "
         "cooperative: samples without any range.",
+    ),
+    "heading_rmse_rad": (
+        "heading RMSE [rad]",
+        'With sensors.odometry.heading = "estimated": the root mean square of θ̂ − θ (wrapped), '
+        "the heading a robot steered with minus its true heading, over every robot and sample.",
     ),
     "wall_time_s": (
         "simulation wall time [s]",

@@ -37,6 +37,10 @@ command                 (T, N, 2)       offset-point velocity command u_p (eq. (
 inputs                  (T, N, 2)       applied [v, ω] after saturation, m/s and rad/s
 q_ref                   (T, 2)          reference q_d, m
 ======================  ==============  ======================================================
+
+With ``sensors.odometry.heading = "estimated"`` the result also holds ``theta_belief`` (T, N):
+the heading θ̂ each robot steered with, rad (its metric ``heading_rmse_rad`` is in
+``metrics.json``); it is not written to ``timeseries.npz`` (``None`` after loading a run).
 """
 
 from __future__ import annotations
@@ -86,12 +90,21 @@ class SimulationResult:
     command: NDArray[np.float64]
     inputs: NDArray[np.float64]
     q_ref: NDArray[np.float64]
+    theta_belief: NDArray[np.float64] | None = None
     wall_time_s: float = 0.0
     metrics: dict[str, Any] = field(default_factory=dict)
 
     @property
     def n_robots(self) -> int:
         return self.q_true.shape[1]
+
+    @property
+    def odometry_heading(self) -> NDArray[np.float64]:
+        """The heading each robot's odometry reports, (T, N), rad: the true θ when the heading
+        is known (``sensors.odometry.heading = "known"``), NaN when it is estimated."""
+        if self.scenario.sensors.odometry.heading == "known":
+            return self.theta
+        return np.full(self.theta.shape, np.nan)
 
     @property
     def position_error(self) -> NDArray[np.float64]:
