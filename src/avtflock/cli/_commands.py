@@ -347,31 +347,52 @@ def report(
 
 
 def export(
-    run_dir: Annotated[Path, typer.Argument(help="A run directory written by `avtflock run`.")],
+    run_dir: Annotated[
+        Path,
+        typer.Argument(help="A run directory written by `avtflock run` (rosbag2: or `replay`)."),
+    ],
     fmt: Annotated[
         str,
         typer.Option(
             "--format",
-            help="csv (one tidy file per signal), mcap (Foxglove) or rangelog (for `avtflock "
-            "replay`; needs simulation.record_dt = simulation.dt).",
+            help="csv (one tidy file per signal), mcap (Foxglove), rangelog (for `avtflock "
+            "replay`; needs simulation.record_dt = simulation.dt) or rosbag2 (a ROS 2 bag "
+            "directory; needs the rosbags package).",
         ),
     ] = "csv",
     out_dir: Annotated[
         Path | None,
-        typer.Option("--out", help="Output directory (default: RUN_DIR/export, RUN_DIR/rangelog)."),
+        typer.Option(
+            "--out",
+            help="Output directory (default: RUN_DIR/export, RUN_DIR/rangelog, RUN_DIR/rosbag2).",
+        ),
     ] = None,
 ) -> None:
-    """Export a run as tidy CSV files, an MCAP file (topics per robot, for Foxglove) or a
-    range log (ranges, odometry, GPS fixes and truth, replayable with `avtflock replay`)."""
+    """Export a run as tidy CSV files, an MCAP file (topics per robot, for Foxglove), a
+    range log (ranges, odometry, GPS fixes and truth, replayable with `avtflock replay`) or a
+    ROS 2 bag (standard messages, CDR in MCAP; a replay's estimates too)."""
     from rich.markup import escape
 
     from avtflock.io.export import MCAP_FILE, export_csv, export_mcap, export_rangelog
 
-    if fmt not in ("csv", "mcap", "rangelog"):
-        _fail(escape(f"--format {fmt!r}: must be one of csv, mcap, rangelog"))
-    result = _run_dir_result(run_dir)
-    default = run_dir / ("rangelog" if fmt == "rangelog" else "export")
+    if fmt not in ("csv", "mcap", "rangelog", "rosbag2"):
+        _fail(escape(f"--format {fmt!r}: must be one of csv, mcap, rangelog, rosbag2"))
+    default = run_dir / {"rangelog": "rangelog", "rosbag2": "rosbag2"}.get(fmt, "export")
     target = out_dir if out_dir is not None else default
+    if fmt == "rosbag2":  # its own reading: a run or a replay directory
+        from avtflock.errors import InputError
+        from avtflock.io.rosbag2 import export_rosbag2
+
+        try:
+            bag = export_rosbag2(run_dir, target)
+        except InputError as exc:
+            _fail(escape(str(exc)))
+        except OSError as exc:
+            _fail(escape(f"{target}: {exc.strerror or exc}"))
+        names = sorted(p.name for p in bag.iterdir())
+        out.print(f"Wrote in [bold]{escape(str(bag))}[/]: {', '.join(names)}", soft_wrap=True)
+        return
+    result = _run_dir_result(run_dir)
     try:
         if fmt == "csv":
             paths = export_csv(result, target)
