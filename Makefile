@@ -5,7 +5,7 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 
-.PHONY: run test bench lint clean
+.PHONY: run test bench lint docs clean
 
 # pip -qq: errors only (a failed install still says why and stops make).
 PIP := $(BIN)/python -m pip install -qq
@@ -25,6 +25,11 @@ $(VENV)/.installed-test: pyproject.toml | $(BIN)/python
 	$(PIP) -e ".[test]"
 	@touch $@ $(VENV)/.installed
 
+$(VENV)/.installed-docs: pyproject.toml | $(BIN)/python
+	@echo "Installing avtflock with its docs extras into $(VENV) (first time only) ..."
+	$(PIP) -e ".[docs]"
+	@touch $@ $(VENV)/.installed
+
 run: $(VENV)/.installed
 	$(BIN)/avtflock run
 
@@ -38,6 +43,9 @@ bench: $(VENV)/.installed  # benchmarks/run.py: tables into benchmarks/results.m
 lint: $(VENV)/.installed-test
 	$(PIP) ruff
 	$(BIN)/ruff check src tests && $(BIN)/ruff format --check src tests
+
+docs: $(VENV)/.installed-docs  # the documentation site (mkdocs.yml, docs/) into site/
+	NO_MKDOCS_2_WARNING=1 $(BIN)/python -m mkdocs build --strict --site-dir site
 
 clean:
 	rm -rf $(VENV) results .pytest_cache
