@@ -114,3 +114,22 @@ def test_every_estimator_is_above_the_posterior_bound_and_the_ekf_is_close_to_it
             assert bound < m["crlb_rmse_m"][robot]  # more information, lower bound
             if kind == "ekf":
                 assert rmse < 1.5 * bound, (kind, robot)
+
+
+def test_range_crlb_row_is_range_crlb_rmse() -> None:
+    """The compiled row form (the safety filter's σ for range-level estimators) equals the
+    NumPy bound, degenerate cases (one anchor, collinear, at an anchor) included."""
+    from avtflock.estimation.bounds import range_crlb_row
+
+    rng = np.random.default_rng(3)
+    for m in range(0, 7):
+        for _ in range(20):
+            pts = rng.uniform(-5, 5, (m, 2))
+            if m == 3 and _ < 3:
+                pts[:, 1] = 0.0  # on one line with the robot below: still determined
+            x, y = rng.uniform(-5, 5, 2)
+            want = range_crlb_rmse(pts, np.array([x, y]), np.ones(m, bool), 0.1)
+            got = range_crlb_row(pts, np.arange(m), m, float(x), float(y), 0.1)
+            assert got == pytest.approx(float(want), rel=1e-12) or (got == want == np.inf)
+    line = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]])
+    assert range_crlb_row(line, np.arange(3), 3, 5.0, 0.0, 0.1) == np.inf

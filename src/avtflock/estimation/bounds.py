@@ -31,8 +31,12 @@ recursion, here with a linear motion model); seed paper §4.3.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from avtflock._jit import kernel
 
 
 def range_crlb_rmse(
@@ -143,3 +147,29 @@ def posterior_crlb_rmse(
             col[k] = max(pxx + pyy, 0.0) ** 0.5
         out[:, i] = col
     return out
+
+
+@kernel
+def range_crlb_row(
+    points: np.ndarray, idx: np.ndarray, count: int, x: float, y: float, sigma: float
+) -> float:
+    """√trace(J⁻¹) (the snapshot bound of the module docstring) for one robot at (x, y)
+    ranging the anchors ``points[idx[:count]]`` with noise σ: the compiled row form of
+    :func:`range_crlb_rmse` (same J, same degeneracy rule); ``inf`` when they do not determine
+    the position."""
+    jxx = 0.0
+    jxy = 0.0
+    jyy = 0.0
+    for a in range(count):
+        dx = x - points[idx[a], 0]
+        dy = y - points[idx[a], 1]
+        d = math.sqrt(dx * dx + dy * dy)
+        if d > 0.0:
+            jxx += (dx / d) ** 2
+            jxy += (dx / d) * (dy / d)
+            jyy += (dy / d) ** 2
+    det = jxx * jyy - jxy * jxy
+    trace = jxx + jyy
+    if not det > 1e-12 * max(trace, 1e-300) ** 2:
+        return np.inf
+    return sigma * math.sqrt(trace / det)

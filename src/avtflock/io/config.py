@@ -196,6 +196,10 @@ DERIVED_KEYS: dict[str, tuple[str, Callable[[Scenario], float]]] = {
         lambda sc: max(HUBER_K * sc.sensors.range.noise_std, MIN_HUBER_SCALE),
     ),
     "estimator.kf.measurement_variance": ("sensors.range.noise_std²", _range_variance),
+    "safety.min_distance": (
+        "0.5 × flocking.d",
+        lambda sc: sc.safety.resolve_min_distance(sc.flocking.d),
+    ),
     "estimator.avt.max_rate": (
         "2 × robots.speed_max (2 m/s if unbounded)",
         lambda sc: 2.0 * sc.robots.speed_max if math.isfinite(sc.robots.speed_max) else 2.0,

@@ -24,6 +24,7 @@ import numpy as np
 from numba import prange
 
 from avtflock._jit import kernel
+from avtflock.estimation.bounds import range_crlb_row
 from avtflock.estimation.channels import (
     LEVEL_POSE,
     LEVEL_POSITION,
@@ -40,9 +41,17 @@ from avtflock.estimation.multilateration import (
     refine_row,
     refine_with_bias_row,
 )
+from avtflock.estimation.pose_ekf import STATE as POSE_STATE
 from avtflock.estimation.pose_ekf import pose_ekf_fix, pose_predict, pose_update
 from avtflock.model.controllers import ObstacleArrays, controller_command, controller_prepare
 from avtflock.model.flocking import FlockingRecord
+from avtflock.model.safety import (
+    MARGIN_COVARIANCE,
+    SafetyRecord,
+    constraint_capacity,
+    position_std,
+    safety_filter_row,
+)
 from avtflock.model.unicycle import UnicycleRecord, integrate_row, offset_inputs, offset_point
 from avtflock.sensing.ranging import (
     SensorRecord,
@@ -67,6 +76,7 @@ class Records(NamedTuple):
     estimator: EstimatorRecord
     multilateration: MultilaterationRecord
     estimator_params: np.ndarray  # (1,) structured: registry.parameter_record
+    safety: SafetyRecord
 
 
 class World(NamedTuple):
@@ -96,6 +106,8 @@ class State(NamedTuple):
     # (N,) dead-reckoned heading belief θ̂ (sensors.odometry.heading = "estimated"; the pose
     # EKF steers with its own θ, pose_state[:, 2]); (0,): the heading is known
     heading: np.ndarray
+    sigma: np.ndarray  # (N,) position-estimate std σ the safety filter's margin uses, m
+    safety_count: np.ndarray  # (N, 2) steps the safety filter modified / found infeasible
 
 
 class Recording(NamedTuple):
@@ -113,6 +125,7 @@ class Recording(NamedTuple):
     command: np.ndarray
     inputs: np.ndarray
     q_ref: np.ndarray
+    safety: np.ndarray  # (T, N) safety filter status (model.safety); (T, 0): filter off
 
 
 @kernel
@@ -145,7 +158,7 @@ def _channel(
 @kernel
 def _record(
     rec: Recording, row: int, st: State, q, belief, avail, mode, command, inputs, read_j,
-    read_v, n_read, fix, th_hat, qrx: float, qry: float, t: float, er: EstimatorRecord,
+    read_v, n_read, fix, th_hat, status, qrx: float, qry: float, t: float, er: EstimatorRecord,
 ) -> None:  # fmt: skip
     """Write one sample (row ``row``) of every series."""
     n = q.shape[0]
@@ -163,6 +176,8 @@ def _record(
         rec.command[row, i, 1] = command[i, 1]
         rec.inputs[row, i, 0] = inputs[i, 0]
         rec.inputs[row, i, 1] = inputs[i, 1]
+        if rec.safety.shape[1] == n:
+            rec.safety[row, i] = status[i]
     if rec.range_measured.shape[2] == n:
         for i in range(n):
             for j in range(n):
@@ -193,6 +208,30 @@ def _record(
     rec.q_ref[row, 1] = qry
 
 
+@kernel
+def _position_stds(
+    sigma, avail, cov, pose_cov, pos_level, pose_level, fix, read_j, n_read, belief, sr
+) -> None:  # fmt: skip
+    """σ_i, the std of each robot's position estimate, for the safety filter's "covariance"
+    margin (model/safety.py), from what the robot knows: a GPS robot σ_GPS; the EKFs √λ_max of
+    their 2 × 2 position covariance; the range-level estimators (no covariance of their own)
+    the snapshot Cramér–Rao bound of this step's ranges, σ_r √trace(J⁻¹) at the belief
+    (estimation/bounds.py) — the least any estimator from those ranges can be off; with fewer
+    than two usable ranges the last value is kept (0 before any)."""
+    for i in range(sigma.shape[0]):
+        if avail[i]:
+            sigma[i] = sr.gps_noise_std
+        elif pos_level:
+            sigma[i] = position_std(cov[i, 0], cov[i, 1], cov[i, 2])
+        elif pose_level:
+            sigma[i] = position_std(pose_cov[i, 0], pose_cov[i, 1], pose_cov[i, POSE_STATE + 1])
+        else:
+            b = range_crlb_row(fix, read_j[i], n_read[i], belief[i, 0], belief[i, 1],
+                               sr.range_noise_std)  # fmt: skip
+            if b < np.inf:
+                sigma[i] = b
+
+
 def _run_chunk_impl(
     k0: int,
     k1: int,
@@ -208,6 +247,7 @@ def _run_chunk_impl(
     er: EstimatorRecord,
     mr: MultilaterationRecord,
     params: np.ndarray,
+    sfr: SafetyRecord,
     rec: Recording,
     row: int,
     use_cells: bool,
@@ -254,6 +294,18 @@ def _run_chunk_impl(
     inputs = np.empty((n, 2))
     believed_pose = np.empty((n, 3))
     th_hat = np.empty(n)  # the heading each robot steers and dead-reckons with this step
+    status = np.zeros(n, dtype=np.int8)  # the safety filter's, per robot (model.safety)
+    sigma = st.sigma
+    cap_safety = (
+        constraint_capacity(
+            n - 1 if not use_cells else 64, obs.circle_radii.shape[0], obs.wall_starts.shape[0]
+        )
+        if sfr.enabled
+        else 0
+    )
+    a_safe_t = np.empty((n_blocks, cap_safety, 2))
+    b_safe_t = np.empty((n_blocks, cap_safety))
+    norm_safe_t = np.empty((n_blocks, cap_safety))
     odometry = np.empty((n, 2))
     partner = np.empty(n, dtype=np.bool_)  # who can be ranged to: GPS robots (+ all, coop)
     cov_prior = np.empty((n, 3))
@@ -483,18 +535,46 @@ def _run_chunk_impl(
                 controller, belief, st.velocity, st.integral, own, i, nbr_idx, nbr_start[i],
                 nbr_start[i + 1], obs, n_obs > 0, qrx, qry, vrx, vry, dt, fr,
             )  # fmt: skip
-        # Unicycle inputs [v, ω] = Λ⁻¹(θ) u (eq. (16)), saturated, at the heading the robot
-        # knows: the true one, or its belief θ̂ (the pose EKF's, updated this step).
-        for i in prange(n):
+        # The heading each robot knows: the true one, or its belief θ̂ (the pose EKF's, updated
+        # this step).
+        for i in range(n):
             th = pose[i, 2]
             if estimated:
                 th = pose_state[i, 2] if pose_level else heading[i]
             th_hat[i] = th
-            inputs[i, 0], inputs[i, 1] = offset_inputs(th, command[i, 0], command[i, 1], ur)
+        if sfr.enabled:  # the safety filter (model/safety.py) on what each robot knows
+            if sfr.margin_mode == MARGIN_COVARIANCE:
+                _position_stds(sigma, avail, cov, pose_cov, pos_level, pose_level, fix, read_j,
+                               n_read, belief, sr)  # fmt: skip
+            need = 0
+            for i in range(n):
+                need = max(need, nbr_start[i + 1] - nbr_start[i])
+            need = constraint_capacity(need, obs.circle_radii.shape[0], obs.wall_starts.shape[0])
+            if need > a_safe_t.shape[1]:
+                a_safe_t = np.empty((n_blocks, 2 * need, 2))
+                b_safe_t = np.empty((n_blocks, 2 * need))
+                norm_safe_t = np.empty((n_blocks, 2 * need))
+            for block in prange(n_blocks):
+                a_safe = a_safe_t[block]
+                b_safe = b_safe_t[block]
+                norm_safe = norm_safe_t[block]
+                for i in range(block * n // n_blocks, (block + 1) * n // n_blocks):
+                    s_, ux, uy = safety_filter_row(
+                        i, command[i, 0], command[i, 1], belief, sigma, nbr_idx, nbr_start[i],
+                        nbr_start[i + 1], obs, th_hat[i], ur, sfr, a_safe, b_safe, norm_safe,
+                    )  # fmt: skip
+                    status[i] = s_
+                    command[i, 0] = ux
+                    command[i, 1] = uy
+                    if s_ > 0 and k < n_steps:
+                        st.safety_count[i, s_ - 1] += 1
+        # Unicycle inputs [v, ω] = Λ⁻¹(θ̂) u (eq. (16)), saturated.
+        for i in prange(n):
+            inputs[i, 0], inputs[i, 1] = offset_inputs(th_hat[i], command[i, 0], command[i, 1], ur)
         if row < rec.k_rec.shape[0] and k == rec.k_rec[row]:
             _record(
                 rec, row, st, q, belief, avail, mode, command, inputs, read_j, read_v, n_read,
-                fix, th_hat, qrx, qry, t, er,
+                fix, th_hat, status, qrx, qry, t, er,
             )  # fmt: skip
             row += 1
         if k == n_steps:

@@ -283,6 +283,7 @@ def simulate(
         "command": np.empty((t_n, n, 2)),
         "inputs": np.empty((t_n, n, 2)),
         "q_ref": np.empty((t_n, 2)),
+        "safety": np.empty((t_n, n if scenario.safety.enabled else 0), dtype=np.int8),
     }
     state = _initial_state(
         scenario, pose, slots=2 * scenario.sensors.range.max_anchors if use_cells else 0
@@ -320,9 +321,12 @@ def simulate(
     for arr in rec.values():
         arr.setflags(write=False)
     theta_belief = rec.pop("theta_belief")
+    safety = rec.pop("safety")
     series = SimulationResult(
-        scenario=scenario, seed=seed, **rec, theta_belief=theta_belief if estimated else None
-    )
+        scenario=scenario, seed=seed, **rec, theta_belief=theta_belief if estimated else None,
+        safety_status=safety if scenario.safety.enabled else None,
+        safety_counts=state.safety_count.sum(axis=0),
+    )  # fmt: skip
     values = compute_metrics(series) if metrics else {}
     values["backend"] = backend
     values["neighbours"] = "cells" if use_cells else "dense"
@@ -462,6 +466,8 @@ def _initial_state(scenario: Scenario, pose: np.ndarray, slots: int = 0) -> _loo
         pose_cov=pose_cov,
         slot_anchor=np.full((n, slots), -1, dtype=np.int64),
         heading=heading,
+        sigma=np.zeros(n),
+        safety_count=np.zeros((n, 2), dtype=np.int64),
     )
 
 
@@ -482,4 +488,7 @@ def scenario_records(scenario: Scenario) -> _loop.Records:
             bool(e.range_bias),
         ),  # fmt: skip
         estimator_params=registry.parameter_record(estimator_sections(scenario), s.range),
+        safety=scenario.safety.record(
+            scenario.safety.resolve_min_distance(scenario.flocking.d), scenario.flocking.r
+        ),
     )

@@ -42,6 +42,19 @@ def connected(adjacency: NDArray[np.bool_]) -> NDArray[np.bool_]:
 DENSE_METRICS_MAX_ROBOTS = 200
 
 
+def _min_pair_distance(q: NDArray[np.float64]) -> float | None:
+    """The smallest distance between two robots over samples q (T, N, 2); None if none."""
+    t, n, _ = q.shape
+    if t == 0 or n < 2:
+        return None
+    if n <= DENSE_METRICS_MAX_ROBOTS:
+        iu = np.triu_indices(n, 1)
+        return float(pair_distances(q)[:, iu[0], iu[1]].min())
+    from scipy.spatial import cKDTree
+
+    return min(float(cKDTree(q[k]).query(q[k], k=2)[0][:, 1].min()) for k in range(t))
+
+
 def _pair_statistics(
     q: NDArray[np.float64], r: float, d: float
 ) -> tuple[float | None, float | None, float | None]:
@@ -265,6 +278,10 @@ def compute_metrics(result: SimulationResult) -> dict[str, Any]:
     dr = result.mode[no_gps] == MODE_DEAD_RECKONING
     heading = heading_error(result)
     estimated = {} if heading is None else {"heading_rmse_rad": _rmse(heading)}
+    before = _min_pair_distance(q[~settled])
+    run_min = min((x for x in (min_dist, before) if x is not None), default=None)
+    safety_on = sc.safety.enabled and result.safety_counts is not None
+    robot_steps = n * sc.n_steps
     return {
         "scenario": sc.name,
         "seed": result.seed,
@@ -283,12 +300,17 @@ def compute_metrics(result: SimulationResult) -> dict[str, Any]:
         "range_rmse_measured_m": range_measured_rmse,
         "range_rmse_filtered_m": range_filtered_rmse,
         "min_interrobot_distance_m": min_dist,
+        "min_interrobot_distance_run_m": run_min,
         "lattice_deviation": lattice,
         "min_obstacle_clearance_m": clearance,
         "final_goal_error_m": float(np.linalg.norm(q[-1].mean(axis=0) - goal)),
         "connected_fraction": connected_frac,
         "flock_broken": flock_broken(result),
         "dead_reckoning_fraction": float(dr.mean()) if dr.size else 0.0,
+        "safety_active_fraction": float(result.safety_counts.sum() / robot_steps)
+        if safety_on and robot_steps
+        else None,
+        "safety_infeasible_count": int(result.safety_counts[1]) if safety_on else None,
         **estimated,  # absent when the heading is known (results as before this key)
         "wall_time_s": result.wall_time_s,
     }
@@ -335,6 +357,11 @@ METRIC_MEANINGS: dict[str, tuple[str, str]] = {
         "min inter-robot distance after settling [m]",
         "The closest any two robots came after the settle time: the collision margin.",
     ),
+    "min_interrobot_distance_run_m": (
+        "min inter-robot distance, whole run [m]",
+        "The closest any two robots came at any sample of the run, from the start (the "
+        "safety filter's bound: safety.min_distance).",
+    ),
     "lattice_deviation": (
         "lattice deviation |‖qi−qj‖−d|/d",
         "Mean relative deviation of neighbour distances (below r) from the desired spacing d "
@@ -364,6 +391,16 @@ METRIC_MEANINGS: dict[str, tuple[str, str]] = {
         "Fraction of the GPS-denied samples in which a robot had too few usable anchors (or "
         "a degenerate geometry) and dead-reckoned instead of multilaterating; for ekf and "
         "cooperative: samples without any range.",
+    ),
+    "safety_active_fraction": (
+        "safety filter active [fraction]",
+        "With [safety] enabled: the fraction of robot-steps at which the safety filter changed "
+        "the flocking command (a constraint was active or the QP infeasible); empty when off.",
+    ),
+    "safety_infeasible_count": (
+        "safety filter infeasible [robot-steps]",
+        "With [safety] enabled: robot-steps at which no command met every constraint (the "
+        "least-violating command was used); empty when off.",
     ),
     "heading_rmse_rad": (
         "heading RMSE [rad]",

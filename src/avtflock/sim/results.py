@@ -91,6 +91,8 @@ class SimulationResult:
     inputs: NDArray[np.float64]
     q_ref: NDArray[np.float64]
     theta_belief: NDArray[np.float64] | None = None
+    safety_status: NDArray[np.int8] | None = None  # (T, N) with [safety] enabled: 0/1/2
+    safety_counts: NDArray[np.int64] | None = None  # (2,) robot-steps modified, infeasible
     wall_time_s: float = 0.0
     metrics: dict[str, Any] = field(default_factory=dict)
 

@@ -28,6 +28,7 @@ from avtflock.model.flocking import FlockingParams
 from avtflock.model.limits import STRICT
 from avtflock.model.obstacles import Obstacles
 from avtflock.model.reference import Reference
+from avtflock.model.safety import SafetyParams
 from avtflock.model.unicycle import UnicycleParams
 from avtflock.sensing.ranging import GPSParams, GPSSchedule, OdometryParams, RangeSensorParams
 
@@ -210,6 +211,7 @@ class Scenario:
     reference : Reference
     sensors : Sensors
     estimator : EstimatorParams
+    safety : SafetyParams — the CBF safety filter (off by default)
     source : str — the scenario's TOML text (written to the run directory; may be empty).
         Not a key of the file.
     """
@@ -228,6 +230,7 @@ class Scenario:
     reference: Reference
     sensors: Sensors = field(default_factory=Sensors)
     estimator: EstimatorParams = field(default_factory=EstimatorParams)
+    safety: SafetyParams = field(default_factory=SafetyParams)
     source: str = ""
 
     @property
