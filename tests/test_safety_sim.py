@@ -61,6 +61,9 @@ def test_dense_and_cell_loops_filter_alike() -> None:
     b = simulate(sc, seed=0, neighbours="cells")
     np.testing.assert_allclose(a.q_true, b.q_true, rtol=0, atol=1e-9)
     np.testing.assert_array_equal(a.safety_status, b.safety_status)
+    # the counters behind safety_active_fraction (lost in the threaded loop until fixed)
+    np.testing.assert_array_equal(a.safety_counts, b.safety_counts)
+    assert a.safety_counts[0] > 0
 
 
 @pytest.mark.parametrize(

@@ -566,8 +566,11 @@ def _run_chunk_impl(
                     status[i] = s_
                     command[i, 0] = ux
                     command[i, 1] = uy
-                    if s_ > 0 and k < n_steps:
-                        st.safety_count[i, s_ - 1] += 1
+            # counted outside the parallel loop: numba's parfors lost the increments there
+            if k < n_steps:
+                for i in range(n):
+                    if status[i] > 0:
+                        st.safety_count[i, status[i] - 1] += 1
         # Unicycle inputs [v, ω] = Λ⁻¹(θ̂) u (eq. (16)), saturated.
         for i in prange(n):
             inputs[i, 0], inputs[i, 1] = offset_inputs(th_hat[i], command[i, 0], command[i, 1], ur)
