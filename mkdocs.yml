@@ -109,5 +109,6 @@ nav:
       - "Modules: estimation": reference/estimation.md
       - "Modules: experiments": reference/experiments.md
       - "Modules: model and sensing": reference/model.md
+      - "Modules: onboard": reference/onboard.md
       - "Modules: viz": reference/viz.md
   - README: readme.md

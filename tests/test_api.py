@@ -11,7 +11,7 @@ import avtflock
 
 PUBLIC = {
     # run a scenario
-    "load_scenario", "builtin_scenarios", "simulate", "Scenario", "SimulationResult",
+    "load_scenario", "builtin_scenarios", "simulate", "Simulation", "Scenario", "SimulationResult",
     "ESTIMATOR_KINDS", "ScenarioError", "ScenarioWarning",
     # run directories
     "save_run", "load_run", "load_series", "run_directory", "RunDirectoryError",
@@ -21,6 +21,8 @@ PUBLIC = {
     # the estimation building blocks as standalone tools
     "AdaptiveValueTracker", "AVTParams", "Feedback", "multilaterate", "multilaterate_batch",
     "DegenerateGeometryError",
+    # the on-board robot (what one robot runs: a ROS 2 node, a Robotarium script)
+    "Robot", "Broadcast",
     "__version__",
 }  # fmt: skip
 

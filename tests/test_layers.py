@@ -11,6 +11,9 @@ units of strictly lower layers, or modules of its own package)::
     2  sensing/, estimation/  ranging and noise; AVT, range filters, multilateration, EKF,
                               bounds, estimator registry (side by side: they do not import
                               each other)
+    2.5  onboard/             what one robot runs (its estimator, flocking law and offset
+                              point, on what it senses and hears) and the scenario's
+                              parameters as the kernels' records
     3  sim/                   scenario, engine, the compiled step loop, results, metrics
     4  io/                    TOML config, built-in scenarios, run directories, export
     5  experiments/           sweeps and comparisons
@@ -35,6 +38,7 @@ LAYERS = {
     "model": 1,
     "sensing": 2,
     "estimation": 2,
+    "onboard": 2.5,
     "sim": 3,
     "io": 4,
     "experiments": 5,

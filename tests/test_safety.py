@@ -59,10 +59,13 @@ def _qp(r, a, b, n_hard: int = 0):
     return qp_project_2d(float(r[0]), float(r[1]), a, b, b.shape[0], n_hard, np.empty(len(b)))
 
 
-def _record(d=0.5, gamma=1.0, obstacle_margin=0.0, margin="none", k=2.0) -> SafetyRecord:
+def _record(
+    d=0.5, gamma=1.0, obstacle_margin=0.0, margin="none", k=2.0, margin_max=math.inf
+) -> SafetyRecord:
     return SafetyParams(
-        enabled=True, obstacle_margin=obstacle_margin, gamma=gamma, margin=margin, confidence=k
-    ).record(d)
+        enabled=True, obstacle_margin=obstacle_margin, gamma=gamma, margin=margin, confidence=k,
+        margin_max=margin_max,
+    ).record(d)  # fmt: skip
 
 
 def _obstacles(circles=(), walls=()) -> ObstacleArrays:
@@ -501,11 +504,15 @@ def _run_points(q0, goals, sr, sigma=NO_SIGMA, obs=NO_OBSTACLES, steps=2000, spe
 
 
 @pytest.mark.parametrize(
-    ("margin", "sigma", "stop"),
-    [("none", NO_SIGMA, 0.4), ("covariance", np.array([0.02, 0.03]), 0.4 + 2.0 * 0.05)],
+    ("margin", "sigma", "margin_max", "stop"),
+    [
+        ("none", NO_SIGMA, math.inf, 0.4),
+        ("covariance", np.array([0.02, 0.03]), math.inf, 0.4 + 2.0 * 0.05),
+        ("covariance", np.array([0.02, 0.03]), 0.06, 0.4 + 0.06),  # k (σ_i + σ_j) capped
+    ],
 )
-def test_head_on_pair_stops_short_at_the_distance(margin, sigma, stop) -> None:
-    sr = _record(d=0.4, gamma=1.0, margin=margin, k=2.0)
+def test_head_on_pair_stops_short_at_the_distance(margin, sigma, margin_max, stop) -> None:
+    sr = _record(d=0.4, gamma=1.0, margin=margin, k=2.0, margin_max=margin_max)
     # Head on: each goal is the other's start, 2 m apart, at 0.3 m/s (unfiltered at first:
     # b/‖a‖ = −γ (4 − D²)/8 < −0.3).
     traj, statuses = _run_points(
@@ -616,7 +623,8 @@ def test_params_and_record() -> None:
     assert p.resolve_min_distance(0.41) == pytest.approx(0.205)
     assert SafetyParams(min_distance=0.3).resolve_min_distance(0.41) == 0.3
     rec = SafetyParams(enabled=True, margin="covariance", confidence=3.0).record(0.2)
-    assert rec == SafetyRecord(True, 0.2, 0.0, 1.0, MARGIN_COVARIANCE, 0.0, 3.0, math.inf)
+    assert rec == SafetyRecord(True, 0.2, 0.0, 1.0, MARGIN_COVARIANCE, 0.0, 3.0, math.inf, math.inf)
+    assert SafetyParams(margin="covariance", margin_max=0.05).record(0.2).margin_max == 0.05
     assert SafetyParams().record(0.2, radius=0.6).radius == 0.6
     assert SafetyParams(margin=0.07).record(0.2).margin_mode == MARGIN_FIXED
     assert SafetyParams(margin=0.07).record(0.2).margin_m == 0.07

@@ -35,7 +35,8 @@ if TYPE_CHECKING:
     from avtflock.io.config import ScenarioError, ScenarioWarning, builtin_scenarios, load_scenario
     from avtflock.io.rundir import RunDirectoryError, load_run, load_series, save_run
     from avtflock.io.staging import OutputDirectoryError, RunDirectoryBusyError, run_directory
-    from avtflock.sim.engine import simulate
+    from avtflock.onboard.robot import Broadcast, Robot
+    from avtflock.sim.engine import Simulation, simulate
     from avtflock.sim.results import SimulationResult
     from avtflock.sim.scenario import Scenario
 
@@ -49,6 +50,8 @@ _EXPORTS = {
     "multilaterate": "avtflock.estimation.multilateration",
     "multilaterate_batch": "avtflock.estimation.multilateration",
     "ESTIMATOR_KINDS": "avtflock.estimation.registry",
+    "Broadcast": "avtflock.onboard.robot",
+    "Robot": "avtflock.onboard.robot",
     "run_compare": "avtflock.experiments.compare",
     "load_sweep": "avtflock.experiments.sweep",
     "run_sweep": "avtflock.experiments.sweep",
@@ -63,6 +66,7 @@ _EXPORTS = {
     "OutputDirectoryError": "avtflock.io.staging",
     "RunDirectoryBusyError": "avtflock.io.staging",
     "run_directory": "avtflock.io.staging",
+    "Simulation": "avtflock.sim.engine",
     "simulate": "avtflock.sim.engine",
     "SimulationResult": "avtflock.sim.results",
     "Scenario": "avtflock.sim.scenario",
@@ -71,19 +75,23 @@ _EXPORTS = {
 __version__ = "0.1.0"
 
 #: The public API (tests/test_api.py keeps it curated): run a scenario, read and write run
-#: directories, sweeps and comparisons, the AVT and multilateration as standalone tools.
+#: directories, sweeps and comparisons, the AVT and multilateration as standalone tools, the
+#: on-board robot.
 __all__ = [
     "ESTIMATOR_KINDS",
     "AVTParams",
     "AdaptiveValueTracker",
+    "Broadcast",
     "DegenerateGeometryError",
     "Feedback",
     "OutputDirectoryError",
+    "Robot",
     "RunDirectoryBusyError",
     "RunDirectoryError",
     "Scenario",
     "ScenarioError",
     "ScenarioWarning",
+    "Simulation",
     "SimulationResult",
     "__version__",
     "builtin_scenarios",

@@ -20,14 +20,15 @@ barrier below is one linear constraint a_kᵀu ≥ b_k on robot i's command.
 
   D_ij = min_distance + m_ij, the margin m_ij = 0 (``margin = "none"``), a fixed number of
   metres, or k (σ_i + σ_j) (``"covariance"``: σ the std of a robot's position estimate, e.g.
-  √λ_max of its 2 × 2 covariance, :func:`position_std`; k = ``confidence``).
+  √λ_max of its 2 × 2 covariance, :func:`position_std`; k = ``confidence``), at most
+  ``margin_max`` (default: no cap).
 - Circle (centre o, radius R), robot i alone responsible: h = ‖q − o‖² − ρ_c²,
   ρ_c = R + obstacle_margin + m_i, and 2(q − o)ᵀu ≥ −γ h.
 - Wall segment: h = dist(q, segment) − ρ_w, ρ_w = obstacle_margin + m_i, and nᵀu ≥ −γ h, n
   the unit vector from the segment's closest point to q (the β-agent of eq. (6)-(7),
   :func:`~avtflock.model.obstacles.wall_beta_agent`).
 - Robot i's own margin m_i: 0 (``"none"``), the fixed number (every safety distance grows by
-  it, against robots and obstacles alike), or k σ_i (``"covariance"``).
+  it, against robots and obstacles alike), or min(k σ_i, margin_max) (``"covariance"``).
 - Input box (eq. (16), Table 1): v = cos θ u_x + sin θ u_y ∈ [−v_max, v_max] (skipped if
   v_max is inf) and ω = (−sin θ u_x + cos θ u_y)/l ∈ [−ω_max, ω_max] (multiplied by l, the
   rows are unit vectors). A command inside this box is realised exactly: offset_inputs does
@@ -145,6 +146,10 @@ class SafetyParams:
         obstacles); or a fixed number of metres added to every safety distance.
     confidence : float > 0 — k, in σ, for ``margin = "covariance"`` (2: about 95 % of a
         Gaussian error along a line).
+    margin_max : float ≥ 0, m — the largest covariance margin: m_ij = min(k (σ_i + σ_j),
+        margin_max), m_i = min(k σ_i, margin_max) (default inf: no cap). d − D keeps a pair
+        from asking for more than the lattice distance d the flocking law holds — fewer
+        infeasible steps, but not fewer collisions (README, Safety filter).
     """
 
     enabled: bool = False
@@ -153,6 +158,7 @@ class SafetyParams:
     gamma: Annotated[float, Gt(0)] = 1.0
     margin: Margin | Annotated[float, Ge(0)] = "none"
     confidence: Annotated[float, Gt(0)] = 2.0
+    margin_max: Annotated[float, Ge(0)] = math.inf
 
     def resolve_min_distance(self, lattice_distance: float) -> float:
         """D: ``min_distance``, or 0.5 × the lattice distance d when unset."""
@@ -162,7 +168,7 @@ class SafetyParams:
 
     def record(self, min_distance: float, radius: float = math.inf) -> SafetyRecord:
         """These parameters as the :class:`SafetyRecord` the kernels take, with D resolved
-        (``min_distance``, m; see :meth:`resolve_min_distance`) and the range ``radius`` (m)
+        (``min_distance``, m; see :meth:`resolve_min_distance`), the range ``radius`` (m)
         within which a robot heeds a neighbour (the flocking interaction range r: what it
         hears; inf: every neighbour in its list)."""
         if not (min_distance > 0 and math.isfinite(min_distance)):
@@ -176,6 +182,7 @@ class SafetyParams:
         return SafetyRecord(
             bool(self.enabled), float(min_distance), float(self.obstacle_margin),
             float(self.gamma), mode, fixed, float(self.confidence), float(radius),
+            float(self.margin_max),
         )  # fmt: skip
 
 
@@ -190,6 +197,7 @@ class SafetyRecord(NamedTuple):
     margin_m: float  # the fixed margin, m (MARGIN_FIXED)
     confidence: float  # k (MARGIN_COVARIANCE)
     radius: float  # m: neighbours farther than this are not constraints (inf: all)
+    margin_max: float  # m: cap of the covariance margin (MARGIN_COVARIANCE)
 
 
 @kernel(inline="always")
@@ -212,19 +220,19 @@ def position_std(pxx: float, pxy: float, pyy: float) -> float:
 
 @kernel(inline="always")
 def robot_margin(sr: SafetyRecord, sigma_i: float) -> float:
-    """m_i, robot i's own margin, m: 0, the fixed margin, or k σ_i."""
+    """m_i, robot i's own margin, m: 0, the fixed margin, or min(k σ_i, margin_max)."""
     if sr.margin_mode == MARGIN_FIXED:
         return sr.margin_m
     if sr.margin_mode == MARGIN_COVARIANCE:
-        return sr.confidence * sigma_i
+        return min(sr.confidence * sigma_i, sr.margin_max)
     return 0.0
 
 
 @kernel(inline="always")
 def pair_distance(sr: SafetyRecord, sigma_i: float, sigma_j: float) -> float:
-    """D_ij = D + m_ij, m_ij = 0, the fixed margin, or k (σ_i + σ_j)."""
+    """D_ij = D + m_ij, m_ij = 0, the fixed margin, or min(k (σ_i + σ_j), margin_max)."""
     if sr.margin_mode == MARGIN_COVARIANCE:
-        return sr.min_distance + sr.confidence * (sigma_i + sigma_j)
+        return sr.min_distance + min(sr.confidence * (sigma_i + sigma_j), sr.margin_max)
     return sr.min_distance + robot_margin(sr, sigma_i)
 
 
@@ -367,6 +375,17 @@ def _bound(bk: float, nk: float, soft: bool, relax: float) -> float:
 
 
 @kernel(inline="always")
+def _row(
+    a: FloatArray, b: FloatArray, norms: FloatArray, k: int, n_hard: int, relax: float,
+    ux: float, uy: float,
+) -> tuple[float, float, float]:  # fmt: skip
+    """Row k at u: its norm ‖a_k‖, its (relaxed) bound b_k and its slack a_kᵀu − b_k."""
+    nk = norms[k]
+    bk = _bound(b[k], nk, k >= n_hard, relax)
+    return nk, bk, a[k, 0] * ux + a[k, 1] * uy - bk
+
+
+@kernel(inline="always")
 def _slack_ok(slack: float, nk: float, bk: float, scale: float, kappa: float) -> bool:
     """a_kᵀu − b_k ≥ −(RTOL + KAPPA_TOL κ)(‖a_k‖ S + |b_k|) (:data:`RTOL`)."""
     return slack >= -(RTOL + KAPPA_TOL * kappa) * (nk * scale + abs(bk))
@@ -381,9 +400,7 @@ def _satisfies_others(
     S and κ as in :data:`RTOL`."""
     ok = True
     for k in range(m):
-        nk = norms[k]
-        bk = _bound(b[k], nk, k >= n_hard, relax)
-        slack = a[k, 0] * ux + a[k, 1] * uy - bk
+        nk, bk, slack = _row(a, b, norms, k, n_hard, relax, ux, uy)
         if k != skip1 and k != skip2 and nk != 0.0 and not _slack_ok(slack, nk, bk, scale, kappa):
             ok = False
             break
@@ -401,9 +418,7 @@ def _project(
     violated = False
     lower = 0.0  # the largest squared distance from r to a violated half-plane
     for k in range(m):
-        nk = norms[k]
-        bk = _bound(b[k], nk, k >= n_hard, relax)
-        slack = a[k, 0] * rx + a[k, 1] * ry - bk
+        nk, bk, slack = _row(a, b, norms, k, n_hard, relax, rx, ry)
         if nk != 0.0 and not _slack_ok(slack, nk, bk, scale, 1.0):
             violated = True
             lower = max(lower, slack * slack / (nk * nk))
@@ -412,9 +427,7 @@ def _project(
     # One active row k: u = r + λ a_k, λ = (b_k − a_kᵀr)/‖a_k‖² > 0. Only rows as far as the
     # farthest violated one can be optimal (every feasible point is that far from r).
     for k in range(m):
-        nk = norms[k]
-        bk = _bound(b[k], nk, k >= n_hard, relax)
-        slack = a[k, 0] * rx + a[k, 1] * ry - bk
+        nk, bk, slack = _row(a, b, norms, k, n_hard, relax, rx, ry)
         if nk == 0.0 or _slack_ok(slack, nk, bk, scale, 1.0):
             continue
         if slack * slack / (nk * nk) < lower * (1.0 - 1e-9):
@@ -427,17 +440,15 @@ def _project(
     # Two active rows j, k (j violated by r: if neither were, u* = r): u = r + λ_j a_j + λ_k a_k
     # on both lines, with λ ≥ 0; KKT then certifies the optimum.
     for j in range(m):
-        nj = norms[j]
-        bj = _bound(b[j], nj, j >= n_hard, relax)
-        sj = a[j, 0] * rx + a[j, 1] * ry - bj
+        nj, bj, sj = _row(a, b, norms, j, n_hard, relax, rx, ry)
         if nj == 0.0 or _slack_ok(sj, nj, bj, scale, 1.0):
             continue
         for k in range(m):
-            nk = norms[k]
-            if k == j or nk == 0.0:
+            if k == j:
                 continue
-            bk = _bound(b[k], nk, k >= n_hard, relax)
-            sk = a[k, 0] * rx + a[k, 1] * ry - bk
+            nk, bk, sk = _row(a, b, norms, k, n_hard, relax, rx, ry)
+            if nk == 0.0:
+                continue
             if k < j and not _slack_ok(sk, nk, bk, scale, 1.0):
                 continue  # both violated: seen as (k, j)
             # Cramer on the rows (a_jᵀδ = −s_j, a_kᵀδ = −s_k, δ = u − r) and on the columns
@@ -524,6 +535,20 @@ def _foot(nx, ny, c, rx, ry) -> tuple[bool, float, float]:
 
 
 @kernel(_nrt=False)
+def _better(
+    ok: bool, x: float, y: float, kap: float, best: float, bx: float, by: float,
+    a: FloatArray, b: FloatArray, m: int, n_hard: int, norms: FloatArray, scale: float,
+) -> tuple[float, float, float]:  # fmt: skip
+    """(t, x, y) of the candidate (x, y) if it exists (``ok``) and violates less than
+    ``best`` (``kap``: the conditioning factor of :func:`_violation`), else (best, bx, by)."""
+    if ok:
+        t = _violation(x, y, a, b, m, n_hard, norms, scale, kap)
+        if t < best:
+            return t, x, y
+    return best, bx, by
+
+
+@kernel(_nrt=False)
 def _least_violation(
     rx: float, ry: float, a: FloatArray, b: FloatArray, m: int, n_hard: int, norms: FloatArray,
     scale: float,
@@ -537,19 +562,13 @@ def _least_violation(
             continue
         n1x, n1y, c1 = _line(a[p, 0], a[p, 1], b[p], norms[p], 0.0, 0.0, 0.0, 1.0, False)
         ok, x, y = _foot(n1x, n1y, c1, rx, ry)
-        if ok:
-            t = _violation(x, y, a, b, m, n_hard, norms, scale, 1.0)
-            if t < best:
-                best, bx, by = t, x, y
+        best, bx, by = _better(ok, x, y, 1.0, best, bx, by, a, b, m, n_hard, norms, scale)
         for p2 in range(p + 1, n_hard):
             if norms[p2] == 0.0:
                 continue
             n2x, n2y, c2 = _line(a[p2, 0], a[p2, 1], b[p2], norms[p2], 0.0, 0.0, 0.0, 1.0, False)
             ok, x, y, kap = _meet(n1x, n1y, c1, n2x, n2y, c2)
-            if ok:
-                t = _violation(x, y, a, b, m, n_hard, norms, scale, kap)
-                if t < best:
-                    best, bx, by = t, x, y
+            best, bx, by = _better(ok, x, y, kap, best, bx, by, a, b, m, n_hard, norms, scale)
         for i in range(n_hard, m):
             if norms[i] == 0.0:
                 continue
@@ -560,10 +579,7 @@ def _least_violation(
                     a[i, 0], a[i, 1], b[i], norms[i], a[j, 0], a[j, 1], b[j], norms[j], True
                 )
                 ok, x, y, kap = _meet(n1x, n1y, c1, n2x, n2y, c2)
-                if ok:
-                    t = _violation(x, y, a, b, m, n_hard, norms, scale, kap)
-                    if t < best:
-                        best, bx, by = t, x, y
+                best, bx, by = _better(ok, x, y, kap, best, bx, by, a, b, m, n_hard, norms, scale)
     for i in range(n_hard, m):  # tie lines: feet, with a later tie line sharing row i
         if norms[i] == 0.0:
             continue
@@ -574,10 +590,7 @@ def _least_violation(
                 a[i, 0], a[i, 1], b[i], norms[i], a[j, 0], a[j, 1], b[j], norms[j], True
             )
             ok, x, y = _foot(n1x, n1y, c1, rx, ry)
-            if ok:
-                t = _violation(x, y, a, b, m, n_hard, norms, scale, 1.0)
-                if t < best:
-                    best, bx, by = t, x, y
+            best, bx, by = _better(ok, x, y, 1.0, best, bx, by, a, b, m, n_hard, norms, scale)
             for k in range(j + 1, m):
                 if norms[k] == 0.0:
                     continue
@@ -585,10 +598,7 @@ def _least_violation(
                     a[i, 0], a[i, 1], b[i], norms[i], a[k, 0], a[k, 1], b[k], norms[k], True
                 )
                 ok, x, y, kap = _meet(n1x, n1y, c1, n2x, n2y, c2)
-                if ok:
-                    t = _violation(x, y, a, b, m, n_hard, norms, scale, kap)
-                    if t < best:
-                        best, bx, by = t, x, y
+                best, bx, by = _better(ok, x, y, kap, best, bx, by, a, b, m, n_hard, norms, scale)
     return best, bx, by
 
 

@@ -1,5 +1,5 @@
 """The step loop of :func:`avtflock.simulate`, compiled with numba: chunks of steps, cell lists,
-recording — and nothing else.
+recording (:mod:`avtflock.sim._recording`) — and nothing else.
 
 Every equation is a kernel of its own module (:mod:`avtflock.model`, :mod:`avtflock.sensing`,
 :mod:`avtflock.estimation`); this module only composes them, one step after the other, over
@@ -18,7 +18,6 @@ Seed paper eq. (1)-(22) and Algorithm 1; Olfati-Saber (2006); NOTES.md.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
 
 import numpy as np
 from numba import prange
@@ -29,7 +28,6 @@ from avtflock.estimation.channels import (
     LEVEL_POSE,
     LEVEL_POSITION,
     LEVEL_RANGE,
-    LEVEL_RAW,
     EstimatorRecord,
     channel_step,
     position_predict,
@@ -63,69 +61,10 @@ from avtflock.sensing.ranging import (
     select_nearest,
 )
 from avtflock.sim._cells import build_cells, cell_walk, sort_by_key
+from avtflock.sim._recording import Recording, record_sample
+from avtflock.sim._state import Scratch, State, World
 
 MODE_GPS, MODE_MULTILATERATION, MODE_DEAD_RECKONING = 0, 1, 2
-
-
-class Records(NamedTuple):
-    """The scenario's parameters, one flat record per model (the loop's arguments in order)."""
-
-    flocking: FlockingRecord
-    unicycle: UnicycleRecord
-    sensors: SensorRecord
-    estimator: EstimatorRecord
-    multilateration: MultilaterationRecord
-    estimator_params: np.ndarray  # (1,) structured: registry.parameter_record
-    safety: SafetyRecord
-
-
-class World(NamedTuple):
-    """What does not change during a run but the obstacles: GPS schedule, noise key, reference."""
-
-    gps_from: np.ndarray  # (N,) s
-    gps_until: np.ndarray  # (N,) s
-    key: np.uint64  # counter-based noise key (avtflock.sensing.noise)
-    q_ref: np.ndarray  # (chunk, 2) reference q_d of the chunk's steps
-    v_ref: np.ndarray  # (chunk, 2) its velocity
-
-
-class State(NamedTuple):
-    """The per-run state, updated in place (arrays over all robots; C channels per robot)."""
-
-    pose: np.ndarray  # (N, 3) true [x, y, θ]
-    predicted: np.ndarray  # (N, 2) dead-reckoned belief for the next step
-    integral: np.ndarray  # (N, 2) PI integral
-    velocity: np.ndarray  # (N, 2) commanded velocity (Olfati-Saber law)
-    chan_value: np.ndarray  # (N, C) filtered range of each channel
-    last_seen: np.ndarray  # (N, C) time of each channel's last reading, s
-    chan_buf: np.ndarray  # (N, C, B) state of each channel's range filter
-    cov: np.ndarray  # (N, 3) EKF covariance [P_xx, P_xy, P_yy]
-    pose_state: np.ndarray  # (N, 6) pose EKF [x, y, θ, b, k, β]; (0, 6) for the others
-    pose_cov: np.ndarray  # (N, 36) its covariance, row-major; (0, 36)
-    slot_anchor: np.ndarray  # (N, S) anchor of each channel slot (cell mode); (N, 0) dense
-    # (N,) dead-reckoned heading belief θ̂ (sensors.odometry.heading = "estimated"; the pose
-    # EKF steers with its own θ, pose_state[:, 2]); (0,): the heading is known
-    heading: np.ndarray
-    sigma: np.ndarray  # (N,) position-estimate std σ the safety filter's margin uses, m
-    safety_count: np.ndarray  # (N, 2) steps the safety filter modified / found infeasible
-
-
-class Recording(NamedTuple):
-    """Sample buffers (the SimulationResult series) and the steps at which to sample."""
-
-    k_rec: np.ndarray  # (T,) steps recorded
-    q_true: np.ndarray
-    theta: np.ndarray
-    theta_belief: np.ndarray  # (T, N) the heading θ̂ robots steered with; (T, 0): known
-    q_belief: np.ndarray
-    gps: np.ndarray
-    mode: np.ndarray
-    range_measured: np.ndarray  # (T, N, N), or (T, N, 0): no ranges recorded
-    range_filtered: np.ndarray
-    command: np.ndarray
-    inputs: np.ndarray
-    q_ref: np.ndarray
-    safety: np.ndarray  # (T, N) safety filter status (model.safety); (T, 0): filter off
 
 
 @kernel
@@ -153,59 +92,6 @@ def _channel(
     slot_anchor[i, best] = j
     last_seen[i, best] = -np.inf  # a new channel starts at its first reading
     return best
-
-
-@kernel
-def _record(
-    rec: Recording, row: int, st: State, q, belief, avail, mode, command, inputs, read_j,
-    read_v, n_read, fix, th_hat, status, qrx: float, qry: float, t: float, er: EstimatorRecord,
-) -> None:  # fmt: skip
-    """Write one sample (row ``row``) of every series."""
-    n = q.shape[0]
-    for i in range(n):
-        rec.q_true[row, i, 0] = q[i, 0]
-        rec.q_true[row, i, 1] = q[i, 1]
-        rec.theta[row, i] = st.pose[i, 2]
-        if rec.theta_belief.shape[1] == n:
-            rec.theta_belief[row, i] = th_hat[i]
-        rec.q_belief[row, i, 0] = belief[i, 0]
-        rec.q_belief[row, i, 1] = belief[i, 1]
-        rec.gps[row, i] = avail[i]
-        rec.mode[row, i] = mode[i]
-        rec.command[row, i, 0] = command[i, 0]
-        rec.command[row, i, 1] = command[i, 1]
-        rec.inputs[row, i, 0] = inputs[i, 0]
-        rec.inputs[row, i, 1] = inputs[i, 1]
-        if rec.safety.shape[1] == n:
-            rec.safety[row, i] = status[i]
-    if rec.range_measured.shape[2] == n:
-        for i in range(n):
-            for j in range(n):
-                rec.range_measured[row, i, j] = np.nan
-                rec.range_filtered[row, i, j] = np.nan
-            for a in range(n_read[i]):
-                j = read_j[i, a]
-                rec.range_measured[row, i, j] = read_v[i, a]
-                if er.level == LEVEL_RAW:
-                    rec.range_filtered[row, i, j] = read_v[i, a]
-                elif er.level >= LEVEL_POSITION:  # the range the estimate implies
-                    ax = fix[j, 0] if avail[j] else st.predicted[j, 0]
-                    ay = fix[j, 1] if avail[j] else st.predicted[j, 1]
-                    rec.range_filtered[row, i, j] = math.hypot(belief[i, 0] - ax, belief[i, 1] - ay)
-        if er.level == LEVEL_RANGE:
-            n_chan = st.chan_value.shape[1]
-            for i in range(n):
-                if avail[i]:
-                    continue
-                for ch in range(n_chan):
-                    j = ch if st.slot_anchor.shape[1] == 0 else st.slot_anchor[i, ch]
-                    if j < 0 or j == i or not avail[j]:
-                        continue
-                    seen = st.last_seen[i, ch]
-                    if seen > -np.inf and t - seen <= er.reset_after:
-                        rec.range_filtered[row, i, j] = st.chan_value[i, ch]
-    rec.q_ref[row, 0] = qrx
-    rec.q_ref[row, 1] = qry
 
 
 @kernel
@@ -252,6 +138,9 @@ def _run_chunk_impl(
     row: int,
     use_cells: bool,
     n_blocks: int,
+    sc: Scratch,
+    resume: bool,
+    pause: bool,
 ) -> int:
     """Run steps k0 … k1−1 of :func:`avtflock.sim.engine.simulate`, updating ``st`` in place.
 
@@ -264,6 +153,13 @@ def _run_chunk_impl(
     thread count (one scratch row per block of robots); 1 for the serial build. With
     ``st.heading`` of shape (N,) the robots steer and dead-reckon with their heading belief
     θ̂ (``sensors.odometry.heading = "estimated"``), else with the true heading.
+
+    Each step has two halves: sensing → beliefs → neighbour lists → flocking command, then
+    [command override] → safety filter → inputs → record → motion. ``resume``: the first
+    half of step k0 was run by the previous call (which paused), start at its second half;
+    ``pause``: after step k1 − 1, run the first half of step k1 and stop (k1 ≤ n_steps). The
+    halves' arrays are ``sc``'s; with neither flag a call runs whole steps. Returns −1 (and
+    stops) if a paused call's neighbour lists outgrew ``sc.nbr_idx``.
     """
     pose = st.pose
     predicted = st.predicted
@@ -284,17 +180,17 @@ def _run_chunk_impl(
     n_obs = obs.circle_radii.shape[0] + obs.wall_starts.shape[0]
     max_anchors = sr.max_anchors
     reset_after = er.reset_after
-    q = np.empty((n, 2))
-    avail = np.empty(n, dtype=np.bool_)
-    fix = np.empty((n, 2))
-    belief = np.empty((n, 2))
-    mode = np.empty(n, dtype=np.int8)
-    own = np.zeros((n, 2))
-    command = np.empty((n, 2))
-    inputs = np.empty((n, 2))
+    q = sc.q
+    avail = sc.avail
+    fix = sc.fix
+    belief = sc.belief
+    mode = sc.mode
+    own = sc.own
+    command = sc.command
+    inputs = sc.inputs
     believed_pose = np.empty((n, 3))
-    th_hat = np.empty(n)  # the heading each robot steers and dead-reckons with this step
-    status = np.zeros(n, dtype=np.int8)  # the safety filter's, per robot (model.safety)
+    th_hat = sc.th_hat  # the heading each robot steers and dead-reckons with this step
+    status = sc.status  # the safety filter's, per robot (model.safety)
     sigma = st.sigma
     cap_safety = (
         constraint_capacity(
@@ -312,9 +208,9 @@ def _run_chunk_impl(
     cap = n  # candidate buffers hold every robot: no silent truncation
     # per-robot readings of this step (for the record) and usable anchors (for eq. (18)-(20))
     n_chan = st.chan_value.shape[1]
-    read_j = np.empty((n, max_anchors), dtype=np.int64)
-    read_v = np.empty((n, max_anchors))
-    n_read = np.zeros(n, dtype=np.int64)
+    read_j = sc.read_j
+    read_v = sc.read_v
+    n_read = sc.n_read
     cand_j_t = np.empty((n_blocks, cap), dtype=np.int64)
     cand_d_t = np.empty((n_blocks, cap))
     selected_t = np.empty((n_blocks, cap), dtype=np.bool_)
@@ -322,226 +218,268 @@ def _run_chunk_impl(
     use_v_t = np.empty((n_blocks, n_chan))
     anchors_t = np.empty((n_blocks, n_chan, 2))
     ones = np.ones(n_chan, dtype=np.bool_)
-    nbr_start = np.zeros(n + 1, dtype=np.int64)
+    nbr_start = sc.nbr_start
     nbr_count = np.zeros(n, dtype=np.int64)
     everyone = np.ones(n, dtype=np.bool_)
     no_cells = np.zeros(1, dtype=np.int64)
-    nbr_idx = np.empty(n * (n - 1) if not use_cells else 64 * n, dtype=np.int64)
-    nbr_d2 = np.empty(nbr_idx.shape[0])  # squared distances, filled alongside (cell mode)
-    for k in range(k0, k1):
-        c = k - k0
+    nbr_idx = sc.nbr_idx
+    nbr_d2 = sc.nbr_d2  # squared distances, filled alongside (cell mode)
+    for k in range(k0, k1 + 1 if pause else k1):
+        c = k - world.ref_k0
         t = k * dt
-        for i in range(n):
-            avail[i] = world.gps_from[i] <= t and t < world.gps_until[i]
-            partner[i] = avail[i] or er.ranges_to_estimates
-            q[i, 0], q[i, 1] = offset_point(pose[i, 0], pose[i, 1], pose[i, 2], ur.offset)
-        for i in range(n):
-            if avail[i]:
-                fix[i, 0], fix[i, 1] = gps_fix(world.key, k, i, q[i, 0], q[i, 1], sr)
-            else:
-                fix[i, 0] = np.nan
-                fix[i, 1] = np.nan
-        # Ranging of GPS-denied robots to their nearest partners — GPS robots, and for the
-        # cooperative EKF the others after them — each reading into its range channel — at the
-        # steps of the ranging rate, all selected partners or one of them (round-robin).
-        ranging_now, slot = ranging_slot(k, dt, sr)
-        if use_cells:  # (dense runs visit all pairs: no cell list to build)
-            _, g_starts, g_order, gx0, gy0, gcell, gnx, gny = build_cells(q, partner, sr.max_range)
-        else:
-            g_starts, g_order, gx0, gy0, gcell, gnx, gny = no_cells, no_cells, 0.0, 0.0, 1.0, 0, 0
-        for block in prange(n_blocks):  # a contiguous block of robots per thread, one scratch row
-            cand_j = cand_j_t[block]
-            cand_d = cand_d_t[block]
-            selected = selected_t[block]
-            for i in range(block * n // n_blocks, (block + 1) * n // n_blocks):
-                n_read[i] = 0
-                if avail[i] or not ranging_now:
-                    continue
-                ncand = 0
-                if use_cells:
-                    ncand = cell_walk(
-                        q, q[i, 0], q[i, 1], i, sr.max_range, False, g_starts, g_order,
-                        gx0, gy0, gcell, gnx, gny, cand_j, cand_d, 0,
-                    )  # fmt: skip
-                    for a in range(ncand):
-                        cand_d[a] = math.sqrt(cand_d[a])
-                else:
-                    for j in range(n):
-                        if partner[j] and j != i:
-                            dx = q[j, 0] - q[i, 0]
-                            dy = q[j, 1] - q[i, 1]
-                            true = math.sqrt(dx * dx + dy * dy)
-                            if true <= sr.max_range:
-                                cand_j[ncand] = j
-                                cand_d[ncand] = true
-                                ncand += 1
-                select_nearest(cand_j, cand_d, ncand, max_anchors, avail, selected)
-                if sr.round_robin:
-                    round_robin_select(cand_j, ncand, selected, slot)
-                for a in range(ncand):
-                    if not selected[a]:
-                        continue
-                    j = cand_j[a]
-                    reading = range_reading(world.key, k, i, j, cand_d[a], sr)
-                    if reading != reading:  # dropped
-                        continue
-                    read_j[i, n_read[i]] = j
-                    read_v[i, n_read[i]] = reading
-                    n_read[i] += 1
-                    if channels:
-                        ch = _channel(slot_anchor, last_seen, i, j, t, reset_after)
-                        channel_step(
-                            st.chan_value, st.chan_buf, last_seen, i, ch, reading, t, er, params
-                        )
-        # Beliefs: GPS fix, multilateration (eq. (18)-(20)), EKF update or dead reckoning.
-        if pos_level:
-            for i in range(n):
-                cov_prior[i, 0] = cov[i, 0]
-                cov_prior[i, 1] = cov[i, 1]
-                cov_prior[i, 2] = cov[i, 2]
-        for block in prange(n_blocks):
-            use_j = use_j_t[block]
-            use_v = use_v_t[block]
-            anchors = anchors_t[block]
-            for i in range(block * n // n_blocks, (block + 1) * n // n_blocks):
-                if avail[i]:
-                    belief[i, 0] = fix[i, 0]
-                    belief[i, 1] = fix[i, 1]
-                    mode[i] = MODE_GPS
-                    if pos_level:
-                        cov[i, 0] = gps_var
-                        cov[i, 1] = 0.0
-                        cov[i, 2] = gps_var
-                    if pose_level:
-                        pose_ekf_fix(pose_state, pose_cov, i, fix[i, 0], fix[i, 1], gps_var)
-                    continue
-                m = 0
-                if pose_level:  # pose EKF: sequential range updates, by anchor index
-                    for a in range(n_read[i]):
-                        use_j[m] = read_j[i, a]
-                        use_v[m] = read_v[i, a]
-                        m += 1
-                    sort_by_key(use_j, use_v, 0, m)
-                    used = 0
-                    for a in range(m):
-                        j = use_j[a]
-                        if pose_update(
-                            pose_state, pose_cov, i, fix[j, 0], fix[j, 1], use_v[a], params
-                        ):
-                            used += 1
-                    belief[i, 0] = pose_state[i, 0]
-                    belief[i, 1] = pose_state[i, 1]
-                    mode[i] = MODE_MULTILATERATION if used > 0 else MODE_DEAD_RECKONING
-                    continue
-                if pos_level:  # EKF: sequential range updates, by anchor index
-                    for a in range(n_read[i]):
-                        use_j[m] = read_j[i, a]
-                        use_v[m] = read_v[i, a]
-                        m += 1
-                    sort_by_key(use_j, use_v, 0, m)
-                    belief[i, 0] = predicted[i, 0]
-                    belief[i, 1] = predicted[i, 1]
-                    for a in range(m):
-                        j = use_j[a]
-                        if avail[j]:
-                            ax, ay = fix[j, 0], fix[j, 1]
-                        else:
-                            ax, ay = predicted[j, 0], predicted[j, 1]
-                        position_update(
-                            belief, cov, i, ax, ay, cov_prior, j, not avail[j], use_v[a], er, params
-                        )
-                    mode[i] = MODE_MULTILATERATION if m > 0 else MODE_DEAD_RECKONING
-                    continue
-                if not channels:
-                    for a in range(n_read[i]):  # raw: this step's readings
-                        use_j[m] = read_j[i, a]
-                        use_v[m] = read_v[i, a]
-                        m += 1
-                else:  # every channel read within reset_after whose anchor still has GPS
-                    for ch in range(n_chan):
-                        j = ch if slot_anchor.shape[1] == 0 else slot_anchor[i, ch]
-                        if j < 0 or j == i or not avail[j]:
-                            continue
-                        seen = last_seen[i, ch]
-                        if seen > -np.inf and t - seen <= reset_after:
-                            use_j[m] = j
-                            use_v[m] = st.chan_value[i, ch]
-                            m += 1
-                # increasing anchor index, as the dense reference (first usable = reference)
-                sort_by_key(use_j, use_v, 0, m)
-                for a in range(m):
-                    anchors[a, 0] = fix[use_j[a], 0]
-                    anchors[a, 1] = fix[use_j[a], 1]
-                ok, bx, by, _ = multilaterate_row(
-                    anchors[:m], use_v[:m], ones[:m], mr.max_condition
-                )
-                if ok and refine:
-                    bx, by = refine_row(
-                        anchors, use_v, m, bx, by, mr.refine_iterations, huber,
-                        mr.huber_scale,
-                    )  # fmt: skip
-                if ok and mr.range_bias:
-                    bx, by, _ = refine_with_bias_row(
-                        anchors, use_v, m, bx, by, mr.refine_iterations, huber, mr.huber_scale
-                    )
-                if ok:
-                    belief[i, 0] = bx
-                    belief[i, 1] = by
-                    mode[i] = MODE_MULTILATERATION
-                else:
-                    belief[i, 0] = predicted[i, 0]
-                    belief[i, 1] = predicted[i, 1]
-                    mode[i] = MODE_DEAD_RECKONING
-        # Neighbour lists on the beliefs (what robots broadcast): all others, or within r;
-        # counted, then filled (both per robot, in parallel), each list sorted by index.
-        if use_cells:
-            _, b_starts, b_order, bx0, by0, bcell, bnx, bny = build_cells(belief, everyone, fr.r)
-        else:
-            b_starts, b_order, bx0, by0, bcell, bnx, bny = no_cells, no_cells, 0.0, 0.0, 1.0, 0, 0
-        for i in prange(n):
-            if use_cells:
-                nbr_count[i] = cell_walk(
-                    belief, belief[i, 0], belief[i, 1], i, fr.r, True, b_starts, b_order,
-                    bx0, by0, bcell, bnx, bny, nbr_idx, nbr_d2, -1,
-                )  # fmt: skip
-            else:
-                nbr_count[i] = n - 1
-        for i in range(n):
-            nbr_start[i + 1] = nbr_start[i] + nbr_count[i]
-        if nbr_start[n] > nbr_idx.shape[0]:
-            nbr_idx = np.empty(2 * nbr_start[n], dtype=np.int64)
-            nbr_d2 = np.empty(2 * nbr_start[n])
-        for i in prange(n):
-            if use_cells:
-                cell_walk(
-                    belief, belief[i, 0], belief[i, 1], i, fr.r, True, b_starts, b_order,
-                    bx0, by0, bcell, bnx, bny, nbr_idx, nbr_d2, nbr_start[i],
-                )  # fmt: skip
-            else:
-                e_ = nbr_start[i]
-                for j in range(n):
-                    if j != i:
-                        nbr_idx[e_] = j
-                        e_ += 1
-        # Flocking law on the beliefs (model/controllers.py): each robot's shared term, then
-        # its command from its neighbours' broadcasts.
         qrx, qry = world.q_ref[c, 0], world.q_ref[c, 1]
-        vrx, vry = world.v_ref[c, 0], world.v_ref[c, 1]
-        if n_obs > 0:
+        if not (resume and k == k0):  # else the previous call ran this step's first half
+            for i in range(n):
+                avail[i] = world.gps_from[i] <= t and t < world.gps_until[i]
+                partner[i] = avail[i] or er.ranges_to_estimates
+                q[i, 0], q[i, 1] = offset_point(pose[i, 0], pose[i, 1], pose[i, 2], ur.offset)
+            for i in range(n):
+                if avail[i]:
+                    fix[i, 0], fix[i, 1] = gps_fix(world.key, k, i, q[i, 0], q[i, 1], sr)
+                else:
+                    fix[i, 0] = np.nan
+                    fix[i, 1] = np.nan
+            # Ranging of GPS-denied robots to their nearest partners — GPS robots, and for the
+            # cooperative EKF the others after them — each reading into its range channel — at the
+            # steps of the ranging rate, all selected partners or one of them (round-robin).
+            ranging_now, slot = ranging_slot(k, dt, sr)
+            if use_cells:  # (dense runs visit all pairs: no cell list to build)
+                _, g_starts, g_order, gx0, gy0, gcell, gnx, gny = build_cells(
+                    q, partner, sr.max_range
+                )
+            else:
+                g_starts, g_order, gx0, gy0, gcell, gnx, gny = (
+                    no_cells,
+                    no_cells,
+                    0.0,
+                    0.0,
+                    1.0,
+                    0,
+                    0,
+                )
+            for block in prange(
+                n_blocks
+            ):  # a contiguous block of robots per thread, one scratch row
+                cand_j = cand_j_t[block]
+                cand_d = cand_d_t[block]
+                selected = selected_t[block]
+                for i in range(block * n // n_blocks, (block + 1) * n // n_blocks):
+                    n_read[i] = 0
+                    if avail[i] or not ranging_now:
+                        continue
+                    ncand = 0
+                    if use_cells:
+                        ncand = cell_walk(
+                            q, q[i, 0], q[i, 1], i, sr.max_range, False, g_starts, g_order,
+                            gx0, gy0, gcell, gnx, gny, cand_j, cand_d, 0,
+                        )  # fmt: skip
+                        for a in range(ncand):
+                            cand_d[a] = math.sqrt(cand_d[a])
+                    else:
+                        for j in range(n):
+                            if partner[j] and j != i:
+                                dx = q[j, 0] - q[i, 0]
+                                dy = q[j, 1] - q[i, 1]
+                                true = math.sqrt(dx * dx + dy * dy)
+                                if true <= sr.max_range:
+                                    cand_j[ncand] = j
+                                    cand_d[ncand] = true
+                                    ncand += 1
+                    select_nearest(cand_j, cand_d, ncand, max_anchors, avail, selected)
+                    if sr.round_robin:
+                        round_robin_select(cand_j, ncand, selected, slot)
+                    for a in range(ncand):
+                        if not selected[a]:
+                            continue
+                        j = cand_j[a]
+                        reading = range_reading(world.key, k, i, j, cand_d[a], sr)
+                        if reading != reading:  # dropped
+                            continue
+                        read_j[i, n_read[i]] = j
+                        read_v[i, n_read[i]] = reading
+                        n_read[i] += 1
+                        if channels:
+                            ch = _channel(slot_anchor, last_seen, i, j, t, reset_after)
+                            channel_step(
+                                st.chan_value, st.chan_buf, last_seen, i, ch, reading, t, er, params
+                            )
+            # Beliefs: GPS fix, multilateration (eq. (18)-(20)), EKF update or dead reckoning.
+            if pos_level:
+                for i in range(n):
+                    cov_prior[i, 0] = cov[i, 0]
+                    cov_prior[i, 1] = cov[i, 1]
+                    cov_prior[i, 2] = cov[i, 2]
+            for block in prange(n_blocks):
+                use_j = use_j_t[block]
+                use_v = use_v_t[block]
+                anchors = anchors_t[block]
+                for i in range(block * n // n_blocks, (block + 1) * n // n_blocks):
+                    if avail[i]:
+                        belief[i, 0] = fix[i, 0]
+                        belief[i, 1] = fix[i, 1]
+                        mode[i] = MODE_GPS
+                        if pos_level:
+                            cov[i, 0] = gps_var
+                            cov[i, 1] = 0.0
+                            cov[i, 2] = gps_var
+                        if pose_level:
+                            pose_ekf_fix(pose_state, pose_cov, i, fix[i, 0], fix[i, 1], gps_var)
+                        continue
+                    m = 0
+                    if pose_level:  # pose EKF: sequential range updates, by anchor index
+                        for a in range(n_read[i]):
+                            use_j[m] = read_j[i, a]
+                            use_v[m] = read_v[i, a]
+                            m += 1
+                        sort_by_key(use_j, use_v, 0, m)
+                        used = 0
+                        for a in range(m):
+                            j = use_j[a]
+                            if pose_update(
+                                pose_state, pose_cov, i, fix[j, 0], fix[j, 1], use_v[a], params
+                            ):
+                                used += 1
+                        belief[i, 0] = pose_state[i, 0]
+                        belief[i, 1] = pose_state[i, 1]
+                        mode[i] = MODE_MULTILATERATION if used > 0 else MODE_DEAD_RECKONING
+                        continue
+                    if pos_level:  # EKF: sequential range updates, by anchor index
+                        for a in range(n_read[i]):
+                            use_j[m] = read_j[i, a]
+                            use_v[m] = read_v[i, a]
+                            m += 1
+                        sort_by_key(use_j, use_v, 0, m)
+                        belief[i, 0] = predicted[i, 0]
+                        belief[i, 1] = predicted[i, 1]
+                        for a in range(m):
+                            j = use_j[a]
+                            if avail[j]:
+                                ax, ay = fix[j, 0], fix[j, 1]
+                            else:
+                                ax, ay = predicted[j, 0], predicted[j, 1]
+                            position_update(
+                                belief,
+                                cov,
+                                i,
+                                ax,
+                                ay,
+                                cov_prior,
+                                j,
+                                not avail[j],
+                                use_v[a],
+                                er,
+                                params,
+                            )
+                        mode[i] = MODE_MULTILATERATION if m > 0 else MODE_DEAD_RECKONING
+                        continue
+                    if not channels:
+                        for a in range(n_read[i]):  # raw: this step's readings
+                            use_j[m] = read_j[i, a]
+                            use_v[m] = read_v[i, a]
+                            m += 1
+                    else:  # every channel read within reset_after whose anchor still has GPS
+                        for ch in range(n_chan):
+                            j = ch if slot_anchor.shape[1] == 0 else slot_anchor[i, ch]
+                            if j < 0 or j == i or not avail[j]:
+                                continue
+                            seen = last_seen[i, ch]
+                            if seen > -np.inf and t - seen <= reset_after:
+                                use_j[m] = j
+                                use_v[m] = st.chan_value[i, ch]
+                                m += 1
+                    # increasing anchor index, as the dense reference (first usable = reference)
+                    sort_by_key(use_j, use_v, 0, m)
+                    for a in range(m):
+                        anchors[a, 0] = fix[use_j[a], 0]
+                        anchors[a, 1] = fix[use_j[a], 1]
+                    ok, bx, by, _ = multilaterate_row(
+                        anchors[:m], use_v[:m], ones[:m], mr.max_condition
+                    )
+                    if ok and refine:
+                        bx, by = refine_row(
+                            anchors, use_v, m, bx, by, mr.refine_iterations, huber,
+                            mr.huber_scale,
+                        )  # fmt: skip
+                    if ok and mr.range_bias:
+                        bx, by, _ = refine_with_bias_row(
+                            anchors, use_v, m, bx, by, mr.refine_iterations, huber, mr.huber_scale
+                        )
+                    if ok:
+                        belief[i, 0] = bx
+                        belief[i, 1] = by
+                        mode[i] = MODE_MULTILATERATION
+                    else:
+                        belief[i, 0] = predicted[i, 0]
+                        belief[i, 1] = predicted[i, 1]
+                        mode[i] = MODE_DEAD_RECKONING
+            # Neighbour lists on the beliefs (what robots broadcast): all others, or within r;
+            # counted, then filled (both per robot, in parallel), each list sorted by index.
+            if use_cells:
+                _, b_starts, b_order, bx0, by0, bcell, bnx, bny = build_cells(
+                    belief, everyone, fr.r
+                )
+            else:
+                b_starts, b_order, bx0, by0, bcell, bnx, bny = (
+                    no_cells,
+                    no_cells,
+                    0.0,
+                    0.0,
+                    1.0,
+                    0,
+                    0,
+                )
             for i in prange(n):
-                own[i, 0], own[i, 1] = controller_prepare(controller, belief, i, obs, fr)
-        for i in prange(n):
-            command[i, 0], command[i, 1] = controller_command(
-                controller, belief, st.velocity, st.integral, own, i, nbr_idx, nbr_start[i],
-                nbr_start[i + 1], obs, n_obs > 0, qrx, qry, vrx, vry, dt, fr,
-            )  # fmt: skip
-        # The heading each robot knows: the true one, or its belief θ̂ (the pose EKF's, updated
-        # this step).
+                if use_cells:
+                    nbr_count[i] = cell_walk(
+                        belief, belief[i, 0], belief[i, 1], i, fr.r, True, b_starts, b_order,
+                        bx0, by0, bcell, bnx, bny, nbr_idx, nbr_d2, -1,
+                    )  # fmt: skip
+                else:
+                    nbr_count[i] = n - 1
+            for i in range(n):
+                nbr_start[i + 1] = nbr_start[i] + nbr_count[i]
+            if nbr_start[n] > nbr_idx.shape[0]:
+                nbr_idx = np.empty(2 * nbr_start[n], dtype=np.int64)
+                nbr_d2 = np.empty(2 * nbr_start[n])
+            for i in prange(n):
+                if use_cells:
+                    cell_walk(
+                        belief, belief[i, 0], belief[i, 1], i, fr.r, True, b_starts, b_order,
+                        bx0, by0, bcell, bnx, bny, nbr_idx, nbr_d2, nbr_start[i],
+                    )  # fmt: skip
+                else:
+                    e_ = nbr_start[i]
+                    for j in range(n):
+                        if j != i:
+                            nbr_idx[e_] = j
+                            e_ += 1
+            # Flocking law on the beliefs (model/controllers.py): each robot's shared term, then
+            # its command from its neighbours' broadcasts.
+            vrx, vry = world.v_ref[c, 0], world.v_ref[c, 1]
+            if n_obs > 0:
+                for i in prange(n):
+                    own[i, 0], own[i, 1] = controller_prepare(controller, belief, i, obs, fr)
+            for i in prange(n):
+                command[i, 0], command[i, 1] = controller_command(
+                    controller, belief, st.velocity, st.integral, own, i, nbr_idx, nbr_start[i],
+                    nbr_start[i + 1], obs, n_obs > 0, qrx, qry, vrx, vry, dt, fr,
+                )  # fmt: skip
+            # The heading each robot knows: the true one, or its belief θ̂ (the pose EKF's, updated
+            # this step).
+            for i in range(n):
+                th = pose[i, 2]
+                if estimated:
+                    th = pose_state[i, 2] if pose_level else heading[i]
+                th_hat[i] = th
+        if pause and k == k1:  # stop between the halves; the next call resumes here
+            if nbr_idx.shape[0] != sc.nbr_idx.shape[0]:
+                return -1  # the lists outgrew sc.nbr_idx: the caller cannot resume
+            break
+        # Second half: a command set from outside, the safety filter, the inputs, motion.
         for i in range(n):
-            th = pose[i, 2]
-            if estimated:
-                th = pose_state[i, 2] if pose_level else heading[i]
-            th_hat[i] = th
+            if sc.override_on[i]:
+                command[i, 0] = sc.override[i, 0]
+                command[i, 1] = sc.override[i, 1]
         if sfr.enabled:  # the safety filter (model/safety.py) on what each robot knows
             if sfr.margin_mode == MARGIN_COVARIANCE:
                 _position_stds(sigma, avail, cov, pose_cov, pos_level, pose_level, fix, read_j,
@@ -575,7 +513,7 @@ def _run_chunk_impl(
         for i in prange(n):
             inputs[i, 0], inputs[i, 1] = offset_inputs(th_hat[i], command[i, 0], command[i, 1], ur)
         if row < rec.k_rec.shape[0] and k == rec.k_rec[row]:
-            _record(
+            record_sample(
                 rec, row, st, q, belief, avail, mode, command, inputs, read_j, read_v, n_read,
                 fix, th_hat, status, qrx, qry, t, er,
             )  # fmt: skip

@@ -40,15 +40,14 @@ import numpy as np
 
 from avtflock.errors import InputError
 from avtflock.estimation import registry
-from avtflock.estimation.channels import estimator_record
 from avtflock.estimation.ekf import isotropic_covariance
-from avtflock.estimation.multilateration import REFINE_CODES, MultilaterationRecord
 from avtflock.estimation.pose_ekf import COV, STATE, pose_start
 from avtflock.model.controllers import CONTROLLER_CODES, ObstacleArrays
 from avtflock.model.obstacles import Obstacles, obstacle_clearance
+from avtflock.onboard.records import kernel_records
 from avtflock.sensing.noise import stream_key
-from avtflock.sensing.ranging import GPSSchedule, sensor_record
-from avtflock.sim import _loop
+from avtflock.sensing.ranging import GPSSchedule
+from avtflock.sim import _loop, _state
 from avtflock.sim.metrics import compute_metrics
 from avtflock.sim.results import SimulationResult
 from avtflock.sim.scenario import InitialConditions, Scenario
@@ -213,7 +212,7 @@ def simulate(
     neighbours: Neighbours = "auto",
     metrics: bool = True,
 ) -> SimulationResult:
-    """Run one simulation of ``scenario``.
+    """Run one simulation of ``scenario``: ``Simulation(scenario, seed=seed, ...).run()``.
 
     Parameters
     ----------
@@ -246,93 +245,346 @@ def simulate(
         Time series sampled every ``scenario.record_every`` steps (the first sample at t = 0,
         the last at t = duration) and ``.metrics`` (the ``metrics.json`` content).
     """
-    start_wall = time.perf_counter()
-    n = scenario.robots.count
-    dt = scenario.simulation.dt
-    n_steps = scenario.n_steps
-    every = scenario.record_every
+    sim = Simulation(scenario, seed=seed, backend=backend, neighbours=neighbours, metrics=metrics)
+    return sim.run(progress=progress)
 
-    # Initial positions from a sequential generator; sensor noise from the counter-based one
-    # (avtflock.sensing.noise), so each reading's noise depends only on (seed, step, robot, anchor).
-    init_ss, events_ss = np.random.SeedSequence(seed).spawn(2)
-    pose = initial_poses(  # fails fast when the robots cannot fit
-        scenario.robots.initial, n, np.random.default_rng(init_ss), scenario.obstacles
-    )
-    backend = _resolve_backend(backend)
-    schedule = resolve_gps_schedule(scenario, np.random.default_rng(events_ss))
-    key = stream_key(seed)
 
-    k_rec = np.arange(0, n_steps + 1, every)
-    if k_rec[-1] != n_steps:
-        k_rec = np.append(k_rec, n_steps)
-    t_n = k_rec.size
-    use_cells = _use_cells(neighbours, n)
-    n_range = 0 if use_cells else n  # no (N, N) range series for large swarms
-    estimated = scenario.sensors.odometry.heading == "estimated"
-    check_memory(scenario, use_cells)
-    rec = {
-        "t": k_rec * dt,
-        "q_true": np.empty((t_n, n, 2)),
-        "theta": np.empty((t_n, n)),
-        "theta_belief": np.empty((t_n, n if estimated else 0)),
-        "q_belief": np.empty((t_n, n, 2)),
-        "gps": np.empty((t_n, n), dtype=bool),
-        "mode": np.empty((t_n, n), dtype=np.int8),
-        "range_measured": np.empty((t_n, n, n_range)),
-        "range_filtered": np.empty((t_n, n, n_range)),
-        "command": np.empty((t_n, n, 2)),
-        "inputs": np.empty((t_n, n, 2)),
-        "q_ref": np.empty((t_n, 2)),
-        "safety": np.empty((t_n, n if scenario.safety.enabled else 0), dtype=np.int8),
-    }
-    state = _initial_state(
-        scenario, pose, slots=2 * scenario.sensors.range.max_anchors if use_cells else 0
-    )
-    records = scenario_records(scenario)
-    obs = scenario.obstacles
-    world = _loop.World(
-        np.ascontiguousarray(schedule.available_from, dtype=float),
-        np.ascontiguousarray(schedule.available_until, dtype=float),
-        np.uint64(key), np.zeros((0, 2)), np.zeros((0, 2)),
-    )  # fmt: skip
-    obstacles = ObstacleArrays.of(obs)
-    controller = CONTROLLER_CODES[scenario.flocking.controller]
-    recording = _loop.Recording(k_rec, *(rec[k] for k in _loop.Recording._fields[1:]))
-    loop = _loop.run_chunk_parallel if use_cells else _loop.run_chunk
-    blocks = numba.get_num_threads() if use_cells else 1
-    # compile or load the loop (zero steps) first; Ctrl-C meanwhile is held (avtflock._signals)
-    loop(
-        0, 0, n_steps, dt, state, world, obstacles, controller, *records, recording, 0,
-        use_cells, blocks,
-    )  # fmt: skip
-    chunk = chunk_steps(n)
-    row = 0
-    for k0 in range(0, n_steps + 1, chunk):
-        k1 = min(k0 + chunk, n_steps + 1)
-        q_ref, v_ref = scenario.reference.evaluate_many(np.arange(k0, k1) * dt)
-        world = world._replace(q_ref=q_ref, v_ref=v_ref)
-        row = loop(
-            k0, k1, n_steps, dt, state, world, obstacles, controller, *records, recording, row,
-            use_cells, blocks,
+class Simulation:
+    """One run of a scenario, stepped from Python: ``reset()``, ``step(n)``, ``run()``,
+    ``result()``.
+
+    ``Simulation(scenario, seed=s).run()`` is :func:`simulate` (bit-identical: the loop's
+    results do not depend on where a run is cut into calls, tested). Construction places the
+    robots, resolves the GPS events, allocates the recorded series and compiles (or loads)
+    the step loop; each :meth:`step` call runs the compiled loop over the next steps.
+    Step k records sample ``k / record_every`` (when due) before moving the robots, so after
+    ``step(n)`` from the start the samples of steps 0 … n − 1 are written.
+
+    Parameters are those of :func:`simulate`.
+    """
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        *,
+        seed: int = 0,
+        backend: Backend = "auto",
+        neighbours: Neighbours = "auto",
+        metrics: bool = True,
+    ) -> None:
+        self.scenario = scenario
+        self.seed = seed
+        self._backend = _resolve_backend(backend)
+        self._use_cells = _use_cells(neighbours, scenario.robots.count)
+        self._metrics = metrics
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to t = 0 with the same seed: the same placement, events and noise."""
+        self._start_wall = time.perf_counter()
+        scenario, seed = self.scenario, self.seed
+        n = scenario.robots.count
+        n_steps = scenario.n_steps
+        every = scenario.record_every
+        use_cells = self._use_cells
+
+        # Initial positions from a sequential generator; sensor noise from the counter-based
+        # one (avtflock.sensing.noise): each reading's noise depends only on (seed, step,
+        # robot, anchor).
+        init_ss, events_ss = np.random.SeedSequence(seed).spawn(2)
+        pose = initial_poses(  # fails fast when the robots cannot fit
+            scenario.robots.initial, n, np.random.default_rng(init_ss), scenario.obstacles
+        )
+        schedule = resolve_gps_schedule(scenario, np.random.default_rng(events_ss))
+        k_rec = np.arange(0, n_steps + 1, every)
+        if k_rec[-1] != n_steps:
+            k_rec = np.append(k_rec, n_steps)
+        t_n = k_rec.size
+        n_range = 0 if use_cells else n  # no (N, N) range series for large swarms
+        estimated = scenario.sensors.odometry.heading == "estimated"
+        check_memory(scenario, use_cells)
+        self._rec = {
+            "t": k_rec * scenario.simulation.dt,
+            "q_true": np.empty((t_n, n, 2)),
+            "theta": np.empty((t_n, n)),
+            "theta_belief": np.empty((t_n, n if estimated else 0)),
+            "q_belief": np.empty((t_n, n, 2)),
+            "gps": np.empty((t_n, n), dtype=bool),
+            "mode": np.empty((t_n, n), dtype=np.int8),
+            "range_measured": np.empty((t_n, n, n_range)),
+            "range_filtered": np.empty((t_n, n, n_range)),
+            "command": np.empty((t_n, n, 2)),
+            "inputs": np.empty((t_n, n, 2)),
+            "q_ref": np.empty((t_n, 2)),
+            "safety": np.empty((t_n, n if scenario.safety.enabled else 0), dtype=np.int8),
+        }
+        self._state = _initial_state(
+            scenario, pose, slots=2 * scenario.sensors.range.max_anchors if use_cells else 0
+        )
+        self._records = scenario_records(scenario)
+        self._world = _state.World(
+            np.array(schedule.available_from, dtype=float),  # copies: set_gps writes them
+            np.array(schedule.available_until, dtype=float),
+            np.uint64(stream_key(seed)), np.zeros((0, 2)), np.zeros((0, 2)), 0,
         )  # fmt: skip
-        if progress is not None:
-            progress(min(k1, n_steps), n_steps)
+        self._scratch = _state.make_scratch(n, scenario.sensors.range.max_anchors, use_cells)
+        self._obstacles = ObstacleArrays.of(scenario.obstacles)
+        self._controller = CONTROLLER_CODES[scenario.flocking.controller]
+        self._recording = _loop.Recording(
+            k_rec, *(self._rec[k] for k in _loop.Recording._fields[1:])
+        )
+        self._loop = _loop.run_chunk_parallel if use_cells else _loop.run_chunk
+        self._blocks = numba.get_num_threads() if use_cells else 1
+        self._k = 0  # the next step to run
+        self._half = False  # the first half of step _k has run (sense), not its second
+        self._row = 0  # the next sample to write
+        self._result: SimulationResult | None = None
+        self._call(0, 0)  # compile or load the loop (Ctrl-C meanwhile is held: _signals)
 
-    for arr in rec.values():
-        arr.setflags(write=False)
-    theta_belief = rec.pop("theta_belief")
-    safety = rec.pop("safety")
-    series = SimulationResult(
-        scenario=scenario, seed=seed, **rec, theta_belief=theta_belief if estimated else None,
-        safety_status=safety if scenario.safety.enabled else None,
-        safety_counts=state.safety_count.sum(axis=0),
-    )  # fmt: skip
-    values = compute_metrics(series) if metrics else {}
-    values["backend"] = backend
-    values["neighbours"] = "cells" if use_cells else "dense"
-    values["wall_time_s"] = time.perf_counter() - start_wall
-    # The result is built complete: the series with their metrics and wall time.
-    return dataclasses.replace(series, wall_time_s=values["wall_time_s"], metrics=values)
+    def _call(self, k0: int, k1: int, resume: bool = False, pause: bool = False) -> None:
+        """Run steps k0 … k1 − 1 in one call of the compiled loop (``resume``: from the second
+        half of step k0; ``pause``: then the first half of step k1)."""
+        dt = self.scenario.simulation.dt
+        stop = k1 + 1 if pause else k1
+        if stop > k0:
+            q_ref, v_ref = self.scenario.reference.evaluate_many(np.arange(k0, stop) * dt)
+            self._world = self._world._replace(q_ref=q_ref, v_ref=v_ref, ref_k0=k0)
+        row = self._loop(
+            k0, k1, self.scenario.n_steps, dt, self._state, self._world, self._obstacles,
+            self._controller, *self._records, self._recording, self._row, self._use_cells,
+            self._blocks, self._scratch, resume, pause,
+        )  # fmt: skip
+        if row < 0:
+            raise RuntimeError(
+                "the neighbour lists outgrew their buffer in a paused step; step this "
+                "scenario with step() (whole steps) or neighbours='dense'"
+            )
+        self._row = row
+
+    @property
+    def n_steps(self) -> int:
+        """Steps of the whole run (``duration / dt``)."""
+        return self.scenario.n_steps
+
+    @property
+    def steps_done(self) -> int:
+        """Steps run so far (0 … ``n_steps``)."""
+        return min(self._k, self.n_steps)
+
+    @property
+    def time(self) -> float:
+        """Simulation time of the next step, s."""
+        return self.steps_done * self.scenario.simulation.dt
+
+    @property
+    def done(self) -> bool:
+        """Every step run and the last sample (t = duration) recorded."""
+        return self._k > self.n_steps
+
+    @property
+    def n_recorded(self) -> int:
+        """Samples written so far: rows 0 … n_recorded − 1 of :meth:`series` are valid."""
+        return self._row
+
+    @property
+    def pose(self) -> np.ndarray:
+        """The robots' true poses [x, y, θ] (N, 3) now (a read-only view)."""
+        view = self._state.pose.view()
+        view.setflags(write=False)
+        return view
+
+    def _sensed(self, name: str) -> None:
+        if not self._half:
+            raise RuntimeError(f"{name}: call sense() first (it is this step's, once sensed)")
+
+    @staticmethod
+    def _read_only(a: np.ndarray) -> np.ndarray:
+        view = a.view()
+        view.setflags(write=False)
+        return view
+
+    @property
+    def belief(self) -> np.ndarray:
+        """(N, 2) what each robot believes its offset point is (and broadcasts), this step
+        (after :meth:`sense`)."""
+        self._sensed("belief")
+        return self._read_only(self._scratch.belief)
+
+    @property
+    def gps(self) -> np.ndarray:
+        """(N,) bool: which robots have GPS this step (after :meth:`sense`)."""
+        self._sensed("gps")
+        return self._read_only(self._scratch.avail)
+
+    @property
+    def command(self) -> np.ndarray:
+        """(N, 2) the flocking law's command u (m/s) this step, before the safety filter:
+        what :meth:`act` uses when given no command (after :meth:`sense`)."""
+        self._sensed("command")
+        return self._read_only(self._scratch.command)
+
+    @property
+    def covariance(self) -> np.ndarray | None:
+        """(N, 2, 2) the position estimators' covariance, m² (``ekf``, ``cooperative``,
+        ``pose-ekf``; GPS robots σ_GPS² I), or None for the range-level estimators (after
+        :meth:`sense`)."""
+        self._sensed("covariance")
+        st = self._state
+        if st.pose_cov.shape[0]:
+            c = st.pose_cov.reshape(-1, 6, 6)[:, :2, :2].copy()
+        elif registry.get(self.scenario.estimator.kind).level == "position":
+            c = np.stack([st.cov[:, [0, 1]], st.cov[:, [1, 2]]], axis=1)
+        else:
+            return None
+        c.setflags(write=False)
+        return c
+
+    def ranges(self) -> list[list[tuple[int, float]]]:
+        """This step's range readings of each robot: [(peer, range m), …] per robot (after
+        :meth:`sense`)."""
+        self._sensed("ranges")
+        sc = self._scratch
+        return [
+            [(int(sc.read_j[i, a]), float(sc.read_v[i, a])) for a in range(int(sc.n_read[i]))]
+            for i in range(sc.n_read.shape[0])
+        ]
+
+    def set_gps(self, robot: int, available: bool) -> None:
+        """From the next step on, robot ``robot`` (0-based) has GPS or not (until the end of
+        the run, or the next call)."""
+        n = self.scenario.robots.count
+        if not 0 <= robot < n:
+            raise ValueError(f"robot: an index 0 … {n - 1} (got {robot})")
+        t = (self._k + (1 if self._half else 0)) * self.scenario.simulation.dt
+        w = self._world
+        if available:
+            w.gps_from[robot] = t
+            w.gps_until[robot] = np.inf
+        else:
+            w.gps_until[robot] = min(w.gps_until[robot], t)
+            if w.gps_from[robot] >= t:
+                w.gps_from[robot] = np.inf
+
+    def series(self) -> dict[str, np.ndarray]:
+        """The recorded series as read-only views of their whole buffers (names as in
+        :class:`SimulationResult`; ``safety`` is its ``safety_status``): only the first
+        :attr:`n_recorded` rows are written."""
+        out = {}
+        for name, arr in self._rec.items():
+            view = arr.view()
+            view.setflags(write=False)
+            out[name] = view
+        return out
+
+    def step(self, n: int = 1, progress: ProgressCallback | None = None) -> int:
+        """Run the next ``n`` steps (fewer at the end of the run); returns how many ran.
+
+        Reaching the last step also records the final sample (t = duration), after which
+        :attr:`done` is true. ``progress(step, n_steps)`` is called after every chunk.
+        """
+        if n < 0:
+            raise ValueError(f"n must be >= 0 (got {n})")
+        if self.done:
+            return 0
+        n_steps = self.n_steps
+        target = min(self._k + n, n_steps)
+        ran = target - self._k
+        chunk = chunk_steps(self.scenario.robots.count)
+        while self._k < target or (self._k == n_steps == target):
+            # the last call also runs k = n_steps, which only records
+            k1 = min(self._k + chunk, target)
+            if k1 == n_steps:
+                k1 += 1
+            self._call(self._k, k1, resume=self._half)
+            self._half = False
+            self._k = k1
+            if progress is not None:
+                progress(min(k1, n_steps), n_steps)
+        return ran
+
+    # -- a step in two halves: what the robots know, then what they do --------------------
+
+    def sense(self) -> None:
+        """Run the first half of the next step: sensing, beliefs, neighbour lists and the
+        flocking command (:attr:`command`), and stop there. The next :meth:`act`,
+        :meth:`step` or :meth:`run` finishes the step. Calling it twice is harmless."""
+        if self.done:
+            raise RuntimeError("the run is finished: nothing to sense")
+        if not self._half:
+            self._call(self._k, self._k, pause=True)
+            self._half = True
+
+    def act(
+        self, command: np.ndarray | None = None, robots: np.ndarray | None = None, *,
+        sense_next: bool = False,
+    ) -> None:  # fmt: skip
+        """Finish the step :meth:`sense` began, with ``command`` (N, 2) — or (len(robots), 2)
+        for the robots listed in ``robots`` — in place of the flocking law's offset-point
+        velocity u (m/s; then the safety filter, if on, and eq. (16) as usual); None: the
+        law's own. ``sense_next``: run the next step's first half in the same call."""
+        if not self._half:
+            self.sense()
+        sc = self._scratch
+        n = self.scenario.robots.count
+        if command is not None:
+            idx = np.arange(n) if robots is None else np.asarray(robots, dtype=np.int64)
+            u = np.asarray(command, dtype=float).reshape(idx.size, 2)
+            if not np.all(np.isfinite(u)):
+                raise ValueError("command: every value must be finite (m/s)")
+            if idx.size and (idx.min() < 0 or idx.max() >= n):
+                raise ValueError(f"robots: indices 0 … {n - 1} (got {idx.tolist()})")
+            sc.override[idx] = u
+            sc.override_on[idx] = True
+        k = self._k
+        try:
+            if k == self.n_steps:  # the last step only records
+                self._call(k, k + 1, resume=True)
+                self._k = k + 1
+                self._half = False
+            else:
+                pause = sense_next
+                self._call(k, k + 1, resume=True, pause=pause)
+                self._k = k + 1
+                self._half = pause
+        finally:
+            sc.override_on[:] = False
+
+    def run(self, progress: ProgressCallback | None = None) -> SimulationResult:
+        """Run every remaining step and return :meth:`result`."""
+        self.step(self.n_steps - self.steps_done, progress=progress)
+        return self.result()
+
+    def result(self) -> SimulationResult:
+        """The run's :class:`SimulationResult` with its metrics (once :attr:`done`)."""
+        if self._result is not None:
+            return self._result
+        if not self.done:
+            raise RuntimeError(
+                f"the run is not finished ({self.steps_done} of {self.n_steps} steps): "
+                "call step() or run() first"
+            )
+        rec = dict(self._rec)
+        for arr in rec.values():
+            arr.setflags(write=False)
+        theta_belief = rec.pop("theta_belief")
+        safety = rec.pop("safety")
+        scenario = self.scenario
+        series = SimulationResult(
+            scenario=scenario, seed=self.seed, **rec,
+            theta_belief=theta_belief if scenario.sensors.odometry.heading == "estimated"
+            else None,
+            safety_status=safety if scenario.safety.enabled else None,
+            safety_counts=self._state.safety_count.sum(axis=0),
+        )  # fmt: skip
+        values = compute_metrics(series) if self._metrics else {}
+        values["backend"] = self._backend
+        values["neighbours"] = "cells" if self._use_cells else "dense"
+        values["wall_time_s"] = time.perf_counter() - self._start_wall
+        # The result is built complete: the series with their metrics and wall time.
+        self._result = dataclasses.replace(
+            series, wall_time_s=values["wall_time_s"], metrics=values
+        )
+        return self._result
 
 
 CHUNK_STEPS = 1024
@@ -435,7 +687,7 @@ def _resolve_backend(backend: str) -> str:
     return "numba"
 
 
-def _initial_state(scenario: Scenario, pose: np.ndarray, slots: int = 0) -> _loop.State:
+def _initial_state(scenario: Scenario, pose: np.ndarray, slots: int = 0) -> _state.State:
     """The state at t = 0: ``slots`` channels per robot (cell lists), or one per robot."""
     n = pose.shape[0]
     c = slots if slots else n
@@ -453,7 +705,7 @@ def _initial_state(scenario: Scenario, pose: np.ndarray, slots: int = 0) -> _loo
     # an estimated heading starts at the true start heading (known, as the start point)
     estimated = scenario.sensors.odometry.heading == "estimated"
     heading = pose[:, 2].copy() if estimated else np.zeros(0)
-    return _loop.State(
+    return _state.State(
         pose=pose,
         predicted=predicted,  # the deployment point is known
         integral=np.zeros((n, 2)),
@@ -471,24 +723,7 @@ def _initial_state(scenario: Scenario, pose: np.ndarray, slots: int = 0) -> _loo
     )
 
 
-def scenario_records(scenario: Scenario) -> _loop.Records:
-    """The scenario's parameters as the records the compiled loop takes."""
-    e = scenario.estimator
-    s = scenario.sensors
-    return _loop.Records(
-        flocking=scenario.flocking.record(),
-        unicycle=scenario.robots.record(),
-        sensors=sensor_record(s.range, s.gps, s.odometry),
-        estimator=estimator_record(e.kind, e.reset_after),
-        multilateration=MultilaterationRecord(
-            float(e.max_condition),
-            REFINE_CODES[e.refine],
-            int(e.refine_iterations),
-            float(e.huber_scale),
-            bool(e.range_bias),
-        ),  # fmt: skip
-        estimator_params=registry.parameter_record(estimator_sections(scenario), s.range),
-        safety=scenario.safety.record(
-            scenario.safety.resolve_min_distance(scenario.flocking.d), scenario.flocking.r
-        ),
-    )
+def scenario_records(scenario: Scenario) -> _state.Records:
+    """The scenario's parameters as the records the compiled loop takes (those of the
+    on-board robot too: :func:`avtflock.onboard.records.kernel_records`)."""
+    return _state.Records(*kernel_records(scenario))

@@ -1,0 +1,99 @@
+"""The state the step loop (:mod:`avtflock.sim._loop`) works on: the parameter records, what does
+not change during a run, the per-run state and one step's per-robot arrays — NamedTuples of
+arrays, allocated by :mod:`avtflock.sim.engine`. ``Records`` (the parameters) is
+:class:`avtflock.onboard.records.KernelRecords`: the on-board robot takes the same."""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from avtflock.onboard.records import KernelRecords as Records  # noqa: F401  (re-exported)
+
+
+class World(NamedTuple):
+    """What does not change during a run but the obstacles: GPS schedule, noise key, reference."""
+
+    gps_from: np.ndarray  # (N,) s
+    gps_until: np.ndarray  # (N,) s
+    key: np.uint64  # counter-based noise key (avtflock.sensing.noise)
+    q_ref: np.ndarray  # (K, 2) reference q_d of steps ref_k0 … ref_k0 + K − 1
+    v_ref: np.ndarray  # (K, 2) its velocity
+    ref_k0: int  # the step of q_ref's first row
+
+
+class State(NamedTuple):
+    """The per-run state, updated in place (arrays over all robots; C channels per robot)."""
+
+    pose: np.ndarray  # (N, 3) true [x, y, θ]
+    predicted: np.ndarray  # (N, 2) dead-reckoned belief for the next step
+    integral: np.ndarray  # (N, 2) PI integral
+    velocity: np.ndarray  # (N, 2) commanded velocity (Olfati-Saber law)
+    chan_value: np.ndarray  # (N, C) filtered range of each channel
+    last_seen: np.ndarray  # (N, C) time of each channel's last reading, s
+    chan_buf: np.ndarray  # (N, C, B) state of each channel's range filter
+    cov: np.ndarray  # (N, 3) EKF covariance [P_xx, P_xy, P_yy]
+    pose_state: np.ndarray  # (N, 6) pose EKF [x, y, θ, b, k, β]; (0, 6) for the others
+    pose_cov: np.ndarray  # (N, 36) its covariance, row-major; (0, 36)
+    slot_anchor: np.ndarray  # (N, S) anchor of each channel slot (cell mode); (N, 0) dense
+    # (N,) dead-reckoned heading belief θ̂ (sensors.odometry.heading = "estimated"; the pose
+    # EKF steers with its own θ, pose_state[:, 2]); (0,): the heading is known
+    heading: np.ndarray
+    sigma: np.ndarray  # (N,) position-estimate std σ the safety filter's margin uses, m
+    safety_count: np.ndarray  # (N, 2) steps the safety filter modified / found infeasible
+
+
+class Scratch(NamedTuple):
+    """One step's per-robot arrays: what the first half of a step (sensing, beliefs, neighbour
+    lists, flocking command) hands to the second (safety filter, inputs, record, motion).
+    Kept between calls, so that a call may stop between the halves (``pause``) and the next
+    one resume there; read by :class:`avtflock.sim.engine.Simulation` between them."""
+
+    q: np.ndarray  # (N, 2) true offset points
+    avail: np.ndarray  # (N,) bool: GPS available this step
+    fix: np.ndarray  # (N, 2) GPS fixes (NaN without GPS)
+    belief: np.ndarray  # (N, 2) what each robot believes and broadcasts
+    mode: np.ndarray  # (N,) int8: MODE_GPS, MODE_MULTILATERATION, MODE_DEAD_RECKONING
+    own: np.ndarray  # (N, 2) the controllers' shared per-robot term
+    command: np.ndarray  # (N, 2) the flocking law's command u (before the safety filter)
+    inputs: np.ndarray  # (N, 2) unicycle inputs [v, ω]
+    th_hat: np.ndarray  # (N,) the heading each robot steers and dead-reckons with
+    status: np.ndarray  # (N,) int8: the safety filter's status
+    read_j: np.ndarray  # (N, max_anchors) int64: this step's readings' peers
+    read_v: np.ndarray  # (N, max_anchors) and ranges, m
+    n_read: np.ndarray  # (N,) int64: how many
+    nbr_start: np.ndarray  # (N + 1,) int64: robot i's neighbours are nbr_idx[start[i]:start[i+1]]
+    nbr_idx: np.ndarray  # (E,) int64, E = N (N − 1) dense, 64 N with cell lists (grown as needed)
+    nbr_d2: np.ndarray  # (E,) squared distances (cell lists)
+    override: np.ndarray  # (N, 2) a command set from outside (Simulation), used where
+    override_on: np.ndarray  # (N,) bool is true, in place of the flocking law's
+
+
+#: Neighbour-list entries per robot allocated for cell-list runs (grown as needed).
+CELL_NEIGHBOURS = 64
+
+
+def make_scratch(n: int, max_anchors: int, cells: bool) -> Scratch:
+    """A :class:`Scratch` for ``n`` robots reading at most ``max_anchors`` ranges a step."""
+    edges = CELL_NEIGHBOURS * n if cells else n * (n - 1)
+    return Scratch(
+        q=np.empty((n, 2)),
+        avail=np.zeros(n, dtype=np.bool_),
+        fix=np.empty((n, 2)),
+        belief=np.empty((n, 2)),
+        mode=np.zeros(n, dtype=np.int8),
+        own=np.zeros((n, 2)),
+        command=np.zeros((n, 2)),
+        inputs=np.zeros((n, 2)),
+        th_hat=np.empty(n),
+        status=np.zeros(n, dtype=np.int8),
+        read_j=np.empty((n, max_anchors), dtype=np.int64),
+        read_v=np.empty((n, max_anchors)),
+        n_read=np.zeros(n, dtype=np.int64),
+        nbr_start=np.zeros(n + 1, dtype=np.int64),
+        nbr_idx=np.empty(edges, dtype=np.int64),
+        nbr_d2=np.empty(edges),
+        override=np.zeros((n, 2)),
+        override_on=np.zeros(n, dtype=np.bool_),
+    )
