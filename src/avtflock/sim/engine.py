@@ -346,9 +346,12 @@ class Simulation:
         half of step k0; ``pause``: then the first half of step k1)."""
         dt = self.scenario.simulation.dt
         stop = k1 + 1 if pause else k1
-        if stop > k0:
-            q_ref, v_ref = self.scenario.reference.evaluate_many(np.arange(k0, stop) * dt)
-            self._world = self._world._replace(q_ref=q_ref, v_ref=v_ref, ref_k0=k0)
+        w = self._world
+        if stop > k0 and not (w.ref_k0 <= k0 and stop <= w.ref_k0 + w.q_ref.shape[0]):
+            # the reference of a chunk's worth of steps at once: short calls reuse it
+            block = max(stop, min(k0 + chunk_steps(self.scenario.robots.count), self.n_steps + 1))
+            q_ref, v_ref = self.scenario.reference.evaluate_many(np.arange(k0, block) * dt)
+            self._world = w._replace(q_ref=q_ref, v_ref=v_ref, ref_k0=k0)
         row = self._loop(
             k0, k1, self.scenario.n_steps, dt, self._state, self._world, self._obstacles,
             self._controller, *self._records, self._recording, self._row, self._use_cells,
