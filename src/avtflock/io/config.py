@@ -200,6 +200,7 @@ DERIVED_KEYS: dict[str, tuple[str, Callable[[Scenario], float]]] = {
         "0.5 × flocking.d",
         lambda sc: sc.safety.resolve_min_distance(sc.flocking.d),
     ),
+    "safety.margin_max": ("no cap (inf)", lambda sc: math.inf),
     "estimator.avt.max_rate": (
         "2 × robots.speed_max (2 m/s if unbounded)",
         lambda sc: 2.0 * sc.robots.speed_max if math.isfinite(sc.robots.speed_max) else 2.0,

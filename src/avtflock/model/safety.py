@@ -146,8 +146,8 @@ class SafetyParams:
         obstacles); or a fixed number of metres added to every safety distance.
     confidence : float > 0 — k, in σ, for ``margin = "covariance"`` (2: about 95 % of a
         Gaussian error along a line).
-    margin_max : float ≥ 0, m — the largest covariance margin: m_ij = min(k (σ_i + σ_j),
-        margin_max), m_i = min(k σ_i, margin_max) (default inf: no cap). d − D keeps a pair
+    margin_max : float ≥ 0, m, or None — the largest covariance margin: m_ij = min(k (σ_i +
+        σ_j), margin_max), m_i = min(k σ_i, margin_max) (default None: no cap). d − D keeps a pair
         from asking for more than the lattice distance d the flocking law holds — fewer
         infeasible steps, but not fewer collisions (README, Safety filter).
     """
@@ -158,7 +158,7 @@ class SafetyParams:
     gamma: Annotated[float, Gt(0)] = 1.0
     margin: Margin | Annotated[float, Ge(0)] = "none"
     confidence: Annotated[float, Gt(0)] = 2.0
-    margin_max: Annotated[float, Ge(0)] = math.inf
+    margin_max: Annotated[float, Ge(0)] | None = None
 
     def resolve_min_distance(self, lattice_distance: float) -> float:
         """D: ``min_distance``, or 0.5 × the lattice distance d when unset."""
@@ -182,7 +182,7 @@ class SafetyParams:
         return SafetyRecord(
             bool(self.enabled), float(min_distance), float(self.obstacle_margin),
             float(self.gamma), mode, fixed, float(self.confidence), float(radius),
-            float(self.margin_max),
+            math.inf if self.margin_max is None else float(self.margin_max),
         )  # fmt: skip
 
 
