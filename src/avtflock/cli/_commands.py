@@ -14,6 +14,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, Ti
 from rich.table import Table
 
 from avtflock.cli._common import _fail, _load, _parse_sets, err, out
+from avtflock.cli._options import HostOption, LiveOption, PortOption, SpeedOption
 from avtflock.io.config import builtin_scenarios, to_toml
 from avtflock.io.rundir import RunDirectoryError
 from avtflock.sim.scenario import ESTIMATOR_KINDS
@@ -155,9 +156,17 @@ def run(
         typer.Option("--set", help="Override a scenario key: dotted.key=value (repeatable)."),
     ] = None,
     plots: Annotated[bool, typer.Option("--plots/--no-plots", help="Write the figures.")] = True,
+    live: LiveOption = False,
+    speed: SpeedOption = None,
+    port: PortOption = None,
+    host: HostOption = None,
 ) -> None:
     """Run one simulation; write metrics.json, timeseries.npz, scenario.toml, figures and
     report.html into a run directory.
+
+    With --live, the run is also served as it is computed over the Foxglove WebSocket
+    protocol (the topics of `export --format mcap`, paced at --speed times real time) and
+    the URL that opens it in Foxglove is printed first.
 
     The run directory is written all or nothing: built in a hidden temporary directory next to
     it and swapped in at the end, so Ctrl-C or an error leaves the previous one as it was, and
@@ -174,6 +183,7 @@ def run(
     from avtflock.io.staging import OutputDirectoryError, RunDirectoryWriter
     from avtflock.sim.engine import InitialPlacementError, simulate
 
+    live_options = _live_options(live, speed, port, host)
     extra = {"estimator.kind": estimator} if estimator is not None else {}
     sc = _load(scenario, sets, extra)
     _warn_if_long(sc)
@@ -189,7 +199,10 @@ def run(
             _fail(escape(f"--out {exc}" if out_dir is not None else str(exc)))
         progress = _LazyProgress(f"{sc.name} ({sc.estimator.kind}, seed {seed})")
         try:
-            result = simulate(sc, seed=seed, progress=progress)
+            if live_options is None:
+                result = simulate(sc, seed=seed, progress=progress)
+            else:
+                result = _serve_live(sc, seed, live_options, stack, progress)
         except InitialPlacementError as exc:
             progress.close()
             _fail(str(exc))
@@ -213,6 +226,59 @@ def run(
     out.print(
         f"Results in [bold]{escape(str(writer.target))}[/]: {', '.join(files)}", soft_wrap=True
     )
+
+
+def _live_options(
+    live: bool, speed: str | None, port: int | None, host: str | None
+) -> tuple[float, int, str] | None:
+    """The live view's (speed, port, host) of `run --live`, checked before anything runs;
+    None without --live (then nothing of the live view is imported)."""
+    if not live:
+        options = (("speed", speed), ("port", port), ("host", host))
+        given = [f"--{k}" for k, v in options if v is not None]
+        if given:
+            _fail(f"{', '.join(given)}: only with --live (the live view's options)")
+        return None
+    import importlib.util
+
+    from rich.markup import escape
+
+    from avtflock.io.live import DEFAULT_HOST, DEFAULT_PORT, LiveViewError, parse_speed
+
+    try:
+        pace = parse_speed(speed if speed is not None else 1.0)
+    except LiveViewError as exc:
+        _fail(escape(str(exc)))
+    if importlib.util.find_spec("foxglove") is None:
+        _fail('--live needs the foxglove-sdk package: pip install "avtflock[live]"')
+    return pace, DEFAULT_PORT if port is None else port, host or DEFAULT_HOST
+
+
+def _serve_live(
+    sc: Any,
+    seed: int,
+    options: tuple[float, int, str],
+    stack: contextlib.ExitStack,
+    progress: Callable[[int, int], None],
+) -> Any:
+    """`run --live`: start the server (closed with ``stack``, after the run directory is
+    written), print its URL, and run while serving."""
+    from rich.markup import escape
+
+    from avtflock.io.live import LivePortError, LiveView, run_live, speed_text
+
+    speed, port, host = options
+    try:
+        view = LiveView(sc, host=host, port=port, name=f"avtflock {sc.name} (seed {seed})")
+    except LivePortError as exc:
+        _fail(escape(str(exc)))
+    stack.enter_context(view)
+    out.print(
+        f"Live view on {escape(view.ws_url)} ({speed_text(speed)}); open in Foxglove: "
+        f"{escape(view.url)}",
+        soft_wrap=True,
+    )
+    return run_live(sc, seed, speed=speed, view=view, progress=progress)
 
 
 def _default_run_name(

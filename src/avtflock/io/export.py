@@ -32,7 +32,9 @@ topic                       schema                      messages
 
 Everything is in frame ``world`` (z = 0). The file also holds a metadata record ``avtflock``
 (scenario name, seed, estimator, …), one ``metrics`` record and the scenario TOML as the
-attachment ``scenario.toml``.
+attachment ``scenario.toml``. The live view (:mod:`avtflock.io.live`) publishes the same
+topics, schemas and messages: both are built here, by :class:`SampleMessages`,
+:func:`scene_msg` and the tables :data:`ROBOT_KINDS`, :data:`WORLD_TOPICS`, :data:`SCHEMAS`.
 """
 
 from __future__ import annotations
@@ -48,21 +50,28 @@ import numpy as np
 from numpy.typing import NDArray
 
 from avtflock.errors import InputError
+from avtflock.io._foxglove import (
+    FRAME_ID,
+    MESSAGE_ENCODING,
+    MODE_NAMES,
+    REFERENCE_TOPIC,
+    ROBOT_KINDS,
+    SCENE_TOPIC,
+    SCHEMA_ENCODING,
+    SCHEMAS,
+    SampleMessages,
+    _version,
+    robot_topic,
+    scene_msg,
+    schema_data,
+    topic_schema,
+)
 from avtflock.io.staging import atomic_file
 from avtflock.sim.results import (
-    MODE_DEAD_RECKONING,
-    MODE_GPS,
-    MODE_MULTILATERATION,
     SimulationResult,
 )
 
 CSV_FILES = ("poses.csv", "beliefs.csv", "ranges.csv", "commands.csv", "reference.csv")
-MODE_NAMES = {
-    MODE_GPS: "gps",
-    MODE_MULTILATERATION: "multilateration",
-    MODE_DEAD_RECKONING: "dead_reckoning",
-}
-FRAME_ID = "world"
 MCAP_FILE = "run.mcap"
 
 
@@ -235,191 +244,6 @@ def read_csv(csv_dir: str | Path) -> dict[str, np.ndarray]:
 
 # --- MCAP ----------------------------------------------------------------------------------
 
-_NUMBER = {"type": "number"}
-_TIME = {
-    "type": "object",
-    "title": "time",
-    "properties": {
-        "sec": {"type": "integer", "minimum": 0},
-        "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999},
-    },
-}
-_VECTOR3 = {"type": "object", "properties": {k: _NUMBER for k in "xyz"}}
-_QUATERNION = {"type": "object", "properties": {k: _NUMBER for k in "xyzw"}}
-_POSE = {
-    "type": "object",
-    "properties": {"position": _VECTOR3, "orientation": _QUATERNION},
-}
-_COLOR = {"type": "object", "properties": {k: _NUMBER for k in "rgba"}}
-
-SCHEMAS: dict[str, dict[str, Any]] = {
-    "foxglove.PoseInFrame": {
-        "title": "foxglove.PoseInFrame",
-        "description": "A timestamped pose in a named coordinate frame",
-        "type": "object",
-        "properties": {"timestamp": _TIME, "frame_id": {"type": "string"}, "pose": _POSE},
-    },
-    "avtflock.Ranges": {
-        "title": "avtflock.Ranges",
-        "description": "Ranges one GPS-denied robot measured to GPS anchors at one sample, m",
-        "type": "object",
-        "properties": {
-            "timestamp": _TIME,
-            "robot": {"type": "integer", "description": "paper robot id (1-based)"},
-            "readings": {
-                "type": "array",
-                "items": {
-                    "type": "object",
-                    "properties": {
-                        "anchor": {"type": "integer", "description": "anchor robot id"},
-                        "measured": {"type": ["number", "null"], "description": "raw range"},
-                        "filtered": {
-                            "type": ["number", "null"],
-                            "description": "after the estimator (AVT value or raw)",
-                        },
-                    },
-                },
-            },
-        },
-    },
-    "avtflock.GpsState": {
-        "title": "avtflock.GpsState",
-        "description": "Whether a robot has GPS, and how it obtains its position",
-        "type": "object",
-        "properties": {
-            "timestamp": _TIME,
-            "robot": {"type": "integer", "description": "paper robot id (1-based)"},
-            "available": {"type": "boolean"},
-            "mode": {"type": "string", "enum": list(MODE_NAMES.values())},
-        },
-    },
-    "foxglove.SceneUpdate": {
-        "title": "foxglove.SceneUpdate",
-        "description": "Obstacles (cylinders, walls as cubes) and the reference path (line)",
-        "type": "object",
-        "properties": {
-            "deletions": {"type": "array", "items": {"type": "object"}},
-            "entities": {
-                "type": "array",
-                "items": {
-                    "type": "object",
-                    "properties": {
-                        "timestamp": _TIME,
-                        "frame_id": {"type": "string"},
-                        "id": {"type": "string"},
-                        "lifetime": _TIME,
-                        "frame_locked": {"type": "boolean"},
-                        "metadata": {"type": "array", "items": {"type": "object"}},
-                        "cubes": {"type": "array", "items": {"type": "object"}},
-                        "cylinders": {"type": "array", "items": {"type": "object"}},
-                        "lines": {"type": "array", "items": {"type": "object"}},
-                    },
-                },
-            },
-        },
-    },
-}
-
-
-def _version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        return version("avtflock")
-    except PackageNotFoundError:
-        return "(source tree)"
-
-
-def _ns(t: float) -> int:
-    return int(round(t * 1e9))
-
-
-def _stamp(ns: int) -> dict[str, int]:
-    return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
-
-
-def _quaternion(theta: float) -> dict[str, float]:
-    """Rotation by ``theta`` about z."""
-    return {"x": 0.0, "y": 0.0, "z": math.sin(theta / 2), "w": math.cos(theta / 2)}
-
-
-def _pose_msg(ns: int, x: float, y: float, theta: float) -> bytes:
-    return json.dumps(
-        {
-            "timestamp": _stamp(ns),
-            "frame_id": FRAME_ID,
-            "pose": {"position": {"x": x, "y": y, "z": 0.0}, "orientation": _quaternion(theta)},
-        },
-        separators=(",", ":"),
-    ).encode()
-
-
-def _finite(x: float) -> float | None:
-    return x if math.isfinite(x) else None
-
-
-def _scene_msg(result: SimulationResult, ns: int) -> bytes:
-    obs = result.scenario.obstacles
-    grey = {"r": 0.6, "g": 0.6, "b": 0.6, "a": 1.0}
-    identity = _quaternion(0.0)
-    cylinders = [
-        {
-            "pose": {
-                "position": {"x": float(c[0]), "y": float(c[1]), "z": 0.25},
-                "orientation": identity,
-            },
-            "size": {"x": 2 * float(r), "y": 2 * float(r), "z": 0.5},
-            "bottom_scale": 1.0,
-            "top_scale": 1.0,
-            "color": grey,
-        }
-        for c, r in zip(obs.circle_centers, obs.circle_radii, strict=True)
-    ]
-    cubes = []
-    for s, e in zip(obs.wall_starts, obs.wall_ends, strict=True):
-        mid, d = (s + e) / 2, e - s
-        cubes.append(
-            {
-                "pose": {
-                    "position": {"x": float(mid[0]), "y": float(mid[1]), "z": 0.25},
-                    "orientation": _quaternion(math.atan2(float(d[1]), float(d[0]))),
-                },
-                "size": {"x": float(np.hypot(*d)), "y": 0.05, "z": 0.5},
-                "color": grey,
-            }
-        )
-    step = max(1, math.ceil(result.t.size / 2000))
-    path = result.q_ref[::step]
-    lines = [
-        {
-            "type": 0,  # LINE_STRIP
-            "pose": {"position": {"x": 0.0, "y": 0.0, "z": 0.0}, "orientation": identity},
-            "thickness": 0.02,
-            "scale_invariant": False,
-            "points": [{"x": float(p[0]), "y": float(p[1]), "z": 0.0} for p in path],
-            "color": {"r": 0.2, "g": 0.2, "b": 0.2, "a": 0.8},
-            "colors": [],
-            "indices": [],
-        }
-    ]
-    entity = {
-        "timestamp": _stamp(ns),
-        "frame_id": FRAME_ID,
-        "id": "arena",
-        "lifetime": {"sec": 0, "nsec": 0},
-        "frame_locked": True,
-        "metadata": [],
-        "arrows": [],
-        "cubes": cubes,
-        "spheres": [],
-        "cylinders": cylinders,
-        "lines": lines,
-        "triangles": [],
-        "texts": [],
-        "models": [],
-    }
-    return json.dumps({"deletions": [], "entities": [entity]}, separators=(",", ":")).encode()
-
 
 def mcap_topics(result: SimulationResult) -> dict[str, int]:
     """Topic → number of messages :func:`export_mcap` writes for this run."""
@@ -430,14 +254,14 @@ def mcap_topics(result: SimulationResult) -> dict[str, int]:
     topics: dict[str, int] = {}
     for i in range(result.n_robots):
         rid = i + 1
-        topics[f"/robot_{rid}/pose"] = int(result.t.size)
+        topics[robot_topic(rid, "pose")] = int(result.t.size)
         if (~gps[:, i]).any():
-            topics[f"/robot_{rid}/estimate"] = int((~gps[:, i]).sum())
+            topics[robot_topic(rid, "estimate")] = int((~gps[:, i]).sum())
         if has_range[:, i].any():
-            topics[f"/robot_{rid}/ranges"] = int(has_range[:, i].sum())
-        topics[f"/robot_{rid}/gps"] = int(result.t.size)
-    topics["/reference"] = int(result.t.size)
-    topics["/scene"] = 1
+            topics[robot_topic(rid, "ranges")] = int(has_range[:, i].sum())
+        topics[robot_topic(rid, "gps")] = int(result.t.size)
+    topics[REFERENCE_TOPIC] = int(result.t.size)
+    topics[SCENE_TOPIC] = 1
     return topics
 
 
@@ -453,33 +277,22 @@ def export_mcap(result: SimulationResult, path: str | Path) -> Path:
     out.parent.mkdir(parents=True, exist_ok=True)
     sc = result.scenario
     n_t, n = result.gps.shape
-    times = [_ns(t) for t in result.t.tolist()]
     topics = mcap_topics(result)
-    q = result.q_true.tolist()
-    theta = result.theta.tolist()
-    belief = result.q_belief.tolist()
-    gps = result.gps.tolist()
-    mode = result.mode.tolist()
-    ref = result.q_ref.tolist()
-    meas, filt = result.range_measured, result.range_filtered
-    has = np.isfinite(meas) | np.isfinite(filt)
+    msgs = SampleMessages(result.series())
+    times = msgs.ns
+    builders = list(msgs.build.values())
+    robot_topics = [[robot_topic(i + 1, kind) for kind in ROBOT_KINDS] for i in range(n)]
 
     with atomic_file(out) as fh:
         w = Writer(fh, compression=CompressionType.ZSTD)
         w.start(profile="", library=f"avtflock {_version()}")
         schema_ids = {
-            name: w.register_schema(name, "jsonschema", json.dumps(schema).encode())
-            for name, schema in SCHEMAS.items()
+            name: w.register_schema(name, SCHEMA_ENCODING, schema_data(name)) for name in SCHEMAS
         }
-        channel: dict[str, int] = {}
-        for topic in topics:
-            kind = topic.rsplit("/", 1)[1]
-            schema = {
-                "ranges": "avtflock.Ranges",
-                "gps": "avtflock.GpsState",
-                "scene": "foxglove.SceneUpdate",
-            }.get(kind, "foxglove.PoseInFrame")
-            channel[topic] = w.register_channel(topic, "json", schema_ids[schema])
+        channel = {
+            topic: w.register_channel(topic, MESSAGE_ENCODING, schema_ids[topic_schema(topic)])
+            for topic in topics
+        }
         seq = dict.fromkeys(topics, 0)
 
         def put(topic: str, ns: int, data: bytes) -> None:
@@ -489,40 +302,15 @@ def export_mcap(result: SimulationResult, path: str | Path) -> Path:
             seq[topic] += 1
 
         if n_t:
-            put("/scene", times[0], _scene_msg(result, times[0]))
-        for k in range(n_t):
-            ns = times[k]
-            put("/reference", ns, _pose_msg(ns, ref[k][0], ref[k][1], 0.0))
+            put(SCENE_TOPIC, times[0], scene_msg(sc.obstacles, result.q_ref, times[0]))
+        for j in range(n_t):
+            ns = times[j]
+            put(REFERENCE_TOPIC, ns, msgs.reference(j))
             for i in range(n):
-                rid = i + 1
-                put(f"/robot_{rid}/pose", ns, _pose_msg(ns, *q[k][i], theta[k][i]))
-                put(
-                    f"/robot_{rid}/gps",
-                    ns,
-                    json.dumps(
-                        {
-                            "timestamp": _stamp(ns),
-                            "robot": rid,
-                            "available": gps[k][i],
-                            "mode": MODE_NAMES.get(mode[k][i], str(mode[k][i])),
-                        },
-                        separators=(",", ":"),
-                    ).encode(),
-                )
-                if not gps[k][i]:
-                    put(f"/robot_{rid}/estimate", ns, _pose_msg(ns, *belief[k][i], theta[k][i]))
-                anchors = np.flatnonzero(has[k, i])
-                if anchors.size:
-                    readings = [
-                        {
-                            "anchor": int(j) + 1,
-                            "measured": _finite(float(meas[k, i, j])),
-                            "filtered": _finite(float(filt[k, i, j])),
-                        }
-                        for j in anchors
-                    ]
-                    msg = {"timestamp": _stamp(ns), "robot": rid, "readings": readings}
-                    put(f"/robot_{rid}/ranges", ns, json.dumps(msg).encode())
+                for build, topic in zip(builders, robot_topics[i], strict=True):
+                    data = build(j, i)
+                    if data is not None:
+                        put(topic, ns, data)
         w.add_metadata(
             "avtflock",
             {
