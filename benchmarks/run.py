@@ -16,7 +16,18 @@ stopped by an address-space limit instead of the machine's OOM killer:
    baseline budget. It is skipped ("—") where its (N, N) arrays would not fit in
    ``--baseline-max-gb``.
 
-3. the end-to-end case (``e2e``) runs the README's large-swarm command as a user would,
+3. the safety case (``swarm+safety``, issue 13): the ``swarm`` case at N = 1 000 with
+   ``--set safety.enabled=true`` (the CBF safety filter), timed as above and reported beside
+   ``swarm`` 1 000 (target: a step costs ≤ 1.5× without the filter). The ratio is measured in
+   the same worker: calls with and without the filter alternate (A B B A ..., n/4 steps
+   each) so that both see the same load, the median over the rounds; the ratio of the two
+   table rows, measured minutes apart, is printed too. The worker then reruns the case
+   untimed for as many steps, recording every ``SAFETY_RECORD_DT`` s, for the true minimum
+   distance between two robots over the run against ``safety.min_distance`` (and the
+   closest approach to an obstacle, and how often the filter acted). The dense baseline has
+   no safety filter: not run for this case.
+
+4. the end-to-end case (``e2e``) runs the README's large-swarm command as a user would,
    ``avtflock run swarm --set robots.count=N --set simulation.duration=D --out TMP`` with
    figures and report (N = 10 000 for 20 s, and 100 000 for 1 s), in a fresh process: its
    wall time, CPU time and peak RSS (``ru_maxrss`` of that child, from ``os.wait4``) and
@@ -68,6 +79,11 @@ TARGETS = {
 E2E_RUNS = ((10_000, 20.0), (100_000, 1.0))
 """(robots, duration s) of the end-to-end runs; the first one has the issue-9 targets."""
 E2E_QUICK = ((100, 1.0),)
+SAFETY_N = 1_000
+SAFETY_RECORD_DT = 0.1
+"""s: sampling of the safety case's check run (5 steps at dt = 0.02 s; as ``paper``)."""
+SAFETY_COST_RATIO = 1.5
+CASES = ("paper", "swarm", "swarm+safety", "e2e")
 E2E_BEGIN, E2E_END = "<!-- e2e -->", "<!-- /e2e -->"
 
 
@@ -186,8 +202,73 @@ def _engine_job(spec: dict[str, Any]) -> dict[str, Any]:
     out["overhead_s"] = overhead
     out["warmup_wall_s"] = warm["wall_s"]
     out["rss_after_import_mb"] = rss_import
-    out["peak_rss_mb"] = _status_kb("VmHWM") / 1e3
+    out["peak_rss_mb"] = _status_kb("VmHWM") / 1e3  # before the check run's recording
+    if spec.get("paired_overrides") is not None:
+        out["paired"] = _paired_ratio(spec, dt, n_steps, seed, overhead)
+    if spec.get("check_record_dt"):
+        out["check"] = _safety_check(spec, dt, n_steps, seed)
     return out
+
+
+def _paired_ratio(
+    spec: dict[str, Any], dt: float, n_steps: int, seed: int, overhead: float
+) -> dict[str, Any]:
+    """The case against ``paired_overrides`` (the same case without the safety filter) in
+    this worker, alternating A B B A ... for ``pair_rounds`` rounds of n/4 steps each: the
+    ratio of their steps/s per round (loop only, as steps/s), and its median. Calls taken
+    side by side share the machine's load, which separate cases (minutes apart) do not."""
+    plain = {**spec, "overrides": spec["paired_overrides"]}
+
+    def timed(case: dict[str, Any], n: int) -> dict[str, Any]:
+        return _timed_simulate(_load(case["scenario"], _with_steps(case, dt, n)), seed)
+
+    timed(plain, spec["warm_steps"])  # the other configuration's first call
+    overhead_plain = timed(plain, 1)["wall_s"]
+    n = max(spec["min_steps"], n_steps // 4)
+    ratios, cpu_ratios = [], []
+    for k in range(spec.get("pair_rounds", 3)):
+        order = (spec, plain) if k % 2 == 0 else (plain, spec)
+        got = {id(case): timed(case, n) for case in order}
+        a, b = got[id(spec)], got[id(plain)]
+        rate_a = (n - 1) / max(a["wall_s"] - overhead, 1e-9)
+        rate_b = (n - 1) / max(b["wall_s"] - overhead_plain, 1e-9)
+        ratios.append(rate_b / rate_a)
+        cpu_ratios.append((a["cpu_over_wall"] * a["wall_s"]) / (b["cpu_over_wall"] * b["wall_s"]))
+    return {
+        "n_steps": n,
+        "ratios": ratios,
+        "ratio_median": float(np.median(ratios)),
+        "cpu_ratios": cpu_ratios,
+        "cpu_ratio_median": float(np.median(cpu_ratios)),
+    }
+
+
+def _safety_check(spec: dict[str, Any], dt: float, n_steps: int, seed: int) -> dict[str, Any]:
+    """The timed case again (untimed), recording every ``check_record_dt`` s: the true
+    minimum distance and obstacle clearance over the run, against the safety filter's bounds,
+    and its activity (counted over every step)."""
+    import avtflock
+
+    over = dict(spec["overrides"])
+    over["simulation.duration"] = n_steps * dt
+    over["simulation.record_dt"] = spec["check_record_dt"]
+    over["simulation.settle_time"] = 0.0
+    scenario = _load(spec["scenario"], over)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        m = avtflock.simulate(scenario, seed=seed).metrics
+    sf = scenario.safety
+    return {
+        "n_steps": scenario.n_steps,
+        "record_dt_s": spec["check_record_dt"],
+        "samples": m["samples"],
+        "min_distance_bound_m": sf.resolve_min_distance(scenario.flocking.d),
+        "obstacle_margin_m": sf.obstacle_margin,
+        "min_interrobot_distance_run_m": m.get("min_interrobot_distance_run_m"),
+        "min_obstacle_clearance_m": m.get("min_obstacle_clearance_m"),
+        "safety_active_fraction": m.get("safety_active_fraction"),
+        "safety_infeasible_count": m.get("safety_infeasible_count"),
+    }
 
 
 def _import_path() -> None:
@@ -410,6 +491,7 @@ class Case:
     overrides: dict[str, Any]
     engine_spec: dict[str, Any]
     baseline_spec: dict[str, Any]
+    no_baseline: str = ""  # why the baseline is not run for this case ("": it is)
     n: int = 0
     no_gps: int = 0
     unavailable: str = ""
@@ -569,6 +651,7 @@ def _targets(cases: list[Case]) -> list[str]:
     else:
         out.append("- swarm N = 100 000 ≥ 10 steps/s, < 2 GB: not measured")
     s1 = _find(cases, "swarm", 1_000)
+    out += _safety_targets(s1, _find(cases, "swarm+safety", SAFETY_N), verdict)
     if s1 and s100 and s1.engine.get("ok") and s100.engine.get("ok"):
         per1 = 1e6 / (s1.engine["steps_per_s"] * s1.n)
         per100 = 1e6 / (s100.engine["steps_per_s"] * s100.n)
@@ -586,6 +669,67 @@ def _targets(cases: list[Case]) -> list[str]:
             "- note: the swarm targets are for 10 % robots without GPS; this run had "
             + ", ".join(f"{100 * f:.1f} %" for f in sorted(fractions))
         )
+    return out
+
+
+def _safety_targets(plain: Case | None, safe: Case | None, verdict: Any) -> list[str]:
+    """The issue-13 lines: the filter's step cost against ``swarm`` at the same N, and the
+    true minimum distance of the check run against ``safety.min_distance``."""
+    head = f"- swarm N = {SAFETY_N:,} with the safety filter (issue 13)".replace(",", " ")
+    if not (safe and safe.engine.get("ok")):
+        return [f"{head}: not measured"]
+    out = []
+    rate = safe.engine["steps_per_s"]
+    pair = safe.engine.get("paired")
+    if pair:
+        ratio = pair["ratio_median"]
+        rounds = ", ".join(f"{r:.2f}" for r in pair["ratios"])
+        out.append(
+            f"{head}, step cost ≤ {SAFETY_COST_RATIO:g}× without it: "
+            f"{verdict(ratio <= SAFETY_COST_RATIO)} — {ratio:.2f}×, the median of "
+            f"{len(pair['ratios'])} rounds ({rounds}) of {pair['n_steps']} steps with and "
+            f"without the filter timed side by side in one worker (CPU time of the whole call "
+            f"{pair['cpu_ratio_median']:.2f}×)"
+        )
+    if plain and plain.engine.get("ok"):
+        ratio = plain.engine["steps_per_s"] / rate
+        whole = plain.engine["whole_call_steps_per_s"] / safe.engine["whole_call_steps_per_s"]
+
+        def cpu_per_step(e: dict[str, Any]) -> float:  # less sensitive to other load
+            return e["cpu_over_wall"] * e["wall_s"] / e["n_steps"]
+
+        cpu = cpu_per_step(safe.engine) / cpu_per_step(plain.engine)
+        lead = (
+            f"{head}: the table's two rows, minutes apart, give"
+            if pair
+            else f"{head}, step cost ≤ {SAFETY_COST_RATIO:g}× without it: "
+            f"{verdict(ratio <= SAFETY_COST_RATIO)} —"
+        )
+        out.append(
+            f"{lead} {ratio:.2f}× ({_fmt(rate)} steps/s against "
+            f"{_fmt(plain.engine['steps_per_s'])}; whole call {whole:.2f}×, CPU time per step "
+            f"of the whole call {cpu:.2f}×)"
+        )
+    elif not pair:
+        out.append(
+            f"{head}, step cost ≤ {SAFETY_COST_RATIO:g}× without it: not measured (no "
+            f"`swarm` {_fmt(SAFETY_N, 6)} case in this run; {_fmt(rate)} steps/s)"
+        )
+    c = safe.engine.get("check") or {}
+    d_min, bound = c.get("min_interrobot_distance_run_m"), c.get("min_distance_bound_m")
+    if d_min is None or bound is None:
+        out.append(f"{head}, true minimum distance ≥ safety.min_distance: not measured")
+        return out
+    clear = c.get("min_obstacle_clearance_m")
+    active = c.get("safety_active_fraction")
+    out.append(
+        f"{head}, true minimum distance ≥ safety.min_distance: {verdict(d_min >= bound)} — "
+        f"closest two robots {_fmt(d_min)} m against D = {_fmt(bound)} m over "
+        f"{c['n_steps']} steps ({c['samples']} samples, every {c['record_dt_s']:g} s); "
+        f"closest to an obstacle {_fmt(clear)} m (margin {_fmt(c.get('obstacle_margin_m'))} m); "
+        f"filter active at {_fmt(100 * active if active is not None else None)} % of "
+        f"robot-steps, infeasible at {c.get('safety_infeasible_count')}"
+    )
     return out
 
 
@@ -664,7 +808,14 @@ def _markdown(cases: list[Case], args: argparse.Namespace, started: str) -> str:
         f"exceed {args.baseline_max_gb:g} GB. *speed-up*: steps/s over baseline steps/s. "
         "Paper: the full run (`simulation.record_dt` as in the scenario), "
         f"{_calls(1 if args.quick else args.repeat)}; swarm: "
-        "`simulation.record_dt` = duration (two samples), so that recording does not dominate.",
+        "`simulation.record_dt` = duration (two samples), so that recording does not dominate"
+        + (
+            f"; swarm+safety: the same with `safety.enabled = true` (no baseline: it has no "
+            f"safety filter), then an untimed check run of as many steps recording every "
+            f"{SAFETY_RECORD_DT:g} s (the minimum distance is over those samples)."
+            if any(c.label == "swarm+safety" for c in cases)
+            else "."
+        ),
         "",
         "Targets (issue 3):",
         "",
@@ -749,6 +900,33 @@ def _cases(args: argparse.Namespace) -> list[Case]:
                     },
                 )
             )
+    if "swarm+safety" in args.cases:
+        over = {"robots.count": SAFETY_N, **dict(args.set), "safety.enabled": True}
+        engine = {
+            "kind": "engine",
+            "scenario": args.swarm_scenario,
+            "overrides": over,
+            "seed": seed,
+            "record_once": True,
+            "warm_steps": 8 if quick else 16,
+            "budget_s": 1.0 if quick else args.seconds,
+            "min_steps": 5,
+            "max_steps": 200_000,
+            "check_record_dt": SAFETY_RECORD_DT,
+            # the same case without the filter, timed side by side with it (the ratio)
+            "paired_overrides": {k: v for k, v in over.items() if k != "safety.enabled"},
+            "pair_rounds": 1 if quick else 3,
+        }
+        cases.append(
+            Case(
+                label="swarm+safety",
+                scenario=args.swarm_scenario,
+                overrides=over,
+                engine_spec=engine,
+                baseline_spec={},
+                no_baseline="the dense baseline has no safety filter",
+            )
+        )
     return cases
 
 
@@ -765,10 +943,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="tiny step counts (smoke test)")
     ap.add_argument(
         "--cases",
-        default="paper,swarm,e2e",
+        default=",".join(CASES),
         type=lambda s: [x.strip() for x in s.split(",") if x.strip()],
-        help="comma-separated subset of paper,swarm,e2e (default all; e2e alone updates only "
-        "the end-to-end section of the results)",
+        help=f"comma-separated subset of {','.join(CASES)} (default all; swarm+safety: swarm "
+        f"at N = {SAFETY_N} with the safety filter, beside swarm {SAFETY_N}; e2e alone updates "
+        "only the end-to-end section of the results)",
     )
     ap.add_argument(
         "--sizes",
@@ -782,7 +961,7 @@ def main(argv: list[str] | None = None) -> int:
         default=[],
         type=_parse_set,
         metavar="KEY=VALUE",
-        help="extra override for the swarm cases (repeatable)",
+        help="extra override for the swarm cases, swarm+safety included (repeatable)",
     )
     ap.add_argument("--seconds", type=float, default=20.0, help="engine budget per swarm size")
     ap.add_argument("--baseline-seconds", type=float, default=10.0, help="baseline budget")
@@ -804,9 +983,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.worker:
         _worker(args.worker)
         return 0
-    unknown = set(args.cases) - {"paper", "swarm", "e2e"}
+    unknown = set(args.cases) - set(CASES)
     if unknown:
-        ap.error(f"--cases: unknown {sorted(unknown)} (use paper, swarm, e2e)")
+        ap.error(f"--cases: unknown {sorted(unknown)} (use {', '.join(CASES)})")
     if args.mem_limit_gb is None:
         avail = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_AVPHYS_PAGES") / 1e9
         args.mem_limit_gb = max(2.0, min(12.0, 0.6 * avail))
@@ -824,7 +1003,9 @@ def main(argv: list[str] | None = None) -> int:
         case.engine = _run_worker(case.engine_spec, args.mem_limit_gb, timeout)
         print(f"[bench]   {_brief(case.engine)}", file=sys.stderr, flush=True)
         need = _bytes_gb(case.n)
-        if need > args.baseline_max_gb:
+        if case.no_baseline:
+            case.baseline = {"ok": False, "skipped": True, "error": f"not run: {case.no_baseline}"}
+        elif need > args.baseline_max_gb:
             case.baseline = {
                 "ok": False,
                 "skipped": True,

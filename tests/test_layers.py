@@ -18,6 +18,8 @@ units of strictly lower layers, or modules of its own package)::
     4  io/                    TOML config, built-in scenarios, run directories, export
     5  experiments/           sweeps and comparisons
     6  viz/                   figures, animation, report
+    6.5  envs/                reinforcement learning: the PettingZoo environment and its
+                              Gymnasium single-robot wrapper (the rl extra)
     7  cli                    the command line
     8  __init__               the curated public API
 """
@@ -43,6 +45,7 @@ LAYERS = {
     "io": 4,
     "experiments": 5,
     "viz": 6,
+    "envs": 6.5,
     "cli": 7,
     "__init__": 8,
 }

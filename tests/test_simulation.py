@@ -144,3 +144,12 @@ def test_set_gps_cuts_and_restores_a_robot():
     assert fresh.gps[0] and not fresh.gps[5]
     with pytest.raises(RuntimeError, match="sense"):
         _ = Simulation(scenario, seed=0).belief
+
+
+def test_heading_and_mode_after_sense():
+    scenario = _short()
+    ref = simulate(scenario, seed=0)
+    sim = Simulation(scenario, seed=0)
+    sim.sense()
+    np.testing.assert_array_equal(sim.heading, ref.theta[0])
+    np.testing.assert_array_equal(sim.mode, ref.mode[0])

@@ -3,16 +3,17 @@ exit code 1 when a run fails, 130 on Ctrl-C)."""
 
 from __future__ import annotations
 
+import tomllib
 import warnings
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 from rich.table import Table
 
 from avtflock.cli._common import _fail, _parse_sets, err, out
 from avtflock.cli._errors import _run_runs
-from avtflock.io.config import ScenarioWarning
+from avtflock.io.config import ScenarioWarning, parse_value
 from avtflock.sim.scenario import ESTIMATOR_KINDS
 
 if TYPE_CHECKING:  # the sweep machinery is imported when a command needs it
@@ -127,6 +128,39 @@ def _floats(option: str, text: str) -> list[float]:
     return out
 
 
+def _grid_values(text: str) -> list[Any]:
+    """``V1,V2,...`` of ``--grid KEY=V1,V2`` as values: a TOML array's items if ``[V1,V2]``
+    parses (``true,false``, ``0.02,0.05``, ``[4, 5],[6]``), else the items between commas
+    outside brackets, each as a ``--set`` value (bare words as strings)."""
+    try:
+        return list(tomllib.loads(f"v = [{text}]")["v"])
+    except tomllib.TOMLDecodeError:
+        pass
+    items, depth, start = [], 0, 0
+    for i, ch in enumerate(text + ","):
+        depth += (ch in "[{") - (ch in "]}")
+        if ch == "," and depth <= 0:
+            items.append(text[start:i].strip())
+            start = i + 1
+    if not all(items):
+        _fail(f"--grid {text!r}: expected comma-separated values without empty items")
+    return [parse_value(item) for item in items]
+
+
+def _parse_grid(grids: list[str] | None) -> dict[str, list[Any]]:
+    """``--grid KEY=V1,V2`` (repeatable) as ``{KEY: [V1, V2]}``, or one line and exit 2."""
+    out: dict[str, list[Any]] = {}
+    for item in grids or []:
+        key, sep, values = item.partition("=")
+        key = key.strip()
+        if not sep or not key or not values.strip():
+            _fail(f"--grid {item!r}: expected dotted.key=v1,v2, e.g. safety.enabled=true,false")
+        if key in out:
+            _fail(f"--grid {key}: given twice (one --grid per key, its values comma-separated)")
+        out[key] = _grid_values(values.strip())
+    return out
+
+
 _COMPARE_OPTIONS = {
     "estimators:": "--estimators:",
     "seeds:": "--seeds:",
@@ -143,9 +177,10 @@ def _option_names(message: str) -> str:
     for name, option in _COMPARE_OPTIONS.items():
         if message.startswith(name):
             return option + message.removeprefix(name)
-    if message.startswith('overrides."'):
-        key, _, rest = message.removeprefix('overrides."').partition('"')
-        return f"--set {key}{rest}"
+    for name, option in (('overrides."', "--set"), ('grid."', "--grid")):
+        if message.startswith(name):
+            key, _, rest = message.removeprefix(name).partition('"')
+            return f"{option} {key}{rest}"
     return message
 
 
@@ -182,6 +217,16 @@ def compare(
         list[str] | None,
         typer.Option("--set", help="Override a scenario key: dotted.key=value (repeatable)."),
     ] = None,
+    grids: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--grid",
+            metavar="KEY=V1,V2",
+            help="Cross a scenario key's values with the estimators, e.g. "
+            "safety.enabled=true,false: one table row per estimator and value (repeatable: "
+            "every combination). The noise sweep and the error figure use the first value.",
+        ),
+    ] = None,
     workers: Annotated[
         int | None,
         typer.Option(help="Worker processes (default: all cores; 1: in this process)."),
@@ -192,6 +237,11 @@ def compare(
     Writes compare.md, compare.csv, rmse_vs_noise.csv, error_vs_time.png, rmse_vs_noise.png
     and the two sweep directories (estimators/, noise/). Rerun the same command to resume.
     Exit codes: 0 done, 1 a run failed, 2 bad input, 130 interrupted.
+
+    --grid safety.enabled=true,false: each estimator with and without the safety
+    filter, one row each; runs with the filter add its columns (closest two robots
+    over the run, filter active, infeasible, runs closer than safety.min_distance
+    or inside an obstacle).
     """
     from rich.markup import escape
 
@@ -204,6 +254,7 @@ def compare(
     kinds = _split("--estimators", estimators)
     levels = _floats("--noise-levels", noise_levels)
     overrides = _parse_sets(sets)
+    grid = _parse_grid(grids)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", ScenarioWarning)
         try:
@@ -215,15 +266,17 @@ def compare(
                 noise_seeds=noise_seeds,
                 timeseries_seeds=timeseries_seeds,
                 overrides=overrides,
+                grid=grid,
             )
         except SweepError as exc:
             _fail(escape(_option_names(str(exc))))
     for message in dict.fromkeys(str(w.message) for w in caught):
         err.print(f"[yellow]warning:[/] {escape(message)}", soft_wrap=True)
     out_path = _kept_dir(out_dir, Path("results") / f"compare-{Path(scenario).stem}")
+    cells = len(plan.cells)
     label = (
-        f"{len(plan.estimators)} estimators × {len(plan.seeds)} seeds, then "
-        f"{len(plan.noise_levels)} σ × {len(plan.noise_seeds)} seeds"
+        f"{len(plan.estimators)} estimators{f' × {cells} grid cells' * bool(grid)} × "
+        f"{len(plan.seeds)} seeds, then {len(plan.noise_levels)} σ × {len(plan.noise_seeds)} seeds"
     )
     bar = SweepProgressBar(console=err, description=label)
 
@@ -235,12 +288,15 @@ def compare(
     result = _run_runs(bar, out_path, compare)
     files = [*result.files, *save_compare_figures(result)]  # the tables, then the figures
     header, rows = table_cells(result)
-    # One column per estimator: fits a terminal better than one column per metric.
+    # One column per estimator (and grid cell, its values under the name): fits a terminal
+    # better than one column per metric.
     table = Table(title=f"{Path(scenario).stem}: {len(plan.seeds)} seeds, mean ± 95 % CI")
     table.add_column("metric")
+    n_keys = 1 + len(plan.grid)
     for r in rows:
-        table.add_column(escape(r[0]), overflow="fold")
-    for j, h in enumerate(header[1:], start=1):
+        cell = [f"{k}={v}" for k, v in zip(header[1:n_keys], r[1:n_keys], strict=True)]
+        table.add_column(escape("\n".join([r[0], *cell])), overflow="fold")
+    for j, h in enumerate(header[n_keys:], start=n_keys):
         table.add_row(escape(h), *(escape(r[j]) for r in rows))
     out.print(table)
     out.print(

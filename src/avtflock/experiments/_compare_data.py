@@ -7,7 +7,8 @@ reruns one sweep run in this process; :func:`write_timeseries` and :func:`read_t
 keep its arrays in ``timeseries/<id>.npz`` (a missing, truncated, corrupt or older file reads
 as None: the run is done again). :func:`figure_data` turns the series and the RMSE-vs-noise
 table into the arrays of both figures (:class:`CompareFigureData`), which
-:func:`avtflock.viz.compare_figures.save_compare_figures` draws.
+:func:`avtflock.viz.compare_figures.save_compare_figures` draws; :func:`plan_figure_data`
+does so for a comparison's plan (the runs of the grid's first cell, with the titles).
 """
 
 from __future__ import annotations
@@ -24,13 +25,22 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from avtflock.experiments._compare_grid import (
+    ESTIMATOR_KEY,
+    NOISE_KEY,
+    in_cell,
+    seed_text,
+)
+from avtflock.experiments.sweep_spec import point_label
+from avtflock.experiments.sweep_tables import aggregate
 from avtflock.io.config import ScenarioWarning, validate_config
 from avtflock.io.staging import atomic_file
 from avtflock.sim.engine import simulate
 from avtflock.sim.metrics import crlb_series, posterior_crlb_series
 
 if TYPE_CHECKING:
-    from avtflock.experiments.sweep import SweepRun
+    from avtflock.experiments.compare import ComparePlan
+    from avtflock.experiments.sweep import SweepResult, SweepRun
 
 TIMESERIES_FORMAT = "avtflock-compare-timeseries"
 TIMESERIES_FORMAT_VERSION = 2  # 2: with the posterior CRLB
@@ -206,4 +216,67 @@ def figure_data(
         rmse_crlb=rmse_bounds[0],
         rmse_posterior_crlb=rmse_bounds[1],
         rmse_title=titles[1],
+    )
+
+
+def group_stats(
+    rows: Sequence[Mapping[str, Any]], key: str, columns: Sequence[str]
+) -> dict[Any, dict[str, dict[str, float]]]:
+    """Per value of ``key`` and column: n, mean and its Student-t 95 % interval (lo, hi)."""
+    out: dict[Any, dict[str, dict[str, float]]] = {}
+    for a in aggregate(rows, [key], columns):
+        lo = a["mean"] - a["ci95"]
+        hi = a["mean"] + a["ci95"]
+        out.setdefault(a[key], {})[a["metric"]] = {
+            "n": a["n"],
+            "mean": a["mean"],
+            "ci95": a["ci95"],
+            "lo": lo,
+            "hi": hi,
+        }
+    return out
+
+
+def plan_figure_data(
+    plan: ComparePlan,
+    series: Mapping[str, Mapping[str, NDArray[Any]]],
+    noise_rows: Sequence[Mapping[str, Any]],
+    noise_sweep: SweepResult,
+    ids: Sequence[int],
+) -> CompareFigureData:
+    """The numbers of both figures for robots ``ids``, from the time series (by run id) of
+    the plan's time-series runs, the RMSE-vs-noise table and the noise sweep's runs."""
+    # Error vs time: mean over the time-series seeds, per estimator; CRLB: mean over all
+    # (of the grid's first cell, as the noise sweep).
+    cell = plan.figure_cell
+    ts_runs = [r for r in plan.timeseries_runs if in_cell(r.point, cell)]
+    runs = {
+        kind: [series[r.run_id] for r in ts_runs if r.point[ESTIMATOR_KEY] == kind]
+        for kind in plan.estimators
+    }
+    levels = list(plan.noise_levels)
+    # The CRLB depends on the geometry only: pooled over the runs of every estimator.
+    pooled_bounds = []
+    for metric in ("crlb_rmse_m", "posterior_crlb_rmse_m"):
+        cols = [f"{metric}.{i}" for i in ids]
+        pooled = group_stats(noise_sweep.rows, NOISE_KEY, cols)
+        b_mean = np.array([[pooled[s][c]["mean"] for c in cols] for s in levels], dtype=float)
+        b_ci = np.array([[pooled[s][c]["ci95"] for c in cols] for s in levels], dtype=float)
+        pooled_bounds.append((b_mean, b_ci) if np.isfinite(b_mean).any() else None)
+    name, n, ns = Path(plan.scenario).stem, len(plan.seeds), len(plan.noise_seeds)
+    if cell:
+        name += f" ({point_label(cell)})"
+    error_title = (
+        f"{name}: position error of GPS-denied robots, mean over "
+        f"{seed_text(plan.timeseries_seeds)} (of {n} seed{'s' * (n > 1)}); "
+        "CRLB dashed, posterior CRLB dotted (means over the same runs)"
+    )
+    rmse_title = (
+        f"{name}: position RMSE vs range noise, mean ± 95 % CI over "
+        f"{ns} seed{'s' * (ns > 1)}; CRLB dashed, posterior CRLB dotted (pooled over estimators)"
+    )
+    bound, posterior_bound = pooled_bounds
+    titles = (error_title, rmse_title)
+    return figure_data(
+        runs, noise_rows, levels, ids, rmse_bounds=(bound, posterior_bound), titles=titles
     )

@@ -14,10 +14,20 @@ stopped and never loses a finished run) and a few in-process reruns for the time
                         of the first ``timeseries_seeds`` seeds of each estimator (id = the
                         sweep run's id)
       compare.md        the tables below, with their definitions
-      compare.csv       one row per estimator: mean and 95 % interval of each main metric
+      compare.csv       one row per estimator (with a grid: per estimator and combination of
+                        the grid's values): mean and 95 % interval of each main metric
       rmse_vs_noise.csv one row per (σ, estimator): position RMSE and both bounds per robot
       error_vs_time.png position error vs time per estimator, with the CRLB and posterior CRLB
       rmse_vs_noise.png position RMSE vs range noise σ per estimator, with both bounds
+
+A grid (``grid={"safety.enabled": [True, False]}``, ``avtflock compare --grid``) crosses
+scenario keys with the estimators in the estimator sweep: each estimator × combination is a
+row of the table, with its own cost per step (the time-series reruns cover every
+combination); the noise sweep and the error-vs-time figure use the first value of each key.
+When the safety filter was on in some run, the table has the safety columns (the closest two
+robots over the whole run, ``safety_active_fraction``, ``safety_infeasible_count``, the runs
+closer than ``safety.min_distance`` and inside an obstacle; the filter's own metrics are NaN
+in the rows where it was off).
 
 :func:`run_compare` writes the tables and ``compare.md`` and computes the numbers of the two
 figures (``CompareResult.figure_data``); it draws nothing. The PNGs are drawn from them by
@@ -36,7 +46,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -45,10 +55,32 @@ from numpy.typing import NDArray
 
 from avtflock.experiments._compare_data import (
     CompareFigureData,
-    figure_data,
+    plan_figure_data,
     read_timeseries,
     run_timeseries,
     write_timeseries,
+)
+from avtflock.experiments._compare_grid import (
+    COLLISION_RUNS,
+    ESTIMATOR_KEY,
+    INSIDE_RUNS,
+    NOISE_KEY,
+    SAFETY_FLAG,
+    SAFETY_METRICS,
+    CompareError,
+    cell_key,
+    cell_text,
+    cells,
+    check_estimators,
+    check_grid,
+    check_noise_levels,
+    check_seeds,
+    first_cell,
+    grid_text,
+    safety_counts,
+    safety_shown,
+    scenario_source,
+    seed_text,
 )
 from avtflock.experiments.sweep import (
     ProgressCallback,
@@ -63,11 +95,8 @@ from avtflock.experiments.sweep import (
     run_sweep,
     write_csv,
 )
-from avtflock.io.config import builtin_scenarios
 from avtflock.sim.scenario import ESTIMATOR_KINDS
 
-ESTIMATOR_KEY = "estimator.kind"
-NOISE_KEY = "sensors.range.noise_std"
 DEFAULT_SEEDS = 20
 DEFAULT_NOISE_LEVELS = (0.02, 0.05, 0.1)
 DEFAULT_TIMESERIES_SEEDS = 3
@@ -93,74 +122,6 @@ BROKEN = "flock_broken"
 Z95 = 1.959963984540054  # standard normal 97.5 % quantile (Wilson interval)
 
 
-class CompareError(SweepError):
-    """An invalid comparison option; the message is one line naming it (nothing has run)."""
-
-
-# ---------------------------------------------------------------- validation
-
-
-def _seeds(value: Any, name: str) -> list[int]:
-    hint = "a count (20: seeds 0..19) or a list of distinct seeds >= 0"
-    if isinstance(value, bool):
-        raise CompareError(f"{name}: expected {hint} (got {value!r})")
-    if isinstance(value, int):
-        if value < 1:
-            raise CompareError(f"{name}: need at least 1 seed (got {value})")
-        return list(range(value))
-    if isinstance(value, Sequence) and not isinstance(value, str) and value:
-        seeds = list(value)
-        if all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds):
-            if len(set(seeds)) == len(seeds):
-                return seeds
-    raise CompareError(f"{name}: expected {hint} (got {value!r})")
-
-
-def _estimators(value: Sequence[str] | None) -> tuple[str, ...]:
-    allowed = ", ".join(ESTIMATOR_KINDS)
-    if value is None:
-        return ESTIMATOR_KINDS
-    names = [value] if isinstance(value, str) else list(value)
-    if not names:
-        raise CompareError(f"estimators: empty list (allowed: {allowed})")
-    for name in names:
-        if name not in ESTIMATOR_KINDS:
-            raise CompareError(f"estimators: {name!r} is not an estimator (allowed: {allowed})")
-    if len(set(names)) != len(names):
-        dup = next(n for n in names if names.count(n) > 1)
-        raise CompareError(f"estimators: {dup!r} appears twice")
-    return tuple(names)
-
-
-def _noise_levels(value: Sequence[float]) -> tuple[float, ...]:
-    levels = list(value)
-    if not levels:
-        raise CompareError("noise_levels: empty list (range-noise σ values in m, each > 0)")
-    out = []
-    for v in levels:
-        ok = isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) and v > 0
-        if not ok:
-            raise CompareError(f"noise_levels: {v!r} is not a range-noise σ (a number > 0, m)")
-        out.append(float(v))
-    if len(set(out)) != len(out):
-        dup = next(v for v in out if out.count(v) > 1)
-        raise CompareError(f"noise_levels: {dup:g} appears twice")
-    return tuple(out)
-
-
-def _scenario_source(scenario: str | Path) -> str:
-    name = str(scenario)
-    if name in builtin_scenarios():
-        return name
-    path = Path(name).expanduser()
-    if path.is_dir():
-        raise CompareError(f"scenario: {name!r} is a directory, not a scenario file")
-    if not path.is_file():
-        known = ", ".join(builtin_scenarios())
-        raise CompareError(f"scenario: {name!r} is neither a built-in ({known}) nor a file")
-    return str(path.resolve())
-
-
 @dataclass(frozen=True)
 class ComparePlan:
     """A validated comparison: its two sweep plans and which runs get a time series."""
@@ -174,10 +135,24 @@ class ComparePlan:
     overrides: dict[str, Any]
     estimators_plan: SweepPlan
     noise_plan: SweepPlan
+    grid: dict[str, list[Any]] = field(default_factory=dict)
+    """Scenario keys crossed with the estimators (``--grid``): key → values."""
+
+    @property
+    def cells(self) -> list[dict[str, Any]]:
+        """The grid's combinations of values, first key outermost (``[{}]`` without a grid):
+        each estimator × cell is a row of the table."""
+        return cells(self.grid)
+
+    @property
+    def figure_cell(self) -> dict[str, Any]:
+        """The cell of the noise sweep and the figures: every grid key's first value."""
+        return first_cell(self.grid)
 
     @property
     def timeseries_runs(self) -> tuple[SweepRun, ...]:
-        """The estimator sweep's runs whose time series the error figure needs."""
+        """The estimator sweep's runs rerun for their time series (every cell: its cost per
+        step; the error figure uses those of :attr:`figure_cell`)."""
         return tuple(r for r in self.estimators_plan.runs if r.seed in self.timeseries_seeds)
 
     @property
@@ -195,6 +170,7 @@ def load_compare(
     noise_seeds: int | Sequence[int] | None = None,
     timeseries_seeds: int = DEFAULT_TIMESERIES_SEEDS,
     overrides: Mapping[str, Any] | None = None,
+    grid: Mapping[str, Sequence[Any]] | None = None,
 ) -> ComparePlan:
     """Validate a comparison without running it (parameters: :func:`run_compare`).
 
@@ -202,14 +178,14 @@ def load_compare(
     ------
     CompareError
         One line naming the option (estimators, seeds, noise_levels, noise_seeds,
-        timeseries_seeds, overrides, scenario) and what is allowed; scenario and override
-        values are checked like a sweep's (a 1-step probe run of every grid point).
+        timeseries_seeds, overrides, grid, scenario) and what is allowed; scenario, override
+        and grid values are checked like a sweep's (a 1-step probe run of every grid point).
     """
-    source = _scenario_source(scenario)
-    kinds = _estimators(estimators)
-    seed_list = _seeds(seeds, "seeds")
-    levels = _noise_levels(noise_levels)
-    noise_list = seed_list if noise_seeds is None else _seeds(noise_seeds, "noise_seeds")
+    source = scenario_source(scenario)
+    kinds = check_estimators(estimators)
+    seed_list = check_seeds(seeds, "seeds")
+    levels = check_noise_levels(noise_levels)
+    noise_list = seed_list if noise_seeds is None else check_seeds(noise_seeds, "noise_seeds")
     if isinstance(timeseries_seeds, bool) or not isinstance(timeseries_seeds, int):
         raise CompareError(f"timeseries_seeds: expected a count >= 1 (got {timeseries_seeds!r})")
     if timeseries_seeds < 1:
@@ -220,9 +196,16 @@ def load_compare(
             f"overrides: {ESTIMATOR_KEY} is what compare varies; choose them with --estimators "
             f"(allowed: {', '.join(ESTIMATOR_KINDS)})"
         )
-    main = {"scenario": source, "seeds": seed_list, "set": sets, "grid": {ESTIMATOR_KEY: kinds}}
-    # The noise sweep sets σ itself: an override of σ applies to the estimator sweep only.
-    noise_sets = {k: v for k, v in sets.items() if k != NOISE_KEY}
+    swept = check_grid(grid, sets, ESTIMATOR_KEY)
+    main = {
+        "scenario": source,
+        "seeds": seed_list,
+        "set": sets,
+        "grid": {ESTIMATOR_KEY: list(kinds), **swept},
+    }
+    # The noise sweep sets σ itself: an override of σ applies to the estimator sweep only;
+    # it runs the first cell of the grid.
+    noise_sets = {k: v for k, v in {**sets, **first_cell(swept)}.items() if k != NOISE_KEY}
     noise = {
         "scenario": source,
         "seeds": noise_list,
@@ -246,6 +229,7 @@ def load_compare(
         overrides=sets,
         estimators_plan=main_plan,
         noise_plan=noise_plan,
+        grid=swept,
     )
 
 
@@ -271,55 +255,56 @@ def _robot_ids(rows: Sequence[Mapping[str, Any]]) -> list[str]:
     return sorted(ids, key=int)
 
 
-def _group_stats(
-    rows: Sequence[Mapping[str, Any]], key: str, columns: Sequence[str]
-) -> dict[Any, dict[str, dict[str, float]]]:
-    """Per value of ``key`` and column: n, mean and its Student-t 95 % interval (lo, hi)."""
-    out: dict[Any, dict[str, dict[str, float]]] = {}
-    for a in aggregate(rows, [key], columns):
-        lo = a["mean"] - a["ci95"]
-        hi = a["mean"] + a["ci95"]
-        out.setdefault(a[key], {})[a["metric"]] = {
-            "n": a["n"],
-            "mean": a["mean"],
-            "ci95": a["ci95"],
-            "lo": lo,
-            "hi": hi,
-        }
-    return out
-
-
-def _table_columns(ids: Sequence[str]) -> list[tuple[str, str]]:
+def _table_columns(ids: Sequence[str], safety: bool = False) -> list[tuple[str, str]]:
     cols = [(f"{head}.{i}", label.format(i)) for head, label in PER_ROBOT_METRICS for i in ids]
-    return cols + list(SCALAR_METRICS)
+    return cols + list(SCALAR_METRICS) + (list(SAFETY_METRICS) if safety else [])
 
 
 def estimator_table(
-    result: SweepResult, ids: Sequence[str], costs: Mapping[str, Sequence[float]] | None = None
+    result: SweepResult,
+    ids: Sequence[str],
+    costs: Mapping[str, Sequence[float]] | None = None,
+    grid_keys: Sequence[str] = (),
+    runs: Sequence[SweepRun] = (),
 ) -> list[dict[str, Any]]:
-    """``compare.csv``: one row per estimator of the estimator sweep (statistics: module doc).
+    """``compare.csv``: one row per estimator of the estimator sweep, or per estimator and
+    cell of the grid ``grid_keys`` (statistics: module doc).
 
-    Columns: ``estimator``, ``n_seeds``, then per metric ``<metric>_mean``, ``_lo``, ``_hi``
-    (per-robot metrics for the robots ``ids``), ``flock_broken_runs``,
-    ``flock_broken_fraction``, ``_lo``, ``_hi``, ``cost_per_step_us_median``, ``_min``,
-    ``_max`` (from ``costs``: estimator → µs per step of some runs; NaN without).
+    Columns: ``estimator``, the grid keys (their values), ``n_seeds``, then per metric
+    ``<metric>_mean``, ``_lo``, ``_hi`` (per-robot metrics for the robots ``ids``; with the
+    safety filter on in some run also ``min_interrobot_distance_run_m``,
+    ``safety_active_fraction`` and ``safety_infeasible_count`` — NaN for the rows without
+    it — and ``collision_runs``, ``inside_obstacle_runs``: runs closer than D =
+    ``safety.min_distance``, runs inside an obstacle; D read from ``runs``, the sweep's runs),
+    ``flock_broken_runs``, ``flock_broken_fraction``, ``_lo``, ``_hi``,
+    ``cost_per_step_us_median``, ``_min``, ``_max`` (from ``costs``: estimator — with a grid
+    the row's key, :func:`~avtflock.experiments._compare_grid.cell_key` — → µs per step of
+    some runs; NaN without).
     """
     rows = result.rows
-    columns = [c for c, _ in _table_columns(ids)]
-    stats = _group_stats(rows, ESTIMATOR_KEY, columns)
+    keys = list(grid_keys)
+    safety = safety_shown(rows)
+    columns = [c for c, _ in _table_columns(ids, safety)]
+    groups: dict[str, list[dict[str, Any]]] = {}
+    for r in rows:
+        groups.setdefault(cell_key(r[ESTIMATOR_KEY], r, keys), []).append(r)
     table = []
-    for kind in dict.fromkeys(r[ESTIMATOR_KEY] for r in rows):
-        members = [r for r in rows if r[ESTIMATOR_KEY] == kind]
-        row: dict[str, Any] = {"estimator": kind, "n_seeds": len(members)}
-        for col in columns:
-            s = stats[kind][col]
-            row[f"{col}_mean"], row[f"{col}_lo"], row[f"{col}_hi"] = s["mean"], s["lo"], s["hi"]
+    for key, members in groups.items():
+        first = members[0]
+        row: dict[str, Any] = {"estimator": first[ESTIMATOR_KEY]}
+        row.update({k: first.get(k) for k in keys})
+        row["n_seeds"] = len(members)
+        for a in aggregate(members, [], columns):
+            col, mean, ci = a["metric"], a["mean"], a["ci95"]
+            row[f"{col}_mean"], row[f"{col}_lo"], row[f"{col}_hi"] = mean, mean - ci, mean + ci
+        if safety:
+            row.update(safety_counts(members, runs))
         broken = [r.get(BROKEN) for r in members if isinstance(r.get(BROKEN), bool)]
         k = sum(broken)
         row["flock_broken_runs"] = k
         row["flock_broken_fraction"] = k / len(broken) if broken else math.nan
         row["flock_broken_lo"], row["flock_broken_hi"] = wilson_interval(k, len(broken))
-        cost = list((costs or {}).get(kind, ()))
+        cost = list((costs or {}).get(key, ()))
         row[f"{COST}_median"] = float(np.median(cost)) if cost else math.nan
         row[f"{COST}_min"] = min(cost) if cost else math.nan
         row[f"{COST}_max"] = max(cost) if cost else math.nan
@@ -392,6 +377,7 @@ def run_compare(
     noise_seeds: int | Sequence[int] | None = None,
     timeseries_seeds: int = DEFAULT_TIMESERIES_SEEDS,
     overrides: Mapping[str, Any] | None = None,
+    grid: Mapping[str, Sequence[Any]] | None = None,
     workers: int | None = None,
     progress: ProgressCallback | None = None,
 ) -> CompareResult:
@@ -405,7 +391,7 @@ def run_compare(
     ----------
     scenario : str, Path or ComparePlan
         Built-in name or scenario file; or :func:`load_compare`'s plan (then the options
-        from ``estimators`` to ``overrides`` are taken from the plan).
+        from ``estimators`` to ``grid`` are taken from the plan).
     estimators : sequence of str, optional
         Names from :data:`avtflock.sim.scenario.ESTIMATOR_KINDS` (default: all of them).
     seeds : int or sequence of int
@@ -423,6 +409,12 @@ def run_compare(
     overrides : mapping, optional
         ``dotted.key: value`` applied to every run (not ``estimator.kind``; an override of
         ``sensors.range.noise_std`` applies to the estimator sweep, the noise sweep sets σ).
+    grid : mapping, optional
+        ``dotted.key: [values]`` crossed with the estimators (e.g. ``{"safety.enabled":
+        [True, False]}``): each estimator × combination of values is a row of the table, and
+        the time-series reruns (the µs/step column) cover every combination. The noise sweep
+        and the error-vs-time figure use the first value of each key. Not ``estimator.kind``
+        nor a key of ``overrides``.
     workers : int, optional
         Worker processes of the sweeps (default: all cores; 1: in this process).
     progress : callable(done, total), optional
@@ -453,6 +445,7 @@ def run_compare(
             noise_seeds=noise_seeds,
             timeseries_seeds=timeseries_seeds,
             overrides=overrides,
+            grid=grid,
         )
     if workers is not None and (isinstance(workers, bool) or workers < 1):
         raise CompareError(f"workers: need at least 1 (got {workers})")
@@ -510,11 +503,12 @@ def run_compare(
     main, noise = sweeps
     ids = _robot_ids(main.rows)
     shown = ids[:MAX_ROBOTS_SHOWN]
+    keys = list(plan.grid)
     costs: dict[str, list[float]] = {}
     for run in ts_runs:
         cost = float(series[run.run_id]["cost_per_step_us"])
-        costs.setdefault(run.point[ESTIMATOR_KEY], []).append(cost)
-    table = estimator_table(main, shown, costs)
+        costs.setdefault(cell_key(run.point[ESTIMATOR_KEY], run.point, keys), []).append(cost)
+    table = estimator_table(main, shown, costs, keys, plan.estimators_plan.runs)
     ntable = noise_table(noise, shown)
     md = out / "compare.md"
     csvs = (write_csv(table, out / "compare.csv"), write_csv(ntable, out / "rmse_vs_noise.csv"))
@@ -526,60 +520,13 @@ def run_compare(
         noise_table=ntable,
         estimators_sweep=main,
         noise_sweep=noise,
-        figure_data=_figure_data(plan, series, ntable, noise, [int(i) for i in shown]),
+        figure_data=plan_figure_data(plan, series, ntable, noise, [int(i) for i in shown]),
         n_run=main.n_run + noise.n_run + n_ts_run,
         n_skipped=main.n_skipped + noise.n_skipped + (len(ts_runs) - n_ts_run),
         files=(md, *csvs),
     )
     md.write_text(compare_markdown(result))
     return result
-
-
-def _seed_text(seeds: Sequence[int]) -> str:
-    seeds = list(seeds)
-    if seeds == list(range(seeds[0], seeds[0] + len(seeds))) and len(seeds) > 2:
-        return f"seeds {seeds[0]}–{seeds[-1]}"
-    return ("seed " if len(seeds) == 1 else "seeds ") + ", ".join(map(str, seeds))
-
-
-def _figure_data(
-    plan: ComparePlan,
-    series: Mapping[str, Mapping[str, NDArray[Any]]],
-    noise_rows: Sequence[Mapping[str, Any]],
-    noise_sweep: SweepResult,
-    ids: Sequence[int],
-) -> CompareFigureData:
-    """The numbers of both figures for robots ``ids``, from the time series (by run id) of
-    the plan's time-series runs, the RMSE-vs-noise table and the noise sweep's runs."""
-    # Error vs time: mean over the time-series seeds, per estimator; CRLB: mean over all.
-    runs = {
-        kind: [series[r.run_id] for r in plan.timeseries_runs if r.point[ESTIMATOR_KEY] == kind]
-        for kind in plan.estimators
-    }
-    levels = list(plan.noise_levels)
-    # The CRLB depends on the geometry only: pooled over the runs of every estimator.
-    pooled_bounds = []
-    for metric in ("crlb_rmse_m", "posterior_crlb_rmse_m"):
-        cols = [f"{metric}.{i}" for i in ids]
-        pooled = _group_stats(noise_sweep.rows, NOISE_KEY, cols)
-        b_mean = np.array([[pooled[s][c]["mean"] for c in cols] for s in levels], dtype=float)
-        b_ci = np.array([[pooled[s][c]["ci95"] for c in cols] for s in levels], dtype=float)
-        pooled_bounds.append((b_mean, b_ci) if np.isfinite(b_mean).any() else None)
-    name, n, ns = Path(plan.scenario).stem, len(plan.seeds), len(plan.noise_seeds)
-    error_title = (
-        f"{name}: position error of GPS-denied robots, mean over "
-        f"{_seed_text(plan.timeseries_seeds)} (of {n} seed{'s' * (n > 1)}); "
-        "CRLB dashed, posterior CRLB dotted (means over the same runs)"
-    )
-    rmse_title = (
-        f"{name}: position RMSE vs range noise, mean ± 95 % CI over "
-        f"{ns} seed{'s' * (ns > 1)}; CRLB dashed, posterior CRLB dotted (pooled over estimators)"
-    )
-    bound, posterior_bound = pooled_bounds
-    titles = (error_title, rmse_title)
-    return figure_data(
-        runs, noise_rows, levels, ids, rmse_bounds=(bound, posterior_bound), titles=titles
-    )
 
 
 # ---------------------------------------------------------------- Markdown
@@ -599,15 +546,28 @@ def _pm(mean: Any, lo: Any, hi: Any) -> str:
     return f"{mean:.3g}"
 
 
+def _has_safety(result: CompareResult) -> bool:
+    return any(f"{SAFETY_FLAG}_mean" in row for row in result.table)
+
+
 def table_cells(result: CompareResult) -> tuple[list[str], list[list[str]]]:
-    """Header and rows of the estimator table as text (``compare.md``, the CLI's table)."""
-    columns = _table_columns(result.robot_ids)
-    header = ["estimator", *(label for _, label in columns), "flock broken", "µs/step"]
+    """Header and rows of the estimator table as text (``compare.md``, the CLI's table): the
+    estimator, the grid's values (one column per key), the metrics, with the safety filter
+    in some run its columns and the runs closer than D / inside an obstacle, flock broken and
+    µs/step."""
+    keys = list(result.plan.grid)
+    safety = _has_safety(result)
+    columns = _table_columns(result.robot_ids, safety)
+    counts = ["collisions (< D)", "inside obstacle"] if safety else []
+    labels = [label for _, label in columns]
+    header = ["estimator", *keys, *labels, *counts, "flock broken", "µs/step"]
     rows = []
     for row in result.table:
-        cells = [row["estimator"]]
+        cells = [row["estimator"], *cell_text(row, keys)]
         for col, _ in columns:
             cells.append(_pm(row[f"{col}_mean"], row[f"{col}_lo"], row[f"{col}_hi"]))
+        for key in (COLLISION_RUNS, INSIDE_RUNS) if safety else ():
+            cells.append("—" if row[key] is None else f"{row[key]}/{row['n_seeds']}")
         k, n = row["flock_broken_runs"], row["n_seeds"]
         lo, hi = row["flock_broken_lo"], row["flock_broken_hi"]
         cells.append(f"{k}/{n} ({100 * lo:.0f}–{100 * hi:.0f} %)" if n else "—")
@@ -615,6 +575,15 @@ def table_cells(result: CompareResult) -> tuple[list[str], list[list[str]]]:
         cells.append(f"{_num(med)} ({_num(cmin)}–{_num(cmax)})")
         rows.append(cells)
     return header, rows
+
+
+SAFETY_DEFINITIONS = """\
+- min distance, whole run: closest two robots at any recorded sample; collisions (< D): runs
+  in which it is below D = `safety.min_distance` (0.5 d unless set), inside obstacle: runs
+  with a negative clearance (rows without the filter included); filter active: the fraction
+  of robot-steps at which the safety filter changed the command, infeasible: robot-steps at
+  which no command met every constraint (— where the filter was off).
+"""
 
 
 def _md_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
@@ -647,6 +616,15 @@ def compare_markdown(result: CompareResult) -> str:
         cells.append(_pm(mean, mean - ci, mean + ci) if mean is not None else "—")
         nrows.append(cells)
     sets = ", ".join(f"`{point_label({k: v})}`" for k, v in plan.overrides.items()) or "none"
+    grid = ""
+    if plan.grid:
+        grid = (
+            f";\ngrid {grid_text(plan.grid)} (each estimator × combination a row; the noise "
+            f"sweep and the error figure: `{point_label(plan.figure_cell)}`)"
+        )
+    safety = ""
+    if _has_safety(result):
+        safety = SAFETY_DEFINITIONS
     all_ids = _robot_ids(result.estimators_sweep.rows)
     more = (
         f" (robots {', '.join(ids)} shown of the {len(all_ids)} robots without GPS in some run)"
@@ -655,22 +633,22 @@ def compare_markdown(result: CompareResult) -> str:
     )
     return f"""# Estimators compared: `{name}`
 
-Scenario `{plan.scenario}`, overrides: {sets}; estimators {", ".join(plan.estimators)};
-{_seed_text(plan.seeds)} (the same seeds, hence the same range-noise draws and initial positions,
+Scenario `{plan.scenario}`, overrides: {sets}; estimators {", ".join(plan.estimators)}{grid};
+{seed_text(plan.seeds)} (the same seeds, hence the same range-noise draws and initial positions,
 for every estimator){more}.
 
 ## Per estimator
 
 Mean ± half-width of the Student-t 95 % interval over the seeds; flock broken: runs in which
 the flock broke, with the Wilson 95 % interval of the fraction; µs/step: wall_time_s / n_steps
-(simulation and metrics), median (min–max) over the {_seed_text(plan.timeseries_seeds)} rerun
+(simulation and metrics), median (min–max) over the {seed_text(plan.timeseries_seeds)} rerun
 one after the other in one process with the engine compiled.
 
 {_md_table(header, rows)}
 
 ## Position RMSE vs range noise σ
 
-{_seed_text(plan.noise_seeds)} per point; mean ± half-width of the 95 % interval.
+{seed_text(plan.noise_seeds)} per point; mean ± half-width of the 95 % interval.
 
 {_md_table(nheader, nrows)}
 
@@ -688,8 +666,8 @@ one after the other in one process with the engine compiled.
   against the final reference point.
 - flock broken: at the last sample some robot is more than r from every other robot (true
   positions), or after the settle time some robot without GPS has a position error above d.
-
+{safety}
 Files: `compare.csv` (this table with the intervals as columns), `rmse_vs_noise.csv`,
-`error_vs_time.png` (mean over {_seed_text(plan.timeseries_seeds)}), `rmse_vs_noise.png`; the
+`error_vs_time.png` (mean over {seed_text(plan.timeseries_seeds)}), `rmse_vs_noise.png`; the
 runs in `{ESTIMATORS_DIR}/` and `{NOISE_DIR}/` (sweep directories: `runs.csv` per run).
 """

@@ -2,7 +2,9 @@
 
 A run directory holds ``metrics.json``, ``scenario.toml`` and ``timeseries.npz`` (format in
 :mod:`avtflock.sim.results`). Anything missing or of another format version raises
-:class:`RunDirectoryError` with one line saying what is wrong.
+:class:`RunDirectoryError` with one line saying what is wrong. The optional series
+(``safety_status``) are written when the run has them and read back when the file has them
+(``None`` otherwise: an older run directory or a run without the safety filter).
 """
 
 from __future__ import annotations
@@ -26,11 +28,13 @@ from avtflock.io.config import (
     validate_config,
 )
 from avtflock.io.staging import atomic_file, atomic_write_bytes, run_directory
+from avtflock.model.safety import INFEASIBLE, UNCHANGED
 from avtflock.sim.results import (
     FORMAT,
     FORMAT_VERSION,
     MODE_DEAD_RECKONING,
     MODE_GPS,
+    OPTIONAL_SERIES_KEYS,
     SERIES_KEYS,
     SimulationResult,
 )
@@ -39,11 +43,15 @@ from avtflock.sim.results import (
 def write_run_files(result: SimulationResult, directory: str | Path) -> Path:
     """Write ``metrics.json``, ``scenario.toml`` and ``timeseries.npz`` into an existing
     ``directory`` (each file atomically; other files are left alone). To write a whole run
-    directory, use :func:`save_run` or :func:`run_directory`."""
+    directory, use :func:`save_run` or :func:`run_directory`. ``timeseries.npz`` holds
+    :meth:`SimulationResult.saved_series`: every series, ``safety_status`` when the run has it."""
     out = Path(directory)
     with atomic_file(out / "timeseries.npz") as fh:  # a file object: numpy adds no ".npz"
         np.savez_compressed(
-            fh, format=np.array(FORMAT), format_version=np.array(FORMAT_VERSION), **result.series()
+            fh,
+            format=np.array(FORMAT),
+            format_version=np.array(FORMAT_VERSION),
+            **result.saved_series(),
         )
     if result.scenario.source:
         atomic_write_bytes(out / "scenario.toml", result.scenario.source.encode())
@@ -85,6 +93,11 @@ _SERIES_SHAPES: dict[str, tuple[str, str]] = {
     "command": ("TN2", "float"),
     "inputs": ("TN2", "float"),
     "q_ref": ("T2", "float"),
+}
+# The optional series (sim.results.OPTIONAL_SERIES_KEYS), checked when present: shape, and
+# their values (codes) within [low, high].
+_OPTIONAL_SHAPES: dict[str, tuple[str, int, int]] = {
+    "safety_status": ("TN", UNCHANGED, INFEASIBLE),
 }
 # The true state and the reference: finite in every run that did not diverge (the ranges hold
 # NaN where there was no reading; the other series are used as they are).
@@ -159,6 +172,22 @@ def _check_series(series: dict[str, np.ndarray], path: Path) -> dict[str, np.nda
                 raise RunDirectoryError(f"{path}: {key} has values outside 0, 1, 2")
             a = a.astype(np.int8, copy=False)
         out[key] = a
+    for key, (letters, low, high) in _OPTIONAL_SHAPES.items():
+        if key not in series:
+            continue
+        a = series[key]
+        want = tuple(sizes[c] for c in letters)
+        if a.shape != want:
+            raise RunDirectoryError(
+                f"{path}: {key} has shape {a.shape}, expected (T, N) = {want} "
+                f"(T = {n_t} samples, N = {n} robots)"
+            )
+        if a.dtype.kind not in "iu":
+            raise RunDirectoryError(f"{path}: {key} has dtype {a.dtype}, expected int8")
+        if a.size and (a.min() < low or a.max() > high):
+            codes = ", ".join(str(c) for c in range(low, high + 1))
+            raise RunDirectoryError(f"{path}: {key} has values outside {codes}")
+        out[key] = a.astype(np.int8, copy=False)
     t = out["t"]
     if not np.isfinite(t).all() or (np.diff(t) <= 0).any():
         raise RunDirectoryError(f"{path}: t is not a finite increasing sequence of times")
@@ -179,7 +208,9 @@ def _check_series(series: dict[str, np.ndarray], path: Path) -> dict[str, np.nda
 def load_series(run_dir: str | Path) -> dict[str, np.ndarray]:
     """Read ``timeseries.npz`` of a run directory, checking its format, version and the shape
     and dtype of every array (module docstring); :class:`RunDirectoryError` with one line if
-    it is missing, truncated, corrupt or inconsistent."""
+    it is missing, truncated, corrupt or inconsistent. The optional series
+    (:data:`~avtflock.sim.results.OPTIONAL_SERIES_KEYS`) are keys of the result only when the
+    file has them."""
     path = Path(run_dir) / "timeseries.npz"
     if not path.is_file():
         raise RunDirectoryError(f"{run_dir}: no timeseries.npz (not an avtflock run directory)")
@@ -208,7 +239,7 @@ def load_series(run_dir: str | Path) -> dict[str, np.ndarray]:
             missing = [k for k in SERIES_KEYS if k not in headers]
             if missing:
                 raise RunDirectoryError(f"{path}: no {missing[0]} array (incomplete run file)")
-            series = {k: data[k] for k in SERIES_KEYS}
+            series = {k: data[k] for k in (*SERIES_KEYS, *OPTIONAL_SERIES_KEYS) if k in headers}
     except RunDirectoryError:
         raise
     except PermissionError as exc:

@@ -1,6 +1,6 @@
 """What a run produced: the :class:`SimulationResult` and its run-directory format.
 
-Run directory layout (written by :func:`save_run`)::
+Run directory layout (written by :func:`avtflock.io.rundir.save_run`)::
 
     RUN_DIR/
       metrics.json      headline metrics (see README "What the numbers mean")
@@ -36,7 +36,17 @@ range_filtered          (T, N, N)       range after the estimator (the range fil
 command                 (T, N, 2)       offset-point velocity command u_p (eq. (21)), m/s
 inputs                  (T, N, 2)       applied [v, ω] after saturation, m/s and rad/s
 q_ref                   (T, 2)          reference q_d, m
+safety_status           (T, N) int8     only with ``[safety] enabled``: the safety filter's
+                                        status at the recorded step, 0 command unchanged,
+                                        1 modified, 2 infeasible (the least-violating
+                                        command; :mod:`avtflock.model.safety`)
 ======================  ==============  ======================================================
+
+``safety_status`` is optional (:data:`OPTIONAL_SERIES_KEYS`): absent when the filter is off
+and in run directories written before it was saved (``None`` after loading); the format
+version stays 1. ``safety_counts`` (robot-steps modified and infeasible over every step, not
+only the recorded ones) is not written: its totals are the ``safety_*`` metrics in
+``metrics.json``; ``None`` after loading.
 
 With ``sensors.odometry.heading = "estimated"`` the result also holds ``theta_belief`` (T, N):
 the heading θ̂ each robot steered with, rad (its metric ``heading_rmse_rad`` is in
@@ -71,6 +81,8 @@ SERIES_KEYS = (
     "inputs",
     "q_ref",
 )
+OPTIONAL_SERIES_KEYS = ("safety_status",)
+"""Series written to ``timeseries.npz`` only when the run has them (not ``None``)."""
 
 
 @dataclass(frozen=True)
@@ -114,5 +126,11 @@ class SimulationResult:
         return np.linalg.norm(self.q_belief - self.q_true, axis=-1)
 
     def series(self) -> dict[str, np.ndarray]:
-        """The time series as a dict of arrays (the ``timeseries.npz`` content)."""
+        """The time series every run has, as a dict of arrays (:data:`SERIES_KEYS`)."""
         return {k: getattr(self, k) for k in SERIES_KEYS}
+
+    def saved_series(self) -> dict[str, np.ndarray]:
+        """The ``timeseries.npz`` content: :meth:`series` and those of
+        :data:`OPTIONAL_SERIES_KEYS` the run has."""
+        optional = {k: getattr(self, k) for k in OPTIONAL_SERIES_KEYS}
+        return {**self.series(), **{k: v for k, v in optional.items() if v is not None}}

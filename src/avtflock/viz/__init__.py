@@ -4,11 +4,14 @@ Nothing is imported here; import the module you need:
 
 - :mod:`avtflock.viz.run_figures` — the figures of one run (paper Fig. 4-9):
   ``plot_trajectories``, ``plot_positions_vs_time``, ``plot_ranges``,
-  ``plot_interrobot_distances`` and ``save_figures`` (the five PNGs of a run directory);
-  also the helpers every figure shares (``robot_colors``, ``shown_robots``, ``count_text``,
-  ...).
+  ``plot_interrobot_distances`` and ``save_figures`` (the five PNGs of a run directory, six
+  with the safety filter: ``figure_files``); also the helpers every figure shares
+  (``robot_colors``, ``shown_robots``, ``count_text``, ...).
 - :mod:`avtflock.viz.error_figure` — the position-error figure of one run
   (``plot_estimation_error``, ``estimation_error.png``).
+- :mod:`avtflock.viz.safety_figure` — the safety filter's interventions over time and the
+  true distances it kept (``plot_safety``, ``safety_series``, ``safety.png``; runs with
+  ``[safety] enabled``).
 - :mod:`avtflock.viz.sweep_figures` — a sweep's metrics against its first swept key
   (``plot_sweep``, ``save_sweep_figures``).
 - :mod:`avtflock.viz.compare_figures` — estimators compared (``plot_error_vs_time``,

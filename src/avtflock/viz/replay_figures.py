@@ -165,6 +165,11 @@ def trajectory_figure(
 ) -> Path:
     """The x–y paths of a replay (equal aspect), written as a PNG.
 
+    The legend has one entry per estimator (and for the truth and the anchors), never one
+    per robot; up to :data:`MAX_ROBOT_LABELS` robots have their id written at their first
+    position. Every line has at most :data:`MAX_LINE_POINTS` points; a swarm larger than
+    :data:`~avtflock.viz._figure_common.MAX_DRAWN_ROBOTS` draws evenly spaced robots.
+
     Parameters
     ----------
     path : where the PNG goes (parent directories are made).
@@ -176,11 +181,6 @@ def trajectory_figure(
         thinner still above 10, so that a swarm of 20 stays readable).
     anchors : mapping anchor id → (x, y) m — black triangles labelled with their id.
     title : figure title.
-
-    The legend has one entry per estimator (and for the truth and the anchors), never one
-    per robot; up to :data:`MAX_ROBOT_LABELS` robots have their id written at their first
-    position. Every line has at most :data:`MAX_LINE_POINTS` points; a swarm larger than
-    :data:`~avtflock.viz._figure_common.MAX_DRAWN_ROBOTS` draws evenly spaced robots.
     """
     from matplotlib.collections import LineCollection
 

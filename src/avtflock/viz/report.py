@@ -4,7 +4,8 @@ The page needs no network to be viewed: plotly.js is inlined once in the page he
 are PNG files embedded as base64 ``data:`` URIs (:mod:`avtflock.viz.html_blocks`). Sections:
 the scenario summary and its events, the headline metrics with one sentence on what each
 means (:data:`avtflock.sim.metrics.METRIC_MEANINGS`), every figure of
-:func:`avtflock.viz.run_figures.save_figures`, an interactive trajectory view with a time
+:func:`avtflock.viz.run_figures.save_figures` (``safety.png`` too for a run with the safety
+filter, :func:`~avtflock.viz.run_figures.figure_files`), an interactive trajectory view with a time
 slider (:mod:`avtflock.viz.trajectory_view`: at most
 :data:`~avtflock.viz.trajectory_view.MAX_VIEW_ROBOTS` robots and
 :data:`~avtflock.viz.trajectory_view.MAX_VIEW_POINTS` robot positions: a large swarm is
@@ -30,7 +31,7 @@ from avtflock.sim.metrics import METRIC_MEANINGS
 from avtflock.sim.results import SimulationResult
 from avtflock.viz.animation_frame import run_events
 from avtflock.viz.html_blocks import escape, html_page, image_html, plotly_html, table_html
-from avtflock.viz.run_figures import FIGURE_FILES, count_text, save_figures
+from avtflock.viz.run_figures import SAFETY_FIGURE, count_text, figure_files, save_figures
 from avtflock.viz.trajectory_view import trajectory_figure, view_note, view_sampling
 
 REPORT_FILE = "report.html"
@@ -65,6 +66,12 @@ FIGURE_CAPTIONS = {
     "estimation_error.png": (
         "Position error ‖q̂ − q‖ of each robot while it has no GPS, with its snapshot "
         "Cramér–Rao bound (dashed) and posterior bound (dotted)."
+    ),
+    SAFETY_FIGURE: (
+        "The safety filter over time: the fraction of robots whose command it changed (and "
+        "for which it was infeasible) at each sample; below, the closest two robots and the "
+        "closest approach to an obstacle in true positions, against safety.min_distance and "
+        "safety.obstacle_margin (dashed)."
     ),
 }
 
@@ -198,8 +205,8 @@ def summary_html(result: SimulationResult) -> str:
     return f"{desc}{table}<h3>Events</h3>{ev}"
 
 
-def _missing_figures(run_dir: Path | None) -> list[str]:
-    return [n for n in FIGURE_FILES if run_dir is None or not (run_dir / n).is_file()]
+def _missing_figures(result: SimulationResult, run_dir: Path | None) -> list[str]:
+    return [n for n in figure_files(result) if run_dir is None or not (run_dir / n).is_file()]
 
 
 def _figure_pngs(
@@ -208,19 +215,20 @@ def _figure_pngs(
     draw_missing: bool = True,
     progress: Callable[[int, int], None] | None = None,
 ) -> list[tuple[str, bytes]]:
-    """The PNGs of :data:`FIGURE_FILES`: from the run directory, drawn now if missing
-    (``progress`` as in :func:`avtflock.viz.run_figures.save_figures`)."""
+    """The PNGs of :func:`~avtflock.viz.run_figures.figure_files`: from the run directory,
+    drawn now if missing (``progress`` as in :func:`avtflock.viz.run_figures.save_figures`)."""
+    names = figure_files(result)
     found = {}
     if run_dir is not None:
-        for name in FIGURE_FILES:
+        for name in names:
             p = run_dir / name
             if p.is_file():
                 found[name] = p.read_bytes()
-    if draw_missing and len(found) < len(FIGURE_FILES):
+    if draw_missing and len(found) < len(names):
         with tempfile.TemporaryDirectory() as tmp:
             for p in save_figures(result, tmp, progress=progress):
                 found.setdefault(p.name, p.read_bytes())
-    return [(name, found[name]) for name in FIGURE_FILES if name in found]
+    return [(name, found[name]) for name in names if name in found]
 
 
 def report_sections(
@@ -240,7 +248,7 @@ def report_sections(
     sc = result.scenario
     robots, frames = view_sampling(result)
     # save_figures draws all of them when any is missing
-    n_draw = len(FIGURE_FILES) if figures and _missing_figures(rd) else 0
+    n_draw = len(figure_files(result)) if figures and _missing_figures(result, rd) else 0
     total = n_draw + frames.size
 
     def tick(offset: int) -> Callable[[int, int], None] | None:

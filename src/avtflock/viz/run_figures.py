@@ -3,7 +3,9 @@
 Plotting is separate from computation: every function takes a finished result, draws into the
 ``ax=``/``axes=`` it is given (or into a new pyplot figure when none is given) and returns the
 axes it drew on. :func:`save_figures` writes the five figures of a run, these four and
-:func:`avtflock.viz.error_figure.plot_estimation_error`; it never touches pyplot: it draws on
+:func:`avtflock.viz.error_figure.plot_estimation_error`, and a sixth, ``safety.png``
+(:func:`avtflock.viz.safety_figure.plot_safety`), when the run has the safety filter's
+status (``[safety] enabled``; :func:`figure_files`); it never touches pyplot: it draws on
 bare :class:`matplotlib.figure.Figure` objects with an Agg canvas, so it works headless,
 whatever backend the user selected, and leaves no figure open.
 
@@ -65,6 +67,7 @@ from avtflock.viz._figure_common import (
     thin,
 )
 from avtflock.viz.error_figure import plot_estimation_error
+from avtflock.viz.safety_figure import SAFETY_FIGURE_FILE, plot_safety
 
 __all__ = [
     "FIGURE_FILES",
@@ -76,6 +79,7 @@ __all__ = [
     "choose_links",
     "count_text",
     "denied_robots",
+    "figure_files",
     "gps_loss_times",
     "plot_interrobot_distances",
     "plot_positions_vs_time",
@@ -93,7 +97,17 @@ FIGURE_FILES = (
     "interrobot_distances.png",
     "estimation_error.png",
 )
-"""The files :func:`save_figures` writes, in its order."""
+"""The files :func:`save_figures` writes for every run, in its order."""
+
+SAFETY_FIGURE = SAFETY_FIGURE_FILE
+"""The figure :func:`save_figures` adds after :data:`FIGURE_FILES` for a run with the safety
+filter's status (``SimulationResult.safety_status``)."""
+
+
+def figure_files(result: SimulationResult) -> tuple[str, ...]:
+    """The files :func:`save_figures` writes for ``result``, in its order:
+    :data:`FIGURE_FILES`, then :data:`SAFETY_FIGURE` if the run has a ``safety_status``."""
+    return FIGURE_FILES + ((SAFETY_FIGURE,) if result.safety_status is not None else ())
 
 
 # --- Fig. 4 / Fig. 8 -------------------------------------------------------------------------
@@ -547,12 +561,14 @@ def save_figures(
     out_dir: str | Path,
     progress: Callable[[int, int], None] | None = None,
 ) -> list[Path]:
-    """Write the five figures of a run as PNG files into ``out_dir``.
+    """Write the figures of a run as PNG files into ``out_dir`` (:func:`figure_files`).
 
     ``trajectories.png`` (Fig. 4/8), ``positions.png`` (Fig. 5), ``ranges.png`` (Fig. 6),
-    ``interrobot_distances.png`` (Fig. 7/9) and ``estimation_error.png``, at 120 dpi, each
-    titled with the scenario name, the estimator and the seed. Uses the Agg canvas directly
-    (works headless, leaves pyplot untouched, no figure left open).
+    ``interrobot_distances.png`` (Fig. 7/9), ``estimation_error.png`` and, for a run with
+    the safety filter's status (``[safety] enabled``), ``safety.png``
+    (:func:`avtflock.viz.safety_figure.plot_safety`), at 120 dpi, each titled with the
+    scenario name, the estimator and the seed. Uses the Agg canvas directly (works headless,
+    leaves pyplot untouched, no figure left open).
 
     Parameters
     ----------
@@ -560,8 +576,8 @@ def save_figures(
     out_dir : str or Path
         Created if missing.
     progress : callable(step, total), optional
-        Called after each figure is written: ``progress(k, 5)`` (the signature of
-        :func:`avtflock.sim.engine.simulate`'s ``progress``).
+        Called after each figure is written: ``progress(k, total)``, total 5 (6 with the
+        safety figure; the signature of :func:`avtflock.sim.engine.simulate`'s ``progress``).
 
     Returns
     -------
@@ -586,20 +602,27 @@ def save_figures(
 
         return make
 
-    def positions(res: SimulationResult) -> Figure:
-        fig = agg_figure((8.5, 6.0))
-        plot_positions_vs_time(res, axes=list(fig.subplots(2, 1, sharex=True)))
-        return fig
+    def stacked(
+        draw: Callable[[SimulationResult, list[Axes]], list[Axes]],
+    ) -> Callable[[SimulationResult], Figure]:
+        def make(res: SimulationResult) -> Figure:
+            fig = agg_figure((8.5, 6.0))
+            draw(res, list(fig.subplots(2, 1, sharex=True)))
+            return fig
+
+        return make
 
     makers: tuple[Callable[[SimulationResult], Figure], ...] = (
         single((8.0, 6.5), plot_trajectories),
-        positions,
+        stacked(plot_positions_vs_time),
         _range_figure,
         single((8.5, 4.8), plot_interrobot_distances),
         single((8.5, 4.5), plot_estimation_error),
+        stacked(plot_safety),
     )
+    names = figure_files(result)
     paths = []
-    for name, make in zip(FIGURE_FILES, makers, strict=True):
+    for name, make in zip(names, makers[: len(names)], strict=True):
         fig = make(result)
         try:
             fig.suptitle(suptitle, fontsize=11)
@@ -609,5 +632,5 @@ def save_figures(
         finally:
             fig.clear()
         if progress is not None:
-            progress(len(paths), len(FIGURE_FILES))
+            progress(len(paths), len(names))
     return paths
