@@ -95,6 +95,7 @@ nav:
   - "Real data: replay": real-data.md
   - Sweeps and Dask: sweeps.md
   - Seeing a run: seeing-a-run.md
+  - "Stepping a run, robot, RL": stepping.md
   - Tutorials:
       - tutorials/index.md
       - tutorials/01_paper.md
@@ -111,4 +112,5 @@ nav:
       - "Modules: model and sensing": reference/model.md
       - "Modules: onboard": reference/onboard.md
       - "Modules: viz": reference/viz.md
+      - "Modules: envs": reference/envs.md
   - README: readme.md
