@@ -835,6 +835,23 @@ def _median(values: list[Any]) -> float:
     return xs[len(xs) // 2] if xs else math.nan
 
 
+def _swarm_engine_spec(
+    args: argparse.Namespace, overrides: dict[str, Any], seed: int, quick: bool
+) -> dict[str, Any]:
+    """The engine worker's spec of a swarm case (as many steps as fit in ``--seconds``)."""
+    return {
+        "kind": "engine",
+        "scenario": args.swarm_scenario,
+        "overrides": overrides,
+        "seed": seed,
+        "record_once": True,
+        "warm_steps": 8 if quick else 16,
+        "budget_s": 1.0 if quick else args.seconds,
+        "min_steps": 5,
+        "max_steps": 200_000,
+    }
+
+
 def _cases(args: argparse.Namespace) -> list[Case]:
     cases = []
     quick = args.quick
@@ -877,17 +894,7 @@ def _cases(args: argparse.Namespace) -> list[Case]:
                     label="swarm",
                     scenario=args.swarm_scenario,
                     overrides=over,
-                    engine_spec={
-                        "kind": "engine",
-                        "scenario": args.swarm_scenario,
-                        "overrides": over,
-                        "seed": seed,
-                        "record_once": True,
-                        "warm_steps": 8 if quick else 16,
-                        "budget_s": 1.0 if quick else args.seconds,
-                        "min_steps": 5,
-                        "max_steps": 200_000,
-                    },
+                    engine_spec=_swarm_engine_spec(args, over, seed, quick),
                     baseline_spec={
                         "kind": "baseline",
                         "scenario": args.swarm_scenario,
@@ -903,15 +910,7 @@ def _cases(args: argparse.Namespace) -> list[Case]:
     if "swarm+safety" in args.cases:
         over = {"robots.count": SAFETY_N, **dict(args.set), "safety.enabled": True}
         engine = {
-            "kind": "engine",
-            "scenario": args.swarm_scenario,
-            "overrides": over,
-            "seed": seed,
-            "record_once": True,
-            "warm_steps": 8 if quick else 16,
-            "budget_s": 1.0 if quick else args.seconds,
-            "min_steps": 5,
-            "max_steps": 200_000,
+            **_swarm_engine_spec(args, over, seed, quick),
             "check_record_dt": SAFETY_RECORD_DT,
             # the same case without the filter, timed side by side with it (the ratio)
             "paired_overrides": {k: v for k, v in over.items() if k != "safety.enabled"},

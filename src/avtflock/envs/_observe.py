@@ -90,20 +90,17 @@ def observation_space(
     )
 
 
-def range_arrays(ranges: list[list[tuple[int, float]]], slots: int):
-    """``Simulation.ranges()`` as arrays: peers (N, slots) (−1: none), ranges (N, slots) (0:
-    none) and counts (N,)."""
-    n = len(ranges)
+def range_arrays(peers: np.ndarray, ranges: np.ndarray, counts: np.ndarray, slots: int):
+    """``Simulation.readings()`` in ``slots`` columns: peers (N, slots) (−1: none), ranges
+    (N, slots) (0: none) and counts (N,)."""
+    n = counts.shape[0]
+    m = min(slots, peers.shape[1])
+    count = np.minimum(counts, m).astype(np.int64)
+    read = np.arange(m)[None, :] < count[:, None]
     peer = np.full((n, slots), -1, dtype=np.int64)
     value = np.zeros((n, slots))
-    count = np.zeros(n, dtype=np.int64)
-    for i, row in enumerate(ranges):
-        if row:  # GPS robots range nothing
-            m = min(len(row), slots)
-            pairs = np.array(row[:m], dtype=np.float64)
-            peer[i, :m] = pairs[:, 0]
-            value[i, :m] = pairs[:, 1]
-            count[i] = m
+    peer[:, :m] = np.where(read, peers[:, :m], -1)
+    value[:, :m] = np.where(read, ranges[:, :m], 0.0)
     return peer, value, count
 
 

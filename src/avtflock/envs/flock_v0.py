@@ -374,7 +374,7 @@ class FlockEnv(ParallelEnv):
         q[:, 1] += l_off * np.sin(pose[:, 2])
         belief = np.array(sim.belief)
         gps = np.array(sim.gps)
-        read_j, read_v, n_read = _observe.range_arrays(sim.ranges(), self._slots)
+        read_j, read_v, n_read = _observe.range_arrays(*sim.readings(), self._slots)
         sigma = _observe.position_sigma(sc, belief, gps, sim.covariance, read_j, n_read)
         return _observe.Snapshot(
             k=k, pose=pose, q=q, belief=belief, gps=gps, heading=_steering_heading(sim, pose),

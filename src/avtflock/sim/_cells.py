@@ -81,6 +81,15 @@ def cell_walk(
 
 
 @kernel
+def no_cell_list(
+    empty: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, float, float, float, int, int]:
+    """The (starts, order, x0, y0, cell, nx, ny) of :func:`build_cells` for a dense run, which
+    builds none (``empty``: a placeholder int64 array)."""
+    return empty, empty, 0.0, 0.0, 1.0, 0, 0
+
+
+@kernel
 def build_cells(
     pos: np.ndarray, members: np.ndarray, radius: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float, float, int, int]:

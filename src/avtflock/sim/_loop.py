@@ -60,7 +60,7 @@ from avtflock.sensing.ranging import (
     round_robin_select,
     select_nearest,
 )
-from avtflock.sim._cells import build_cells, cell_walk, sort_by_key
+from avtflock.sim._cells import build_cells, cell_walk, no_cell_list, sort_by_key
 from avtflock.sim._recording import Recording, record_sample
 from avtflock.sim._state import Scratch, State, World
 
@@ -248,15 +248,7 @@ def _run_chunk_impl(
                     q, partner, sr.max_range
                 )
             else:
-                g_starts, g_order, gx0, gy0, gcell, gnx, gny = (
-                    no_cells,
-                    no_cells,
-                    0.0,
-                    0.0,
-                    1.0,
-                    0,
-                    0,
-                )
+                g_starts, g_order, gx0, gy0, gcell, gnx, gny = no_cell_list(no_cells)
             for block in prange(
                 n_blocks
             ):  # a contiguous block of robots per thread, one scratch row
@@ -419,15 +411,7 @@ def _run_chunk_impl(
                     belief, everyone, fr.r
                 )
             else:
-                b_starts, b_order, bx0, by0, bcell, bnx, bny = (
-                    no_cells,
-                    no_cells,
-                    0.0,
-                    0.0,
-                    1.0,
-                    0,
-                    0,
-                )
+                b_starts, b_order, bx0, by0, bcell, bnx, bny = no_cell_list(no_cells)
             for i in prange(n):
                 if use_cells:
                     nbr_count[i] = cell_walk(

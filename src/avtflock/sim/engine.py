@@ -272,9 +272,7 @@ class Simulation:
     @property
     def pose(self) -> np.ndarray:
         """The robots' true poses [x, y, θ] (N, 3) now (a read-only view)."""
-        view = self._state.pose.view()
-        view.setflags(write=False)
-        return view
+        return self._read_only(self._state.pose)
 
     def _sensed(self, name: str) -> None:
         if not self._half:
@@ -336,14 +334,20 @@ class Simulation:
         c.setflags(write=False)
         return c
 
+    def readings(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """This step's range readings as arrays (after :meth:`sense`): peers (N, A) int64 and
+        ranges (N, A) m, of which the first ``count[i]`` of row i are read; count (N,)."""
+        self._sensed("readings")
+        sc = self._scratch
+        return tuple(self._read_only(a) for a in (sc.read_j, sc.read_v, sc.n_read))
+
     def ranges(self) -> list[list[tuple[int, float]]]:
         """This step's range readings of each robot: [(peer, range m), …] per robot (after
-        :meth:`sense`)."""
-        self._sensed("ranges")
-        sc = self._scratch
+        :meth:`sense`; :meth:`readings` gives them as arrays)."""
+        peer, value, count = self.readings()
         return [
-            [(int(sc.read_j[i, a]), float(sc.read_v[i, a])) for a in range(int(sc.n_read[i]))]
-            for i in range(sc.n_read.shape[0])
+            list(zip(peer[i, :c].tolist(), value[i, :c].tolist(), strict=True))
+            for i, c in enumerate(count.tolist())
         ]
 
     def set_gps(self, robot: int, available: bool) -> None:
@@ -366,12 +370,7 @@ class Simulation:
         """The recorded series as read-only views of their whole buffers (names as in
         :class:`SimulationResult`; ``safety`` is its ``safety_status``): only the first
         :attr:`n_recorded` rows are written."""
-        out = {}
-        for name, arr in self._rec.items():
-            view = arr.view()
-            view.setflags(write=False)
-            out[name] = view
-        return out
+        return {name: self._read_only(arr) for name, arr in self._rec.items()}
 
     def step(self, n: int = 1, progress: ProgressCallback | None = None) -> int:
         """Run the next ``n`` steps (fewer at the end of the run); returns how many ran.
@@ -433,16 +432,11 @@ class Simulation:
             sc.override[idx] = u
             sc.override_on[idx] = True
         k = self._k
+        pause = sense_next and k < self.n_steps  # the last step only records
         try:
-            if k == self.n_steps:  # the last step only records
-                self._call(k, k + 1, resume=True)
-                self._k = k + 1
-                self._half = False
-            else:
-                pause = sense_next
-                self._call(k, k + 1, resume=True, pause=pause)
-                self._k = k + 1
-                self._half = pause
+            self._call(k, k + 1, resume=True, pause=pause)
+            self._k = k + 1
+            self._half = pause
         finally:
             sc.override_on[:] = False
 
