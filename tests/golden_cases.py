@@ -100,9 +100,16 @@ def all_cases(kinds: tuple[str, ...] | None = None) -> list[Case]:
 
 
 def is_timing_key(key: str) -> bool:
-    """Metrics that measure the machine, not the simulation (wall_time_s and its kind)."""
+    """Metrics that measure the machine, not the simulation (wall_time_s and its kind, the
+    thread count: results do not depend on it, tests/test_threads.py)."""
     k = key.lower()
-    return k.startswith("wall") or "elapsed" in k or k.endswith("_per_s") or "cpu_time" in k
+    return (
+        k == "threads"
+        or k.startswith("wall")
+        or "elapsed" in k
+        or k.endswith("_per_s")
+        or "cpu_time" in k
+    )
 
 
 def _plain(value: Any) -> Any:

@@ -217,22 +217,6 @@ def test_cell_lists_equal_dense(name, overrides):
         assert cells.metrics[key] == pytest.approx(dense.metrics[key], abs=1e-9)
 
 
-def test_cell_mode_bit_identical_whatever_the_thread_count():
-    import numba
-
-    sc = avtflock.load_scenario("swarm", {"robots.count": 300, "simulation.duration": 4.0})
-    before = numba.get_num_threads()
-    try:
-        numba.set_num_threads(1)
-        one = avtflock.simulate(sc, seed=7)
-        numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
-        many = avtflock.simulate(sc, seed=7)
-    finally:
-        numba.set_num_threads(before)
-    for key, arr in one.series().items():
-        np.testing.assert_array_equal(arr, many.series()[key], err_msg=key)
-
-
 @pytest.mark.parametrize("kind", ["kf", "median", "ekf", "cooperative"])
 def test_filter_state_carries_across_chunks_and_gps_regained(monkeypatch, kind):
     """Chunks of 37 steps (the filters' state — chan_buf, cov — crosses 16 chunk boundaries),

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import os
-
 import typer
 
 from avtflock.cli._commands import animate, export, report, run, scenarios, show
@@ -13,14 +11,7 @@ from avtflock.cli._replay import replay
 
 __all__ = ["app"]
 
-# Above 64 robots the compiled engine runs on every core through OpenMP (numba's "omp"
-# layer), whose threads by default spin while they wait at the end of each parallel loop. On
-# a machine whose cores are busy with other work that spinning made a 10 000-robot simulation
-# about three times slower (69 s instead of 23 s, README "Large swarms and speed"): waiting
-# threads sleep instead. Results do not depend on it; OMP_WAIT_POLICY=active in the
-# environment keeps the spinning. Set before the engine first runs in parallel (OpenMP reads
-# it when it starts), and inherited by worker processes.
-os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+# How the engine's threads wait (OMP_WAIT_POLICY) and how many it uses: avtflock.sim.threads.
 
 app = typer.Typer(
     add_completion=False,

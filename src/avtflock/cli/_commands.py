@@ -156,6 +156,15 @@ def run(
         typer.Option("--set", help="Override a scenario key: dotted.key=value (repeatable)."),
     ] = None,
     plots: Annotated[bool, typer.Option("--plots/--no-plots", help="Write the figures.")] = True,
+    threads: Annotated[
+        str | None,
+        typer.Option(
+            metavar="N|auto",
+            help="Threads of the simulation (simulation.threads): auto (default) uses one "
+            "below 500 robots, else every core; the results do not depend on it.",
+            show_default=False,
+        ),
+    ] = None,
     live: LiveOption = False,
     speed: SpeedOption = None,
     port: PortOption = None,
@@ -184,7 +193,9 @@ def run(
     from avtflock.sim.engine import InitialPlacementError, simulate
 
     live_options = _live_options(live, speed, port, host)
-    extra = {"estimator.kind": estimator} if estimator is not None else {}
+    extra: dict[str, Any] = {"estimator.kind": estimator} if estimator is not None else {}
+    if threads is not None:
+        extra["simulation.threads"] = _threads_value(threads)
     sc = _load(scenario, sets, extra)
     _warn_if_long(sc)
     if out_dir is None:
@@ -226,6 +237,12 @@ def run(
     out.print(
         f"Results in [bold]{escape(str(writer.target))}[/]: {', '.join(files)}", soft_wrap=True
     )
+
+
+def _threads_value(text: str) -> int | str:
+    """``--threads``' value as the scenario key takes it (validated there)."""
+    text = text.strip()
+    return int(text) if text.lstrip("+-").isdigit() else text
 
 
 def _live_options(

@@ -9,6 +9,10 @@ executor and hands each finished run's metrics to a callback, in the order they 
   worker died is replaced up to :data:`POOL_RESTARTS` times, its runs in flight run again;
 * Dask distributed: a cluster at a scheduler address, or an embedded ``LocalCluster``.
 
+On a pool or Dask, a run with ``simulation.threads = "auto"`` uses one thread: the workers
+already share the cores (:func:`avtflock.sim.threads.pinned`); in this process, "auto" as
+usual.
+
 A run that raises stops the sweep: no new run is started, those in flight finish and are
 handed over, then :class:`SweepRunError` is raised. Ctrl-C cancels the pending runs and
 propagates as :class:`KeyboardInterrupt` (``run_sweep`` turns it into
@@ -36,6 +40,7 @@ from typing import Any
 from avtflock.experiments.sweep_spec import SweepError, SweepRun, point_label
 from avtflock.io.config import ScenarioWarning, validate_config
 from avtflock.sim.engine import simulate
+from avtflock.sim.threads import pinned
 
 # The logger of the sweep module these executors were split from (its name is kept).
 _log = logging.getLogger("avtflock.experiments.sweep")
@@ -137,12 +142,15 @@ def execute(
 # ---------------------------------------------------------------- running one
 
 
-def _run_one(scenario_toml: str, seed: int) -> dict[str, Any]:
-    """Worker entry point: simulate a scenario given as TOML text; return its metrics."""
+def _run_one(scenario_toml: str, seed: int, pin: bool = False) -> dict[str, Any]:
+    """Worker entry point: simulate a scenario given as TOML text; return its metrics.
+    ``pin``: one of several workers sharing the cores, ``simulation.threads = "auto"`` runs
+    on one thread (:func:`avtflock.sim.threads.pinned`)."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ScenarioWarning)
         scenario = validate_config(tomllib.loads(scenario_toml))
-    return simulate(scenario, seed=seed).metrics
+    with pinned(1) if pin else contextlib.nullcontext():
+        return simulate(scenario, seed=seed).metrics
 
 
 def _ignore_sigint() -> None:
@@ -212,7 +220,7 @@ def _pool_pass(pending: Sequence[SweepRun], on_done: _OnDone, workers: int) -> l
     failure: SweepRunError | None = None
     lost: list[SweepRun] = []
     try:
-        futures = {executor.submit(_run_one, r.scenario_toml, r.seed): r for r in pending}
+        futures = {executor.submit(_run_one, r.scenario_toml, r.seed, True): r for r in pending}
         for fut in as_completed(futures):
             if fut.cancelled():
                 continue
@@ -338,7 +346,9 @@ def _execute_dask(pending: Sequence[SweepRun], on_done: _OnDone, client: Any) ->
     futures: dict[Any, SweepRun] = {}
     try:
         for r in pending:
-            fut = client.submit(_run_one, r.scenario_toml, r.seed, key=f"avtflock-run-{r.run_id}")
+            fut = client.submit(
+                _run_one, r.scenario_toml, r.seed, True, key=f"avtflock-run-{r.run_id}"
+            )
             futures[fut] = r
         for fut in distributed.as_completed(list(futures)):
             run = futures[fut]

@@ -34,7 +34,6 @@ import time
 from collections.abc import Callable
 from typing import Any, Literal
 
-import numba
 import numpy as np
 
 from avtflock.errors import InputError
@@ -45,7 +44,7 @@ from avtflock.model.controllers import CONTROLLER_CODES, ObstacleArrays
 from avtflock.onboard.records import kernel_records
 from avtflock.sensing.noise import stream_key
 from avtflock.sensing.ranging import GPSSchedule
-from avtflock.sim import _loop, _state
+from avtflock.sim import _loop, _state, threads
 from avtflock.sim._placement import (  # noqa: F401  (re-exported: the engine's API)
     RSA_JAMMING_COVERAGE,
     InitialPlacementError,
@@ -213,8 +212,10 @@ class Simulation:
         self._recording = _loop.Recording(
             k_rec, *(self._rec[k] for k in _loop.Recording._fields[1:])
         )
-        self._loop = _loop.run_chunk_parallel if use_cells else _loop.run_chunk
-        self._blocks = numba.get_num_threads() if use_cells else 1
+        # threads only where they pay (sim/threads.py); the count never changes the numbers
+        self._threads = threads.resolve_threads(scenario.simulation.threads, n)
+        self._loop = _loop.run_chunk_parallel if self._threads > 1 else _loop.run_chunk
+        self._blocks = self._threads
         self._k = 0  # the next step to run
         self._half = False  # the first half of step _k has run (sense), not its second
         self._row = 0  # the next sample to write
@@ -232,11 +233,12 @@ class Simulation:
             block = max(stop, min(k0 + chunk_steps(self.scenario.robots.count), self.n_steps + 1))
             q_ref, v_ref = self.scenario.reference.evaluate_many(np.arange(k0, block) * dt)
             self._world = w._replace(q_ref=q_ref, v_ref=v_ref, ref_k0=k0)
-        row = self._loop(
-            k0, k1, self.scenario.n_steps, dt, self._state, self._world, self._obstacles,
-            self._controller, *self._records, self._recording, self._row, self._use_cells,
-            self._blocks, self._scratch, resume, pause,
-        )  # fmt: skip
+        with threads.using(self._threads):
+            row = self._loop(
+                k0, k1, self.scenario.n_steps, dt, self._state, self._world, self._obstacles,
+                self._controller, *self._records, self._recording, self._row, self._use_cells,
+                self._blocks, self._scratch, resume, pause,
+            )  # fmt: skip
         if row < 0:
             raise RuntimeError(
                 "the neighbour lists outgrew their buffer in a paused step; step this "
@@ -470,6 +472,7 @@ class Simulation:
         values = compute_metrics(series) if self._metrics else {}
         values["backend"] = self._backend
         values["neighbours"] = "cells" if self._use_cells else "dense"
+        values["threads"] = self._threads
         values["wall_time_s"] = time.perf_counter() - self._start_wall
         # The result is built complete: the series with their metrics and wall time.
         self._result = dataclasses.replace(

@@ -49,12 +49,16 @@ class Simulation:
     record_dt : float > 0, s — one sample of the time series every this long (≥ dt; rounded
         to a whole number of steps, :attr:`Scenario.record_every`).
     settle_time : float ≥ 0, s — the lattice metrics are computed after this time.
+    threads : "auto" or int ≥ 1 — threads of the compiled loop: "auto" one below 500 robots,
+        else every core numba may use (a sweep's workers: one each); a number, exactly that
+        many. Results do not depend on it (:mod:`avtflock.sim.threads`).
     """
 
     duration: Annotated[float, Gt(0)] = 1000.0
     dt: Annotated[float, Gt(0)] = 0.01
     record_dt: Annotated[float, Gt(0)] = 0.05
     settle_time: Annotated[float, Ge(0)] = 100.0
+    threads: Literal["auto"] | Annotated[int, Ge(1)] = "auto"
 
 
 @dataclass(frozen=True)
