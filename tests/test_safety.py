@@ -30,6 +30,7 @@ from avtflock.model.safety import (
     MARGIN_FIXED,
     MARGIN_NONE,
     MODIFIED,
+    ROBUST_SIN_MAX,
     UNCHANGED,
     SafetyParams,
     SafetyRecord,
@@ -37,6 +38,7 @@ from avtflock.model.safety import (
     input_box_count,
     position_std,
     qp_project_2d,
+    robust_pair_rows,
     safety_constraints_row,
     safety_filter_row,
 )
@@ -372,7 +374,6 @@ def test_infeasible_fallback_is_robust_on_adversarial_problems(case) -> None:
     [
         ("none", 0.5, 0.6, 0.1),
         (0.05, 0.55, 0.65, 0.15),  # fixed: every safety distance grows by 0.05 m
-        ("covariance", 0.5 + 2 * (0.01 + 0.02), 0.6 + 2 * 0.01, 0.1 + 2 * 0.01),
     ],
 )
 def test_constraint_rows_by_hand(margin, d_pair, rho_circle, rho_wall) -> None:
@@ -392,6 +393,106 @@ def test_constraint_rows_by_hand(margin, d_pair, rho_circle, rho_wall) -> None:
     np.testing.assert_allclose(b, expected_b, rtol=1e-14)
 
 
+def test_covariance_rows_by_hand() -> None:
+    # As above with margin = "covariance", k = 2, σ = (0.1, 0.15): m = 0.5 against ‖p̂‖ = 1,
+    # sin α = 0.5; worst-case distance r_w = 0.5, c = −γ (r_w² − D²)/(4 r_w) = −0.09 < 0, so
+    # c′ = c cos α, b = ‖p̂‖ c′; the rows n(±α) ‖p̂‖ = (−cos α, ∓ sin α). Obstacles: D + 2 σ_i.
+    sr = _record(d=0.4, gamma=2.0, obstacle_margin=0.1, margin="covariance", k=2.0)
+    q = [[0.0, 0.0], [1.0, 0.0]]
+    obs = _obstacles(circles=[(0.0, 2.0, 0.5)], walls=[((-1.0, -1.0), (1.0, -1.0))])
+    a, b = _rows(0, q, np.array([0.1, 0.15]), [1], obs, 0.3, FREE, sr)
+    c3 = math.sqrt(3.0) / 2.0
+    expected_a = [[-c3, -0.5], [-c3, 0.5], [0.0, -4.0], [0.0, 1.0]]
+    expected_b = [-0.09 * c3, -0.09 * c3, -2.0 * (4.0 - 0.8**2), -2.0 * (1.0 - 0.3)]
+    np.testing.assert_allclose(a, expected_a, atol=1e-15)
+    np.testing.assert_allclose(b, expected_b, rtol=1e-14)
+    # Closer: robot 1 at (0.6, 0), D = 0.5, m = 0.2: sin α = 1/3, r_w = 0.4 < D, c =
+    # −2 (0.16 − 0.25)/1.6 = 0.1125 ≥ 0 kept whole, b = 0.6 c = 0.0675.
+    ax, ay, a2x, a2y, b1, two = robust_pair_rows(0.0, 0.0, 0.6, 0.0, 0.5, 0.2, 2.0)
+    co = math.sqrt(8.0) / 3.0
+    assert two
+    np.testing.assert_allclose([ax, ay, a2x, a2y], [-0.6 * co, -0.2, -0.6 * co, 0.2], atol=1e-15)
+    assert b1 == pytest.approx(0.0675, rel=1e-14)
+    # Closer than the margin: the disc shrunk to sin α_max ‖p̂‖ (α = 60°), r_w = (1 − sin 60°) r.
+    ax, ay, a2x, a2y, b1, two = robust_pair_rows(0.0, 0.0, 0.0, 0.2, 0.4, 0.5, 1.0)
+    rw = (1.0 - ROBUST_SIN_MAX) * 0.2
+    s3 = 0.1 * math.sqrt(3.0)
+    np.testing.assert_allclose([ax, ay, a2x, a2y], [s3, -0.1, -s3, -0.1], atol=1e-15)
+    assert b1 == pytest.approx(-0.2 * 0.25 * (rw * rw - 0.16) / rw, rel=1e-14)
+    # m = 0 (σ = 0) and p̂ = 0: the nominal row once, as "none" writes it, bit for bit.
+    for qj in ([1.0, 0.3], [0.0, 0.0]):
+        rows = _rows(0, [[0.0, 0.0], qj], np.zeros(2), [1], NO_OBSTACLES, 0.0, FREE, sr)
+        bare = _rows(0, [[0.0, 0.0], qj], NO_SIGMA, [1], NO_OBSTACLES, 0.0, FREE, _record(0.4, 2.0))
+        np.testing.assert_array_equal(rows[0], bare[0])
+        np.testing.assert_array_equal(rows[1], bare[1])
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    r=st.floats(0.05, 3.0), phi=st.floats(-math.pi, math.pi), margin=st.floats(0.0, 1.0),
+    d=st.floats(0.05, 1.0), gamma=st.floats(0.1, 5.0), ux=st.floats(-2.0, 2.0),
+    uy=st.floats(-2.0, 2.0), er=st.floats(0.0, 1.0), ephi=st.floats(-math.pi, math.pi),
+)  # fmt: skip
+def test_robust_rows_imply_the_share_for_every_position_in_the_disc(
+    r, phi, margin, d, gamma, ux, uy, er, ephi
+) -> None:
+    """Any u satisfying both robust rows satisfies robot i's nominal share pᵀu ≥ −γ (‖p‖² −
+    D²)/4 at every true relative position p within m_e = min(m, sin α_max ‖p̂‖) of p̂."""
+    px, py = r * math.cos(phi), r * math.sin(phi)
+    ax, ay, a2x, a2y, b, two = robust_pair_rows(px, py, 0.0, 0.0, d, margin, gamma)
+    u = np.array([ux, uy])
+    assume(ax * ux + ay * uy >= b and (not two or a2x * ux + a2y * uy >= b))
+    me = min(margin, ROBUST_SIN_MAX * r)
+    p = np.array([px, py]) + er * me * np.array([math.cos(ephi), math.sin(ephi)])
+    lhs = float(p @ u)
+    rhs = -0.25 * gamma * (float(p @ p) - d * d)
+    assert lhs >= rhs - 1e-12 * (1.0 + abs(rhs) + np.linalg.norm(p) * np.linalg.norm(u))
+
+
+@st.composite
+def robust_filter_cases(draw):
+    """Robot 0 at the origin among 1–6 neighbours (believed positions, σ), margin =
+    "covariance" with a random k and cap, the input box of a random heading; a reference."""
+    x = _numbers(-1.0, 1.0, True)
+    n = draw(st.integers(1, 6))
+    q = np.array([[0.0, 0.0]] + draw(st.lists(st.tuples(x, x), min_size=n, max_size=n)))
+    sigma = np.array(draw(st.lists(_numbers(0.0, 0.2, True), min_size=n + 1, max_size=n + 1)))
+    sr = _record(
+        d=draw(_numbers(0.1, 0.5, True)), gamma=draw(_numbers(0.2, 3.0, True)),
+        margin="covariance", k=draw(_numbers(0.5, 3.0, True)),
+        margin_max=draw(st.sampled_from([math.inf, 0.1, 0.3])),
+    )  # fmt: skip
+    ur = UnicycleRecord(0.05, draw(_numbers(0.5, 5.0, True)), draw(_numbers(0.1, 1.0, True)), False)
+    th = draw(st.floats(-math.pi, math.pi))
+    r = np.array(draw(st.tuples(_numbers(-1.0, 1.0, True), _numbers(-1.0, 1.0, True))))
+    return q, sigma, sr, ur, th, r
+
+
+@settings(max_examples=250, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
+@given(robust_filter_cases())
+def test_qp_with_robust_rows_matches_the_reference_solvers(case) -> None:
+    """The QP on the rows the filter builds with margin = "covariance" (robust pair rows, two
+    per neighbour, the input box): equal to clarabel's optimum to 1e-9 when feasible (KKT
+    certified), the least-violation LP optimum (HiGHS) with the box kept when infeasible."""
+    q, sigma, sr, ur, th, r = case
+    n = q.shape[0]
+    a, b = _rows(0, q, sigma, list(range(1, n)), NO_OBSTACLES, th, ur, sr)
+    assume(len(b) > 4)
+    assume(np.all(np.linalg.norm(a, axis=1) > 1e-3))  # no coincident beliefs (zero rows)
+    lp = linprog(
+        [0.0, 0.0], A_ub=-a, b_ub=-b + 1e-9, bounds=[(None, None)] * 2, method="highs-ds"
+    )  # fmt: skip
+    strict = linprog(
+        [0.0, 0.0], A_ub=-a, b_ub=-b - 1e-6, bounds=[(None, None)] * 2, method="highs-ds"
+    )  # fmt: skip
+    if strict.status == 0:  # clearly feasible
+        _check_feasible((r, a, b), grid=True)
+    elif lp.status == 2:  # clearly infeasible
+        _check_infeasible((r, a[:4], b[:4], a[4:], b[4:]), grid=True)
+    else:
+        assume(False)  # feasible only to within 1e-6: no clean verdict to compare with
+
+
 def test_the_robot_itself_is_skipped_and_the_capacity_bound_holds() -> None:
     q = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
     obs = _obstacles(circles=[(3.0, 3.0, 0.1)] * 2, walls=[((5.0, 0.0), (5.0, 1.0))] * 3)
@@ -400,7 +501,7 @@ def test_the_robot_itself_is_skipped_and_the_capacity_bound_holds() -> None:
     assert len(b) == 2 + 2 + 3  # two neighbours (not itself), every obstacle (nothing pruned)
     a, b = _rows(0, q, NO_SIGMA, [0, 1, 2], obs, 0.0, _unbounded_speed(ur), _record())
     assert len(b) == 2 + 2 + 2 + 3  # the ω rows too
-    assert constraint_capacity(3, 2, 3) == 3 + 2 + 3 + 4
+    assert constraint_capacity(3, 2, 3) == 2 * 3 + 2 + 3 + 4  # two robust rows per pair
 
 
 def test_neighbours_beyond_the_radius_are_not_constraints() -> None:

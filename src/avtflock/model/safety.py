@@ -18,10 +18,10 @@ barrier below is one linear constraint a_kᵀu ≥ b_k on robot i's command.
 
       (q_i − q_j)ᵀ u_i ≥ −γ h_ij / 4.
 
-  D_ij = min_distance + m_ij, the margin m_ij = 0 (``margin = "none"``), a fixed number of
-  metres, or k (σ_i + σ_j) (``"covariance"``: σ the std of a robot's position estimate, e.g.
-  √λ_max of its 2 × 2 covariance, :func:`position_std`; k = ``confidence``), at most
-  ``margin_max`` (default: no cap).
+  D_ij = min_distance + m_ij, the margin m_ij = 0 (``margin = "none"``) or a fixed number
+  of metres. With ``"covariance"`` the pair gets the robust rows below instead, with
+  m_ij = min(k (σ_i + σ_j), ``margin_max``) (σ the std of a robot's position estimate, e.g.
+  √λ_max of its 2 × 2 covariance, :func:`position_std`; k = ``confidence``; default no cap).
 - Circle (centre o, radius R), robot i alone responsible: h = ‖q − o‖² − ρ_c²,
   ρ_c = R + obstacle_margin + m_i, and 2(q − o)ᵀu ≥ −γ h.
 - Wall segment: h = dist(q, segment) − ρ_w, ρ_w = obstacle_margin + m_i, and nᵀu ≥ −γ h, n
@@ -29,6 +29,46 @@ barrier below is one linear constraint a_kᵀu ≥ b_k on robot i's command.
   :func:`~avtflock.model.obstacles.wall_beta_agent`).
 - Robot i's own margin m_i: 0 (``"none"``), the fixed number (every safety distance grows by
   it, against robots and obstacles alike), or min(k σ_i, margin_max) (``"covariance"``).
+
+Robust pair rows (``margin = "covariance"``). The rows above use the believed relative
+position p̂ = q̂_i − q̂_j; the true p = q_i − q_j = p̂ + e with, at confidence k, ‖e‖ ≤ m_ij
+(each error at most k σ). Robot i's share written with the unit vector n(p) = p/‖p‖ is
+n(p)ᵀu ≥ c(‖p‖), c(ρ) = −γ (ρ² − D²)/(4ρ), and we ask it for every p in the disc
+B(p̂, m) — a robust CBF condition (Jankovic 2018; with measurement error, Dean et al. 2020,
+Cosner et al. 2021, who bound it by ‖∇h‖ times the error, a second-order cone in u). Here it
+is split into distance and direction, which keeps two linear rows:
+
+- distance: c is decreasing in ρ (c′(ρ) = −γ (1 + D²/ρ²)/4 < 0) and ‖p‖ ≥ r_w = ‖p̂‖ − m on
+  the disc, so c(‖p‖) ≤ c_w = c(r_w): the worst-case distance, not D + m at the believed
+  distance (c at ‖p̂‖ with D + m is not an upper bound of c(‖p‖) on the disc);
+- direction: for ‖p̂‖ > m the disc subtends the half-angle α, sin α = m/‖p̂‖, so n(p) =
+  n(φ), the unit vector p̂/‖p̂‖ rotated by some φ ∈ [−α, α]. The set {u : n(φ)ᵀu ≥ c_w for
+  every |φ| ≤ α} is convex; the wedge W = {n(+α)ᵀu ≥ c′, n(−α)ᵀu ≥ c′} has its apex at
+  (c′/cos α) n̂ and as recession cone the directions within π/2 − α of n̂, on which every
+  n(φ)ᵀ is ≥ 0, so min_W n(φ)ᵀu = c′ cos φ / cos α. With c′ = c_w when c_w ≥ 0 that minimum
+  is ≥ c_w (attained at φ = ±α: then W is exactly the robust set); when c_w < 0 (the pair
+  safely apart in the worst case) the robust set also bulges beyond W (its boundary there
+  is the arc ‖u‖ = −c_w, the envelope of the lines) and c′ = c_w cos α makes W the
+  inscribed wedge: min_W n(φ)ᵀu = c_w cos φ ≥ c_w. Rows rotated by ±α alone with bound
+  c_w would let u head straight at the neighbour at −c_w / cos α, faster than allowed.
+
+  Every u in W thus satisfies n(p)ᵀu ≥ c(‖p‖) for every p in the disc: with the neighbour
+  doing the same on −p̂ (the same broadcast beliefs), d‖p‖²/dt ≥ −γ (‖p‖² − D²) for the true
+  p, the true distance kept ≥ D whenever the errors stay within the margin. Both rows
+  are scaled by ‖p̂‖: a_± = cos α p̂ ± sin α p̂⊥ (p̂⊥ = (−p̂_y, p̂_x)), b = ‖p̂‖ c′; with m = 0
+  they are the nominal row (returned once, bit for bit).
+- ‖p̂‖ ≤ m (the neighbour's direction unknown, the worst case a contact, c_w = +∞): no
+  command is robustly safe. The disc is shrunk to m_e = min(m, sin α_max ‖p̂‖)
+  (α_max = :data:`ROBUST_ALPHA_MAX`, 60°), which keeps the rows continuous in p̂, the wedge's
+  half-angle ≥ π/2 − α_max and r_w ≥ (1 − sin α_max) ‖p̂‖ > 0; the guarantee then holds for
+  errors up to m_e only, and such rows are often infeasible inside the input box (the
+  least-violation fallback: push away from the neighbour's believed side).
+
+The robust barrier is conservative twice (direction and distance bounded separately, and
+only 2 rows for an arc): fewer commands than the exact second-order cone allows. Against
+obstacles the margin m_i stays additive: their positions are exact, only robot i's own
+error enters, and a known position error shifts the circle's or wall's distance by at most
+‖e‖ in every direction (dist is 1-Lipschitz).
 - Input box (eq. (16), Table 1): v = cos θ u_x + sin θ u_y ∈ [−v_max, v_max] (skipped if
   v_max is inf) and ω = (−sin θ u_x + cos θ u_y)/l ∈ [−ω_max, ω_max] (multiplied by l, the
   rows are unit vectors). A command inside this box is realised exactly: offset_inputs does
@@ -76,8 +116,14 @@ References
 Wang, Ames & Egerstedt, "Safety barrier certificates for collisions-free multirobot
 systems", IEEE T-RO 33(3), 2017 (pairwise barrier certificates, the equal split); Ames,
 Coogan, Egerstedt, Notomista, Sreenath & Tabuada, "Control barrier functions: theory and
-applications", ECC 2019 (the CBF condition, the QP); seed paper eq. (14)-(16) (offset point,
-inputs).
+applications", ECC 2019 (the CBF condition, the QP); Jankovic, "Robust control barrier
+functions for constrained stabilization of nonlinear systems", Automatica 96, 2018 (the
+condition held for every disturbance in a set); Dean, Taylor, Cosner, Recht & Ames,
+"Guaranteeing safety of learned perception modules via measurement-robust control barrier
+functions", CoRL 2020, and Cosner, Singletary, Taylor, Molnar, Bouman & Ames,
+"Measurement-robust control barrier functions: certainty in safety with uncertainty in state",
+IROS 2021 (the barrier evaluated at a state estimate with a bounded error: the robust pair
+rows); seed paper eq. (14)-(16) (offset point, inputs).
 """
 
 from __future__ import annotations
@@ -126,6 +172,13 @@ PARALLEL = 1e-24
 KAPPA_MAX = 1e6
 #: Input-box rows at most (two for v, two for ω), first in a constraint list.
 BOX_ROWS = 4
+#: α_max, rad: the largest half-angle of the cone of directions the robust pair rows
+#: guard (``margin = "covariance"``): the disc is shrunk to m_e = min(m_ij, sin α_max ‖p̂‖),
+#: so that a neighbour believed closer than its margin (direction unknown) still gives a
+#: wedge of commands of half-angle ≥ π/2 − α_max and a finite worst-case distance ≥
+#: (1 − sin α_max) ‖p̂‖ (module docstring, "Robust pair rows").
+ROBUST_ALPHA_MAX = math.radians(60.0)
+ROBUST_SIN_MAX = math.sin(ROBUST_ALPHA_MAX)
 
 
 @dataclass(frozen=True)
@@ -141,9 +194,10 @@ class SafetyParams:
     obstacle_margin : float ≥ 0, m — clearance kept from an obstacle's surface.
     gamma : float > 0, 1/s — γ, the CBF gain: a barrier decays at most as exp(−γ t). Keep
         γ Δt ≤ 1 (module docstring, discrete time).
-    margin : "none", "covariance" or float ≥ 0 (m) — m_ij added to D for estimated
-        positions: none; k (σ_i + σ_j) from the position-estimate std σ (and k σ_i against
-        obstacles); or a fixed number of metres added to every safety distance.
+    margin : "none", "covariance" or float ≥ 0 (m) — the estimates' errors: none; the
+        robust pair rows for a neighbour anywhere within m_ij = k (σ_i + σ_j) of its believed
+        relative position, σ the position-estimate std (and k σ_i added against obstacles;
+        module docstring); or a fixed number of metres added to every safety distance.
     confidence : float > 0 — k, in σ, for ``margin = "covariance"`` (2: about 95 % of a
         Gaussian error along a line).
     margin_max : float ≥ 0, m, or None — the largest covariance margin: m_ij = min(k (σ_i +
@@ -202,9 +256,10 @@ class SafetyRecord(NamedTuple):
 
 @kernel(inline="always")
 def constraint_capacity(neighbours: int, circles: int, walls: int) -> int:
-    """Rows a robot's constraint list may need: n1 − n0 + K + W + 4 (its neighbours, every
-    circle and wall, the input box); the length of the scratch arrays of the kernels."""
-    return neighbours + circles + walls + BOX_ROWS
+    """Rows a robot's constraint list may need: 2 (n1 − n0) + K + W + 4 (two per neighbour:
+    the robust pair rows of ``margin = "covariance"``; every circle and wall; the input box);
+    the length of the scratch arrays of the kernels."""
+    return 2 * neighbours + circles + walls + BOX_ROWS
 
 
 # ---------------------------------------------------------------- barriers (one row each)
@@ -230,7 +285,9 @@ def robot_margin(sr: SafetyRecord, sigma_i: float) -> float:
 
 @kernel(inline="always")
 def pair_distance(sr: SafetyRecord, sigma_i: float, sigma_j: float) -> float:
-    """D_ij = D + m_ij, m_ij = 0, the fixed margin, or min(k (σ_i + σ_j), margin_max)."""
+    """D_ij = D + m_ij, m_ij = 0, the fixed margin, or min(k (σ_i + σ_j), margin_max) (the
+    step's pair rows use it with "none" and fixed margins; "covariance" pairs take
+    :func:`robust_pair_rows`)."""
     if sr.margin_mode == MARGIN_COVARIANCE:
         return sr.min_distance + min(sr.confidence * (sigma_i + sigma_j), sr.margin_max)
     return sr.min_distance + robot_margin(sr, sigma_i)
@@ -245,6 +302,36 @@ def pair_row(
     dx = qix - qjx
     dy = qiy - qjy
     return dx, dy, -0.25 * gamma * (dx * dx + dy * dy - dist * dist)
+
+
+@kernel(inline="always")
+def robust_pair_rows(
+    qix: float, qiy: float, qjx: float, qjy: float, min_distance: float, margin: float,
+    gamma: float,
+) -> tuple[float, float, float, float, float, bool]:  # fmt: skip
+    """Robot i's share of the pair barrier h = ‖p‖² − D² (p = q_i − q_j) made robust to the
+    true p lying anywhere in the disc of radius ``margin`` (m_ij) around the believed p̂
+    (module docstring, "Robust pair rows"): the two rows n(±α)ᵀu ≥ c', n(±α) the unit
+    vector p̂/‖p̂‖ rotated by ±α, sin α = m_e/‖p̂‖, m_e = min(m_ij, sin(ROBUST_ALPHA_MAX) ‖p̂‖),
+    c' = c if c ≥ 0 else c cos α, c = −γ (r_w² − D²)/(4 r_w) at the worst-case distance
+    r_w = ‖p̂‖ − m_e. Both rows scaled by ‖p̂‖: (a1_x, a1_y, a2_x, a2_y, b, True). With
+    m_ij = 0 or p̂ = 0: the nominal row (q_i − q_j)ᵀu ≥ −γ (‖p̂‖² − D²)/4 as (a_x, a_y, 0, 0,
+    b, False), bit for bit :func:`pair_row`'s."""
+    dx = qix - qjx
+    dy = qiy - qjy
+    rr = dx * dx + dy * dy
+    if margin <= 0.0 or rr == 0.0:
+        return dx, dy, 0.0, 0.0, -0.25 * gamma * (rr - min_distance * min_distance), False
+    r = math.sqrt(rr)
+    me = min(margin, ROBUST_SIN_MAX * r)
+    s = me / r  # sin α
+    co = math.sqrt(max(1.0 - s * s, 0.0))  # cos α
+    rw = r - me  # ≥ (1 − sin α_max) r > 0
+    c = -0.25 * gamma * (rw * rw - min_distance * min_distance) / rw
+    if c < 0.0:
+        c *= co
+    # n(±α) ‖p̂‖ = cos α p̂ ± sin α p̂⊥, p̂⊥ = (−p̂_y, p̂_x)
+    return co * dx - s * dy, co * dy + s * dx, co * dx + s * dy, co * dy - s * dx, r * c, True
 
 
 @kernel(inline="always")
@@ -340,7 +427,19 @@ def safety_constraints_row(
         j = nbr_idx[e]
         if j == i or (q[j, 0] - qx) ** 2 + (q[j, 1] - qy) ** 2 >= sr.radius * sr.radius:
             continue
-        dist = pair_distance(sr, sigma_i, sigma[j] if covariance else 0.0)
+        if covariance:  # the robust pair rows (module docstring)
+            mij = min(sr.confidence * (sigma_i + sigma[j]), sr.margin_max)
+            ax, ay, a2x, a2y, b, two = robust_pair_rows(
+                qx, qy, q[j, 0], q[j, 1], sr.min_distance, mij, sr.gamma
+            )
+            if _keep(ax, ay, b, u_max):
+                a_out[m, 0], a_out[m, 1], b_out[m] = ax, ay, b
+                m += 1
+            if two and _keep(a2x, a2y, b, u_max):
+                a_out[m, 0], a_out[m, 1], b_out[m] = a2x, a2y, b
+                m += 1
+            continue
+        dist = pair_distance(sr, sigma_i, 0.0)
         ax, ay, b = pair_row(qx, qy, q[j, 0], q[j, 1], dist, sr.gamma)
         if _keep(ax, ay, b, u_max):
             a_out[m, 0], a_out[m, 1], b_out[m] = ax, ay, b
