@@ -39,6 +39,8 @@ test: $(VENV)/.installed-test
 bench: $(VENV)/.installed  # benchmarks/run.py: tables into benchmarks/results.md (not in test)
 	$(BIN)/python benchmarks/run.py
 	$(BIN)/python benchmarks/replay.py
+	$(BIN)/python benchmarks/threads.py
+	$(BIN)/python benchmarks/batch.py
 
 lint: $(VENV)/.installed-test
 	$(PIP) ruff

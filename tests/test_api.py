@@ -12,6 +12,7 @@ import avtflock
 PUBLIC = {
     # run a scenario
     "load_scenario", "builtin_scenarios", "simulate", "Simulation", "Scenario", "SimulationResult",
+    "BatchSimulation",
     "ESTIMATOR_KINDS", "ScenarioError", "ScenarioWarning",
     # run directories
     "save_run", "load_run", "load_series", "run_directory", "RunDirectoryError",

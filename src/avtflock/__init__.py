@@ -36,6 +36,7 @@ if TYPE_CHECKING:
     from avtflock.io.rundir import RunDirectoryError, load_run, load_series, save_run
     from avtflock.io.staging import OutputDirectoryError, RunDirectoryBusyError, run_directory
     from avtflock.onboard.robot import Broadcast, Robot
+    from avtflock.sim.batch import BatchSimulation
     from avtflock.sim.engine import Simulation, simulate
     from avtflock.sim.results import SimulationResult
     from avtflock.sim.scenario import Scenario
@@ -67,6 +68,7 @@ _EXPORTS = {
     "RunDirectoryBusyError": "avtflock.io.staging",
     "run_directory": "avtflock.io.staging",
     "Simulation": "avtflock.sim.engine",
+    "BatchSimulation": "avtflock.sim.batch",
     "simulate": "avtflock.sim.engine",
     "SimulationResult": "avtflock.sim.results",
     "Scenario": "avtflock.sim.scenario",
@@ -81,6 +83,7 @@ __all__ = [
     "ESTIMATOR_KINDS",
     "AVTParams",
     "AdaptiveValueTracker",
+    "BatchSimulation",
     "Broadcast",
     "DegenerateGeometryError",
     "Feedback",

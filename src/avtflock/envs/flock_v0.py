@@ -93,7 +93,7 @@ from avtflock.io.config import apply_overrides, config_to_dict, load_scenario, v
 from avtflock.sim.engine import Simulation
 from avtflock.sim.scenario import Scenario
 
-__all__ = ["FlockEnv", "SingleRobotEnv", "env", "parallel_env"]
+__all__ = ["FlockEnv", "SingleRobotEnv", "env", "parallel_env", "vector_env"]
 
 DEFAULT_REWARD_WEIGHTS = _reward.DEFAULT_REWARD_WEIGHTS
 UNCERTAINTY_CAP = _observe.UNCERTAINTY_CAP
@@ -219,6 +219,7 @@ class FlockEnv(ParallelEnv):
         self._seeds: np.random.Generator | None = None
         self._halted = np.zeros(n, dtype=bool)
         self._cycles = 0
+        self._batched = False  # stepped by a FlockVectorEnv (which records the last sample)
 
     # -- spaces ---------------------------------------------------------------------------
 
@@ -267,12 +268,18 @@ class FlockEnv(ParallelEnv):
         """Finish this step with the live agents' actions (absent or None: the expert's) and
         sense the next; returns observations, rewards, terminations, truncations, infos of
         the agents that acted."""
+        u = self._commands(actions)
+        self._sim.act(u, sense_next=True)
+        return self._finish()
+
+    def _commands(self, actions: Mapping[str, Any]) -> np.ndarray:
+        """The (N, 2) commands of this step: the live agents' actions (checked), the expert's
+        for the others, 0 for the halted."""
         if self._sim is None or self._snap is None:
             raise RuntimeError("call reset() first")
         if not self.agents:
             raise RuntimeError("every agent is done: call reset()")
-        live = self.agents
-        live_set = set(live)
+        live_set = set(self.agents)
         u = self._snap.command.copy()
         for name, action in actions.items():
             i = self._index.get(name)
@@ -289,8 +296,13 @@ class FlockEnv(ParallelEnv):
             bad = next(n for n, a in actions.items() if not np.isfinite(u[self._index[n]]).all())
             raise ValueError(_bad_action(bad, actions[bad]))
         u[self._halted] = 0.0
+        return u
+
+    def _finish(self) -> tuple[dict, dict, dict, dict, dict]:
+        """After the simulation ran the step (and sensed the next): the agents' observations,
+        rewards, terminations, truncations and infos; records the last sample at the end."""
+        live = self.agents
         sim = self._sim
-        sim.act(u, sense_next=True)
         self._cycles += 1
         snap = self._snapshot()
         self._snap = snap
@@ -318,7 +330,7 @@ class FlockEnv(ParallelEnv):
             if term[a]:
                 self._halted[i] = True
         self.agents = [a for a in live if not (term[a] or trunc[a])]
-        if at_end:  # record the run's last sample (t = duration): result() is then complete
+        if at_end and not self._batched:  # the last sample (t = duration): result() complete
             sim.act()
         return obs, rew, term, trunc, infos
 
@@ -410,6 +422,14 @@ def parallel_env(scenario: str | Path | Scenario = "paper", **kwargs: Any) -> Fl
 def env(scenario: str | Path | Scenario = "paper", **kwargs: Any):
     """The same environment in PettingZoo's AEC form (``parallel_to_aec``)."""
     return parallel_to_aec(FlockEnv(scenario, **kwargs))
+
+
+def vector_env(num_envs: int, scenario: str | Path | Scenario = "paper", **kwargs: Any):
+    """``num_envs`` copies of the environment stepped together, their simulations in one
+    compiled call: :class:`avtflock.envs.flock_vector.FlockVectorEnv`."""
+    from avtflock.envs.flock_vector import FlockVectorEnv
+
+    return FlockVectorEnv(num_envs, scenario, **kwargs)
 
 
 raw_env = FlockEnv
