@@ -37,7 +37,8 @@ def _run_batch_impl(
     """Steps k0 … k1 − 1 of every copy b (``run_chunk`` on ``states[b]`` …, one thread per
     copy); ``rows[b]`` the copy's next sample row, updated (−1: its neighbour lists outgrew
     the scratch buffer in a paused call)."""
-    for b in prange(len(states)):
+    for c in prange(len(states)):
+        b = np.int64(c)  # typed lists are indexed by signed integers
         rows[b] = _loop.run_chunk(
             k0, k1, n_steps, dt, states[b], worlds[b], obs, controller, fr, ur, sr, er, mr,
             params, sfr, recs[b], rows[b], use_cells, 1, scratches[b], resume, pause,
