@@ -30,6 +30,7 @@ same noise for the same seed.
 from __future__ import annotations
 
 import dataclasses
+import operator
 import time
 from collections.abc import Callable
 from typing import Any, Literal
@@ -45,6 +46,7 @@ from avtflock.onboard.records import kernel_records
 from avtflock.sensing.noise import stream_key
 from avtflock.sensing.ranging import GPSSchedule
 from avtflock.sim import _loop, _state, threads
+from avtflock.sim._fastpath import FastPath
 from avtflock.sim._placement import (  # noqa: F401  (re-exported: the engine's API)
     RSA_JAMMING_COVERAGE,
     InitialPlacementError,
@@ -216,6 +218,10 @@ class Simulation:
         self._threads = threads.resolve_threads(scenario.simulation.threads, n)
         self._loop = _loop.run_chunk_parallel if self._threads > 1 else _loop.run_chunk
         self._blocks = self._threads
+        self._n_steps = n_steps
+        self._dt = float(scenario.simulation.dt)
+        self._chunk = chunk_steps(n)
+        self._fast: FastPath | None = None  # resolved by the first call (compile or load)
         self._k = 0  # the next step to run
         self._half = False  # the first half of step _k has run (sense), not its second
         self._row = 0  # the next sample to write
@@ -224,21 +230,48 @@ class Simulation:
 
     def _call(self, k0: int, k1: int, resume: bool = False, pause: bool = False) -> None:
         """Run steps k0 … k1 − 1 in one call of the compiled loop (``resume``: from the second
-        half of step k0; ``pause``: then the first half of step k1)."""
-        dt = self.scenario.simulation.dt
+        half of step k0; ``pause``: then the first half of step k1).
+
+        The first call goes through numba's dispatcher (which compiles or loads the loop and
+        types every argument); the next ones call the compiled overload directly
+        (:class:`FastPath`) as long as the argument objects keep their types."""
+        dt = self._dt
         stop = k1 + 1 if pause else k1
         w = self._world
         if stop > k0 and not (w.ref_k0 <= k0 and stop <= w.ref_k0 + w.q_ref.shape[0]):
             # the reference of a chunk's worth of steps at once: short calls reuse it
-            block = max(stop, min(k0 + chunk_steps(self.scenario.robots.count), self.n_steps + 1))
+            block = max(stop, min(k0 + self._chunk, self._n_steps + 1))
             q_ref, v_ref = self.scenario.reference.evaluate_many(np.arange(k0, block) * dt)
-            self._world = w._replace(q_ref=q_ref, v_ref=v_ref, ref_k0=k0)
-        with threads.using(self._threads):
-            row = self._loop(
-                k0, k1, self.scenario.n_steps, dt, self._state, self._world, self._obstacles,
-                self._controller, *self._records, self._recording, self._row, self._use_cells,
-                self._blocks, self._scratch, resume, pause,
+            self._world = w = w._replace(q_ref=q_ref, v_ref=v_ref, ref_k0=k0)
+        st, sc, f = self._state, self._scratch, self._fast
+        if f is not None and (
+            (
+                w is f.world
+                and st is f.state
+                and sc is f.scratch
+                and self._records is f.records
+                and self._recording is f.recording
+                and self._obstacles is f.obstacles
+            )
+            or f.adopt(self)
+        ):  # the objects the entry point was typed for, or new ones of the same types
+            call = f.entry
+            args = (k0, k1, *f.head, w, *f.mid, self._row, *f.tail, resume, pause)
+        else:
+            call = self._loop
+            args = (
+                k0, k1, self._n_steps, dt, st, w, self._obstacles, self._controller,
+                *self._records, self._recording, self._row, self._use_cells, self._blocks, sc,
+                resume, pause,
             )  # fmt: skip
+        if self._threads == 1:  # the serial build: numba's thread count does not matter
+            row = call(*args)
+        else:
+            with threads.using(self._threads):
+                row = call(*args)
+        if call is self._loop and (f is None or f.entry is not None):
+            # typed and checked by the dispatcher: resolve (again) the overload it ran
+            self._fast = FastPath.resolve(self._loop, args, self)
         if row < 0:
             raise RuntimeError(
                 "the neighbour lists outgrew their buffer in a paused step; step this "
@@ -249,7 +282,7 @@ class Simulation:
     @property
     def n_steps(self) -> int:
         """Steps of the whole run (``duration / dt``)."""
-        return self.scenario.n_steps
+        return self._n_steps
 
     @property
     def steps_done(self) -> int:
@@ -380,17 +413,22 @@ class Simulation:
         Reaching the last step also records the final sample (t = duration), after which
         :attr:`done` is true. ``progress(step, n_steps)`` is called after every chunk.
         """
+        n = operator.index(n)
         if n < 0:
             raise ValueError(f"n must be >= 0 (got {n})")
-        if self.done:
+        n_steps = self._n_steps
+        if self._k > n_steps:  # done
             return 0
-        n_steps = self.n_steps
-        target = min(self._k + n, n_steps)
+        target = self._k + n
+        if target > n_steps:
+            target = n_steps
         ran = target - self._k
-        chunk = chunk_steps(self.scenario.robots.count)
+        chunk = self._chunk
         while self._k < target or (self._k == n_steps == target):
             # the last call also runs k = n_steps, which only records
-            k1 = min(self._k + chunk, target)
+            k1 = self._k + chunk
+            if k1 > target:
+                k1 = target
             if k1 == n_steps:
                 k1 += 1
             self._call(self._k, k1, resume=self._half)
@@ -423,8 +461,8 @@ class Simulation:
         if not self._half:
             self.sense()
         sc = self._scratch
-        n = self.scenario.robots.count
         if command is not None:
+            n = self.scenario.robots.count
             idx = np.arange(n) if robots is None else np.asarray(robots, dtype=np.int64)
             u = np.asarray(command, dtype=float).reshape(idx.size, 2)
             if not np.all(np.isfinite(u)):
@@ -434,13 +472,14 @@ class Simulation:
             sc.override[idx] = u
             sc.override_on[idx] = True
         k = self._k
-        pause = sense_next and k < self.n_steps  # the last step only records
+        pause = bool(sense_next) and k < self._n_steps  # the last step only records
         try:
             self._call(k, k + 1, resume=True, pause=pause)
             self._k = k + 1
             self._half = pause
         finally:
-            sc.override_on[:] = False
+            if command is not None:
+                sc.override_on[:] = False
 
     def run(self, progress: ProgressCallback | None = None) -> SimulationResult:
         """Run every remaining step and return :meth:`result`."""
