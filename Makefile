@@ -41,6 +41,8 @@ bench: $(VENV)/.installed  # benchmarks/run.py: tables into benchmarks/results.m
 	$(BIN)/python benchmarks/replay.py
 	$(BIN)/python benchmarks/threads.py
 	$(BIN)/python benchmarks/batch.py
+	$(BIN)/python benchmarks/step_overhead.py
+	$(BIN)/python benchmarks/profile.py
 
 lint: $(VENV)/.installed-test
 	$(PIP) ruff

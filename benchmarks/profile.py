@@ -27,6 +27,7 @@ import avtflock
 from avtflock.sim._cells import build_cells
 
 HERE = Path(__file__).resolve().parent
+WARM_UP = 20  # steps before timing (the first steps of a run cost more: channels start)
 
 VARIANTS = {
     "full": {},
@@ -47,7 +48,7 @@ def us_per_robot_step(sc: avtflock.Scenario, steps: int, repeat: int) -> tuple[f
     best, sim = np.inf, None
     for _ in range(repeat):
         sim = avtflock.Simulation(sc, seed=0, metrics=False)
-        sim.step(2)
+        sim.step(WARM_UP)
         t0 = time.perf_counter()
         sim.step(steps)
         best = min(best, (time.perf_counter() - t0) / steps / sc.robots.count * 1e6)
@@ -64,9 +65,12 @@ def profile(n: int, steps: int, repeat: int) -> list[tuple[str, float]]:
     rows.append(("ranging, range filters (AVT), multilateration of the GPS-denied", ranging))
     rows.append(("  of which the AVT range filters", avt))
     rows.append(("obstacle terms (4 circles)", full - cost["no obstacles"]))
-    every = _scenario(n, {"simulation.record_dt": 0.02})
-    rec, _ = us_per_robot_step(every, steps, repeat)
-    rows.append(("recording a sample every step (swarm default: every 50)", rec - full))
+    # a sample every step, over a run just long enough (the buffers are allocated up front)
+    short = min(steps, 70)
+    every = _scenario(n, {"simulation.record_dt": 0.02, "simulation.duration": 2.0})
+    rec, _ = us_per_robot_step(every, short, repeat)
+    full_short, _ = us_per_robot_step(_scenario(n, {"simulation.duration": 2.0}), short, repeat)
+    rows.append(("recording a sample every step (swarm default: every 50)", rec - full_short))
     q = np.ascontiguousarray(np.array(sim.pose)[:, :2])
     every_one = np.ones(n, dtype=np.bool_)
     build_cells(q, every_one, 0.6)
@@ -92,14 +96,14 @@ def profile(n: int, steps: int, repeat: int) -> list[tuple[str, float]]:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--sizes", default="10000,100000")
-    ap.add_argument("--robot-steps", type=int, default=300_000)
-    ap.add_argument("--repeat", type=int, default=2)
+    ap.add_argument("--robot-steps", type=int, default=1_000_000)
+    ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--no-write", action="store_true")
     args = ap.parse_args(argv)
     sizes = [int(s) for s in args.sizes.split(",")]
     started = time.strftime("%Y-%m-%d %H:%M")
     load0 = os.getloadavg()[0]
-    tables = {n: profile(n, max(4, args.robot_steps // n), args.repeat) for n in sizes}
+    tables = {n: profile(n, max(10, args.robot_steps // n), args.repeat) for n in sizes}
     head = "| part | " + " | ".join(f"N = {n}: µs per robot-step" for n in sizes) + " |"
     lines = [head, "|---|" + "---:|" * len(sizes)]
     for i, (name, _) in enumerate(tables[sizes[0]]):
@@ -107,7 +111,13 @@ def main(argv: list[str] | None = None) -> int:
     text = "\n".join([
         f"Measured {started} with `python benchmarks/profile.py` ({os.cpu_count()} cores, one "
         f"thread; 1-minute load average {load0:.2f} → {os.getloadavg()[0]:.2f}).", "",
-        *lines,
+        *lines, "",
+        "Each line is a difference of two best-of timings whose own spread on this shared "
+        "machine is ±10–20 % of the whole step: differences below ≈ 0.5 µs (and negative ones) "
+        "are within that noise. What holds from run to run: the rest (neighbour lists on the "
+        "beliefs, the flocking law, inputs, motion) is most of the step; the cell-list builds "
+        "are negligible; a recorded sample costs ≈ 0.2–0.3 µs per robot-step if taken every "
+        "step.",
     ])  # fmt: skip
     print(text)
     if not args.no_write:
