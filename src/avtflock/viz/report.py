@@ -51,6 +51,7 @@ RUN_KEYS = (
     "samples",
     "backend",
     "neighbours",
+    "threads",
 )
 """Metrics keys that describe the run rather than measure it (shown in the summary)."""
 
@@ -188,6 +189,8 @@ def summary_html(result: SimulationResult) -> str:
         rows.append(("engine backend", str(result.metrics["backend"])))
     if "neighbours" in result.metrics:
         rows.append(("neighbour search", str(result.metrics["neighbours"])))
+    if "threads" in result.metrics:
+        rows.append(("threads", str(result.metrics["threads"])))
     table = table_html(
         [[escape(k), v if k == "reference" else escape(v)] for k, v in rows], table_id="summary"
     )
