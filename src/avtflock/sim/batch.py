@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 
+import numba
 import numpy as np
 from numba import prange
 from numba.typed import List
@@ -25,7 +26,7 @@ from numba.typed import List
 from avtflock._jit import kernel
 from avtflock.sim import _loop
 from avtflock.sim import threads as _threads
-from avtflock.sim.engine import Simulation, chunk_steps
+from avtflock.sim.engine import Simulation, chunk_ends, chunk_steps, reference_window
 from avtflock.sim.results import SimulationResult
 from avtflock.sim.scenario import Scenario
 
@@ -100,9 +101,9 @@ class BatchSimulation:
         first = simulations[0]
         self.scenario = first.scenario
         self.seeds = [s.seed for s in simulations]
-        self._threads = _threads.resolve_threads(
-            "auto" if threads is None else threads, _threads.THREADS_FROM
-        )
+        # the copies, not the robots, are spread over the cores: "auto" = every core
+        self._threads = numba.get_num_threads() if threads is None else threads
+        self._threads = _threads.resolve_threads(self._threads, len(simulations))
         self._states = _typed(s._state for s in self.simulations)
         self._scratches = _typed(s._scratch for s in self.simulations)
         self._recs = _typed(s._recording for s in self.simulations)
@@ -137,9 +138,9 @@ class BatchSimulation:
         lo, hi = self._ref_span
         if self._worlds is not None and (stop <= k0 or (lo <= k0 and stop <= hi)):
             return
-        dt = self.scenario.simulation.dt
-        block = max(stop, min(k0 + chunk_steps(self.scenario.robots.count), self.n_steps + 1))
-        q_ref, v_ref = self.scenario.reference.evaluate_many(np.arange(k0, block) * dt)
+        chunk = chunk_steps(self.scenario.robots.count)
+        q_ref, v_ref = reference_window(self.scenario, k0, stop, chunk)
+        block = k0 + q_ref.shape[0]
         for s in self.simulations:
             s._world = s._world._replace(q_ref=q_ref, v_ref=v_ref, ref_k0=k0)
         self._worlds = _typed(s._world for s in self.simulations)
@@ -176,11 +177,7 @@ class BatchSimulation:
         n_steps = self.n_steps
         target = min(self._k + n, n_steps)
         ran = target - self._k
-        chunk = chunk_steps(self.scenario.robots.count)
-        while self._k < target or (self._k == n_steps == target):
-            k1 = min(self._k + chunk, target)
-            if k1 == n_steps:
-                k1 += 1
+        for k1 in chunk_ends(self._k, target, n_steps, chunk_steps(self.scenario.robots.count)):
             self._call(self._k, k1, resume=self._half)
             self._half = False
             self._k = k1

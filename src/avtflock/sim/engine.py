@@ -32,7 +32,7 @@ from __future__ import annotations
 import dataclasses
 import operator
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any, Literal
 
 import numpy as np
@@ -239,9 +239,7 @@ class Simulation:
         stop = k1 + 1 if pause else k1
         w = self._world
         if stop > k0 and not (w.ref_k0 <= k0 and stop <= w.ref_k0 + w.q_ref.shape[0]):
-            # the reference of a chunk's worth of steps at once: short calls reuse it
-            block = max(stop, min(k0 + self._chunk, self._n_steps + 1))
-            q_ref, v_ref = self.scenario.reference.evaluate_many(np.arange(k0, block) * dt)
+            q_ref, v_ref = reference_window(self.scenario, k0, stop, self._chunk)
             self._world = w = w._replace(q_ref=q_ref, v_ref=v_ref, ref_k0=k0)
         st, sc, f = self._state, self._scratch, self._fast
         if f is not None and (
@@ -423,14 +421,7 @@ class Simulation:
         if target > n_steps:
             target = n_steps
         ran = target - self._k
-        chunk = self._chunk
-        while self._k < target or (self._k == n_steps == target):
-            # the last call also runs k = n_steps, which only records
-            k1 = self._k + chunk
-            if k1 > target:
-                k1 = target
-            if k1 == n_steps:
-                k1 += 1
+        for k1 in chunk_ends(self._k, target, n_steps, self._chunk):
             self._call(self._k, k1, resume=self._half)
             self._half = False
             self._k = k1
@@ -532,6 +523,27 @@ def chunk_steps(n_robots: int) -> int:
     """Steps per call of the compiled loop for ``n_robots`` robots (results do not depend
     on it: tested)."""
     return max(CHUNK_STEPS, min(MAX_CHUNK_STEPS, CHUNK_ROBOT_STEPS // max(n_robots, 1)))
+
+
+def chunk_ends(k: int, target: int, n_steps: int, chunk: int) -> Iterator[int]:
+    """The end k1 of each call of the compiled loop that runs steps k … target − 1, at most
+    ``chunk`` steps a call; the call that reaches ``n_steps`` also runs k = n_steps, which
+    only records (so a call at k = target = n_steps still runs, once)."""
+    while k < target or k == n_steps == target:
+        k1 = k + chunk
+        if k1 > target:
+            k1 = target
+        if k1 == n_steps:
+            k1 += 1
+        yield k1
+        k = k1
+
+
+def reference_window(scenario: Scenario, k0: int, stop: int, chunk: int):
+    """(q_ref, v_ref) of steps k0 … at least stop − 1: a chunk's worth at once, so that short
+    calls reuse it (never past step n_steps)."""
+    block = max(stop, min(k0 + chunk, scenario.n_steps + 1))
+    return scenario.reference.evaluate_many(np.arange(k0, block) * scenario.simulation.dt)
 
 
 DENSE_MAX_ROBOTS = 64
