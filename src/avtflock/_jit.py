@@ -16,6 +16,20 @@ Usage::
     def f(x: float) -> float: ...
 
     @kernel(parallel=True, name="step_parallel")   # options and a base name of its own
+    @kernel(_nrt=False)           # a kernel that takes arrays and allocates none (below)
+
+Two choices made for speed (measured with ``perf`` on ``paper``: the step went from 16.8 to
+≈ 10 µs, results bit for bit the same):
+
+- ``error_model="numpy"`` for every kernel: a float division by zero gives ±inf or NaN as in
+  numpy instead of raising ZeroDivisionError, so numba emits no zero test and no exception
+  path around every division (which also kept its reference-count pruning from working).
+- ``_nrt=False`` (numba's option for code compiled without its reference-counting runtime)
+  for the kernels called per robot that take arrays and allocate nothing: numba otherwise
+  increments and decrements the count of each array argument at every call, two atomic
+  operations per array (31 % of the ``paper`` step before). Such a kernel cannot create an
+  array (numba refuses to compile it). In the step loops, NamedTuple array fields read inside
+  per-robot loops are bound to local names once for the same reason.
 """
 
 from __future__ import annotations
@@ -130,6 +144,6 @@ def kernel(func: Callable[..., Any] | None = None, *, name: str | None = None, *
     def wrap(f: Callable[..., Any]) -> Any:
         base = name or f.__name__
         salted = _renamed(f, f"{base}__{source_salt(f.__module__)}")
-        return njit(cache=True, **options)(salted)
+        return njit(cache=True, **{"error_model": "numpy", **options})(salted)
 
     return wrap(func) if func is not None else wrap

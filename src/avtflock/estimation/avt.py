@@ -603,7 +603,7 @@ class AVTFilterRecord(NamedTuple):
     max_rate: float  # m/s
 
 
-@kernel
+@kernel(_nrt=False)
 def avt_channel_start(s, reading: float, p) -> float:
     """A channel's first reading: state s = [v, Δ, p] from :func:`avt_start`; returns v."""
     v, d, f = avt_start(reading, p.avt)
@@ -613,7 +613,7 @@ def avt_channel_start(s, reading: float, p) -> float:
     return v
 
 
-@kernel
+@kernel(_nrt=False)
 def avt_channel_update(s, reading: float, dt: float, p) -> float:
     """One more reading, ``dt`` after the channel's last: :func:`avt_update` on the channel's
     state (with ``delta_max = "auto"``: Δ_max = max(max_rate · dt, 2 Δ_min)); returns v."""

@@ -149,7 +149,7 @@ def posterior_crlb_rmse(
     return out
 
 
-@kernel
+@kernel(_nrt=False)
 def range_crlb_row(
     points: np.ndarray, idx: np.ndarray, count: int, x: float, y: float, sigma: float
 ) -> float:

@@ -48,7 +48,7 @@ def estimator_record(kind: str, reset_after: float) -> EstimatorRecord:
     )
 
 
-@kernel
+@kernel(_nrt=False)
 def channel_step(
     value: np.ndarray,
     buf: np.ndarray,
@@ -78,7 +78,7 @@ def channel_step(
     last_seen[i, c] = t
 
 
-@kernel
+@kernel(_nrt=False)
 def position_update(
     mean, cov, i, ax, ay, anchor_cov, j, anchor_is_estimate, reading, er: EstimatorRecord, params
 ) -> None:
@@ -89,7 +89,7 @@ def position_update(
             entry[1](mean, cov, i, ax, ay, anchor_cov, j, anchor_is_estimate, reading, p)
 
 
-@kernel
+@kernel(_nrt=False)
 def position_predict(cov, i, theta, dt, offset, er: EstimatorRecord, params) -> None:
     """Robot i's covariance prediction over one step with the estimator's kernel."""
     p = params[0]

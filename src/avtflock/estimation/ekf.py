@@ -96,7 +96,7 @@ def ekf_predict_covariance(
     return out
 
 
-@kernel
+@kernel(_nrt=False)
 def ekf_range_update(
     mean: FloatArray,
     cov: FloatArray,
@@ -172,7 +172,7 @@ class EKFParams:
         )  # fmt: skip
 
 
-@kernel
+@kernel(_nrt=False)
 def ekf_update(mean, cov, i, ax, ay, a_cov, j, anchor_is_estimate, reading, p) -> None:
     """:func:`ekf_range_update` with the parameters of ``[estimator.ekf]``."""
     ekf_range_update(
@@ -180,7 +180,7 @@ def ekf_update(mean, cov, i, ax, ay, a_cov, j, anchor_is_estimate, reading, p) -
     )
 
 
-@kernel
+@kernel(_nrt=False)
 def ekf_predict(cov, i, theta, dt, offset, p) -> None:
     """:func:`ekf_predict_row` with the parameters of ``[estimator.ekf]``."""
     ekf_predict_row(cov, i, theta, dt, offset, p.ekf)

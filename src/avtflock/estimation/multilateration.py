@@ -137,7 +137,7 @@ def triangular_singular_values(f: float, g: float, h: float) -> tuple[float, flo
     return ga / (c + c), 2.0 * (mn * c) * a_u
 
 
-@kernel
+@kernel(_nrt=False)
 def multilaterate_row(
     anchors: np.ndarray, ranges: np.ndarray, usable: np.ndarray, max_cond: float
 ) -> tuple[bool, float, float, float]:
@@ -204,7 +204,7 @@ def multilaterate_row(
     return True, bx + anchors[ref, 0], by + anchors[ref, 1], cond
 
 
-@kernel
+@kernel(_nrt=False)
 def residual_cost(
     anchors: np.ndarray,
     ranges: np.ndarray,
@@ -229,7 +229,7 @@ def residual_cost(
     return total
 
 
-@kernel
+@kernel(_nrt=False)
 def refine_row(
     anchors: np.ndarray,
     ranges: np.ndarray,
@@ -293,7 +293,7 @@ def refine_row(
     return x, y
 
 
-@kernel
+@kernel(_nrt=False)
 def refine_with_bias_row(
     anchors: np.ndarray,
     ranges: np.ndarray,

@@ -161,7 +161,7 @@ def moving_mean(s: FloatArray) -> float:
     return total / m
 
 
-@kernel
+@kernel(_nrt=False)
 def moving_median(s: FloatArray) -> float:
     """Median of the m filled slots of the ring: the mean of the (m−1)//2-th and m//2-th
     smallest, found by ranking each slot (O(W²): small windows) with ties broken by slot, as
@@ -223,31 +223,31 @@ class MovingWindowRecord(NamedTuple):
     window: int
 
 
-@kernel
+@kernel(_nrt=False)
 def moving_channel_start(s: FloatArray, reading: float, p) -> float:
     """A moving window's first reading: its mean and its median are the reading."""
     moving_start(s, reading)
     return reading
 
 
-@kernel
+@kernel(_nrt=False)
 def mean_channel_update(s: FloatArray, reading: float, dt: float, p) -> float:
     moving_update(s, reading)
     return moving_mean(s)
 
 
-@kernel
+@kernel(_nrt=False)
 def median_channel_update(s: FloatArray, reading: float, dt: float, p) -> float:
     moving_update(s, reading)
     return moving_median(s)
 
 
-@kernel
+@kernel(_nrt=False)
 def kf_channel_start(s: FloatArray, reading: float, p) -> float:
     return kf_start(s, reading, p.kf)
 
 
-@kernel
+@kernel(_nrt=False)
 def kf_channel_update(s: FloatArray, reading: float, dt: float, p) -> float:
     return kf_update(s, reading, dt, p.kf)
 

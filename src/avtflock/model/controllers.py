@@ -56,14 +56,14 @@ class ObstacleArrays(NamedTuple):
         )  # fmt: skip
 
 
-@kernel
+@kernel(_nrt=False)
 def pi_prepare(belief, i, obstacles, fr):
     """Robot i's own obstacle term (eq. (6)-(8)), shared with its neighbours."""
     o = obstacles
     return obstacle_row(belief, i, o.circle_centers, o.circle_radii, o.wall_starts, o.wall_ends, fr)
 
 
-@kernel
+@kernel(_nrt=False)
 def pi_command(
     belief, velocity, integral, own, i, neighbours, start, stop, obstacles, has_obstacles,
     qrx, qry, vrx, vry, dt, fr,
@@ -80,13 +80,13 @@ def pi_command(
     return ux - nx, uy - ny
 
 
-@kernel
+@kernel(_nrt=False)
 def no_prepare(belief, i, obstacles, fr):
     """Nothing to share."""
     return 0.0, 0.0
 
 
-@kernel
+@kernel(_nrt=False)
 def olfati_saber_command(
     belief, velocity, integral, own, i, neighbours, start, stop, obstacles, has_obstacles,
     qrx, qry, vrx, vry, dt, fr,
@@ -129,7 +129,7 @@ CONTROLLER_CODES: dict[str, int] = {c.name: code for code, c in enumerate(CONTRO
 CONTROLLER_KERNELS = tuple((code, c.prepare, c.command) for code, c in enumerate(CONTROLLERS))
 
 
-@kernel
+@kernel(_nrt=False)
 def controller_prepare(code, belief, i, obstacles, fr):
     """``prepare`` of controller ``code``."""
     ox = 0.0
@@ -140,7 +140,7 @@ def controller_prepare(code, belief, i, obstacles, fr):
     return ox, oy
 
 
-@kernel
+@kernel(_nrt=False)
 def controller_command(
     code, belief, velocity, integral, own, i, neighbours, start, stop, obstacles, has_obstacles,
     qrx, qry, vrx, vry, dt, fr,

@@ -223,7 +223,7 @@ class FlockingRecord(NamedTuple):
     speed_limit: float
 
 
-@kernel
+@kernel(_nrt=False)
 def alpha_row(
     belief: FloatArray,
     velocity: FloatArray,
@@ -268,7 +268,7 @@ def alpha_row(
     return gx, gy, cx, cy
 
 
-@kernel
+@kernel(_nrt=False)
 def pi_alpha_command(
     gx: float, gy: float, integral: FloatArray, i: int, dt: float, fr: FlockingRecord
 ) -> tuple[float, float]:
@@ -287,7 +287,7 @@ def pi_alpha_command(
     return fr.kp_alpha * gx + fr.ki_alpha * ix, fr.kp_alpha * gy + fr.ki_alpha * iy
 
 
-@kernel
+@kernel(_nrt=False)
 def obstacle_row(
     q: FloatArray,
     i: int,
@@ -327,7 +327,7 @@ def obstacle_row(
     return gx, gy
 
 
-@kernel
+@kernel(_nrt=False)
 def shared_obstacle_row(
     own: FloatArray,
     belief: FloatArray,
@@ -361,7 +361,7 @@ def navigation(bx: float, by: float, qrx: float, qry: float, fr: FlockingRecord)
     return clip(gx, -fr.nav_x, fr.nav_x), clip(gy, -fr.nav_y, fr.nav_y)
 
 
-@kernel
+@kernel(_nrt=False)
 def olfati_saber_row(
     belief: FloatArray,
     velocity: FloatArray,

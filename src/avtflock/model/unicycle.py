@@ -96,7 +96,7 @@ def offset_inputs(th: float, ux: float, uy: float, ur: UnicycleRecord) -> tuple[
     return min(max(v, -ur.speed_max), ur.speed_max), min(max(w, -ur.omega_max), ur.omega_max)
 
 
-@kernel
+@kernel(_nrt=False)
 def integrate_row(pose: FloatArray, inputs: FloatArray, i: int, dt: float, rk4: bool) -> None:
     """Advance robot i's pose by one step dt of eq. (13) with its inputs held (zero-order
     hold), in place: Euler (first order) or classical RK4."""

@@ -443,7 +443,7 @@ def sensor_record(
     )  # fmt: skip
 
 
-@kernel
+@kernel(_nrt=False)
 def select_nearest(
     cand_j: NDArray[np.int64],
     cand_d: NDArray[np.float64],
@@ -485,7 +485,7 @@ def ranging_slot(k: int, dt: float, sr: SensorRecord):
     return s > int(math.floor((k - 1) * dt * rate + 1e-9)), s
 
 
-@kernel
+@kernel(_nrt=False)
 def round_robin_select(
     cand_j: NDArray[np.int64], ncand: int, selected: NDArray[np.bool_], slot: int
 ) -> None:

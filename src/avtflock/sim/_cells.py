@@ -31,7 +31,7 @@ def sort_by_key(keys: np.ndarray, values: np.ndarray, start: int, count: int) ->
         values[b + 1] = v
 
 
-@kernel
+@kernel(_nrt=False)
 def cell_walk(
     pos: np.ndarray,
     px: float,

@@ -23,7 +23,6 @@ import numpy as np
 from numba import prange
 
 from avtflock._jit import kernel
-from avtflock.estimation.bounds import range_crlb_row
 from avtflock.estimation.channels import (
     LEVEL_POSE,
     LEVEL_POSITION,
@@ -39,7 +38,6 @@ from avtflock.estimation.multilateration import (
     refine_row,
     refine_with_bias_row,
 )
-from avtflock.estimation.pose_ekf import STATE as POSE_STATE
 from avtflock.estimation.pose_ekf import pose_ekf_fix, pose_predict, pose_update
 from avtflock.model.controllers import ObstacleArrays, controller_command, controller_prepare
 from avtflock.model.flocking import FlockingRecord
@@ -47,7 +45,6 @@ from avtflock.model.safety import (
     MARGIN_COVARIANCE,
     SafetyRecord,
     constraint_capacity,
-    position_std,
     safety_filter_row,
 )
 from avtflock.model.unicycle import UnicycleRecord, integrate_row, offset_inputs, offset_point
@@ -63,6 +60,7 @@ from avtflock.sensing.ranging import (
 from avtflock.sim._cells import build_cells, cell_walk, no_cell_list, sort_by_key
 from avtflock.sim._recording import Recording, record_sample
 from avtflock.sim._state import Scratch, State, World
+from avtflock.sim._uncertainty import position_stds
 
 MODE_GPS, MODE_MULTILATERATION, MODE_DEAD_RECKONING = 0, 1, 2
 
@@ -92,30 +90,6 @@ def _channel(
     slot_anchor[i, best] = j
     last_seen[i, best] = -np.inf  # a new channel starts at its first reading
     return best
-
-
-@kernel
-def _position_stds(
-    sigma, avail, cov, pose_cov, pos_level, pose_level, fix, read_j, n_read, belief, sr
-) -> None:  # fmt: skip
-    """σ_i, the std of each robot's position estimate, for the safety filter's "covariance"
-    margin (model/safety.py), from what the robot knows: a GPS robot σ_GPS; the EKFs √λ_max of
-    their 2 × 2 position covariance; the range-level estimators (no covariance of their own)
-    the snapshot Cramér–Rao bound of this step's ranges, σ_r √trace(J⁻¹) at the belief
-    (estimation/bounds.py) — the least any estimator from those ranges can be off; with fewer
-    than two usable ranges the last value is kept (0 before any)."""
-    for i in range(sigma.shape[0]):
-        if avail[i]:
-            sigma[i] = sr.gps_noise_std
-        elif pos_level:
-            sigma[i] = position_std(cov[i, 0], cov[i, 1], cov[i, 2])
-        elif pose_level:
-            sigma[i] = position_std(pose_cov[i, 0], pose_cov[i, 1], pose_cov[i, POSE_STATE + 1])
-        else:
-            b = range_crlb_row(fix, read_j[i], n_read[i], belief[i, 0], belief[i, 1],
-                               sr.range_noise_std)  # fmt: skip
-            if b < np.inf:
-                sigma[i] = b
 
 
 def _run_chunk_impl(
@@ -224,13 +198,27 @@ def _run_chunk_impl(
     no_cells = np.zeros(1, dtype=np.int64)
     nbr_idx = sc.nbr_idx
     nbr_d2 = sc.nbr_d2  # squared distances, filled alongside (cell mode)
+    # Array fields read inside the loops, bound once: numba counts a reference at every read of
+    # a NamedTuple's array field (two atomic operations each), per robot and step otherwise.
+    gps_from = world.gps_from
+    gps_until = world.gps_until
+    q_ref = world.q_ref
+    v_ref = world.v_ref
+    chan_value = st.chan_value
+    chan_buf = st.chan_buf
+    velocity = st.velocity
+    integral = st.integral
+    safety_count = st.safety_count
+    override_on = sc.override_on
+    override = sc.override
+    k_rec = rec.k_rec
     for k in range(k0, k1 + 1 if pause else k1):
         c = k - world.ref_k0
         t = k * dt
-        qrx, qry = world.q_ref[c, 0], world.q_ref[c, 1]
+        qrx, qry = q_ref[c, 0], q_ref[c, 1]
         if not (resume and k == k0):  # else the previous call ran this step's first half
             for i in range(n):
-                avail[i] = world.gps_from[i] <= t and t < world.gps_until[i]
+                avail[i] = gps_from[i] <= t and t < gps_until[i]
                 partner[i] = avail[i] or er.ranges_to_estimates
                 q[i, 0], q[i, 1] = offset_point(pose[i, 0], pose[i, 1], pose[i, 2], ur.offset)
             for i in range(n):
@@ -293,7 +281,7 @@ def _run_chunk_impl(
                         if channels:
                             ch = _channel(slot_anchor, last_seen, i, j, t, reset_after)
                             channel_step(
-                                st.chan_value, st.chan_buf, last_seen, i, ch, reading, t, er, params
+                                chan_value, chan_buf, last_seen, i, ch, reading, t, er, params
                             )
             # Beliefs: GPS fix, multilateration (eq. (18)-(20)), EKF update or dead reckoning.
             if pos_level:
@@ -377,7 +365,7 @@ def _run_chunk_impl(
                             seen = last_seen[i, ch]
                             if seen > -np.inf and t - seen <= reset_after:
                                 use_j[m] = j
-                                use_v[m] = st.chan_value[i, ch]
+                                use_v[m] = chan_value[i, ch]
                                 m += 1
                     # increasing anchor index, as the dense reference (first usable = reference)
                     sort_by_key(use_j, use_v, 0, m)
@@ -439,13 +427,13 @@ def _run_chunk_impl(
                             e_ += 1
             # Flocking law on the beliefs (model/controllers.py): each robot's shared term, then
             # its command from its neighbours' broadcasts.
-            vrx, vry = world.v_ref[c, 0], world.v_ref[c, 1]
+            vrx, vry = v_ref[c, 0], v_ref[c, 1]
             if n_obs > 0:
                 for i in prange(n):
                     own[i, 0], own[i, 1] = controller_prepare(controller, belief, i, obs, fr)
             for i in prange(n):
                 command[i, 0], command[i, 1] = controller_command(
-                    controller, belief, st.velocity, st.integral, own, i, nbr_idx, nbr_start[i],
+                    controller, belief, velocity, integral, own, i, nbr_idx, nbr_start[i],
                     nbr_start[i + 1], obs, n_obs > 0, qrx, qry, vrx, vry, dt, fr,
                 )  # fmt: skip
             # The heading each robot knows: the true one, or its belief θ̂ (the pose EKF's, updated
@@ -461,13 +449,13 @@ def _run_chunk_impl(
             break
         # Second half: a command set from outside, the safety filter, the inputs, motion.
         for i in range(n):
-            if sc.override_on[i]:
-                command[i, 0] = sc.override[i, 0]
-                command[i, 1] = sc.override[i, 1]
+            if override_on[i]:
+                command[i, 0] = override[i, 0]
+                command[i, 1] = override[i, 1]
         if sfr.enabled:  # the safety filter (model/safety.py) on what each robot knows
             if sfr.margin_mode == MARGIN_COVARIANCE:
-                _position_stds(sigma, avail, cov, pose_cov, pos_level, pose_level, fix, read_j,
-                               n_read, belief, sr)  # fmt: skip
+                position_stds(sigma, avail, cov, pose_cov, pos_level, pose_level, fix, read_j,
+                              read_v, n_read, belief, predicted, mode, sr)  # fmt: skip
             need = 0
             for i in range(n):
                 need = max(need, nbr_start[i + 1] - nbr_start[i])
@@ -492,11 +480,11 @@ def _run_chunk_impl(
             if k < n_steps:
                 for i in range(n):
                     if status[i] > 0:
-                        st.safety_count[i, status[i] - 1] += 1
+                        safety_count[i, status[i] - 1] += 1
         # Unicycle inputs [v, ω] = Λ⁻¹(θ̂) u (eq. (16)), saturated.
         for i in prange(n):
             inputs[i, 0], inputs[i, 1] = offset_inputs(th_hat[i], command[i, 0], command[i, 1], ur)
-        if row < rec.k_rec.shape[0] and k == rec.k_rec[row]:
+        if row < k_rec.shape[0] and k == k_rec[row]:
             record_sample(
                 rec, row, st, q, belief, avail, mode, command, inputs, read_j, read_v, n_read,
                 fix, th_hat, status, qrx, qry, t, er,
@@ -541,8 +529,8 @@ def _run_chunk_impl(
         for i in prange(n):
             integrate_row(pose, inputs, i, dt, ur.rk4)
         for i in range(n):  # the commanded velocity (the Olfati-Saber law's state)
-            st.velocity[i, 0] = command[i, 0]
-            st.velocity[i, 1] = command[i, 1]
+            velocity[i, 0] = command[i, 0]
+            velocity[i, 1] = command[i, 1]
     return row
 
 

@@ -31,7 +31,7 @@ class Recording(NamedTuple):
     safety: np.ndarray  # (T, N) safety filter status (model.safety); (T, 0): filter off
 
 
-@kernel
+@kernel(_nrt=False)
 def record_sample(
     rec: Recording, row: int, st, q, belief, avail, mode, command, inputs, read_j,
     read_v, n_read, fix, th_hat, status, qrx: float, qry: float, t: float, er: EstimatorRecord,
