@@ -43,6 +43,7 @@ bench: $(VENV)/.installed  # benchmarks/run.py: tables into benchmarks/results.m
 	$(BIN)/python benchmarks/batch.py
 	$(BIN)/python benchmarks/step_overhead.py
 	$(BIN)/python benchmarks/profile.py
+	$(BIN)/python benchmarks/memory.py
 
 lint: $(VENV)/.installed-test
 	$(PIP) ruff

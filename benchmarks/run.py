@@ -63,6 +63,8 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 RESULT_PREFIX = "BENCH-RESULT "
+BUSY = "while True: pass"
+"""The busy process of the "busy core" column: a Python loop holding one core."""
 PAPER_STEPS = 47_500  # 950 s at dt = 0.02 s
 SWARM_SIZES = (1_000, 10_000, 100_000)
 TARGETS = {
@@ -496,6 +498,7 @@ class Case:
     no_gps: int = 0
     unavailable: str = ""
     engine: dict[str, Any] = field(default_factory=dict)
+    engine_busy: dict[str, Any] = field(default_factory=dict)  # beside a busy process
     baseline: dict[str, Any] = field(default_factory=dict)
     load: tuple[float, float] = (math.nan, math.nan)
 
@@ -551,14 +554,14 @@ def _speedup(case: Case) -> float | None:
 def _table(cases: list[Case]) -> tuple[str, list[str]]:
     head = (
         "| case | N | no GPS | steps | wall s | steps/s | µs per robot-step | peak RSS MB "
-        "| baseline steps/s | speed-up |"
+        "| steps/s, busy core | baseline steps/s | speed-up |"
     )
-    lines = [head, "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    lines = [head, "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     notes: list[str] = []
     for c in cases:
         if c.unavailable:
             n_text = _fmt(c.engine_spec["overrides"].get("robots.count", math.nan))
-            lines.append(f"| {c.label} | {n_text} | {c.unavailable} | | | | | | | |")
+            lines.append(f"| {c.label} | {n_text} | {c.unavailable} | | | | | | | | |")
             continue
         e, b = c.engine, c.baseline
         no_gps = f"{c.no_gps} ({100.0 * c.no_gps / c.n:.0f} %)" if c.n else "—"
@@ -580,8 +583,12 @@ def _table(cases: list[Case]) -> tuple[str, list[str]]:
             base = "—"
             if b.get("error"):
                 notes.append(f"{c.label} N = {c.n}: baseline — {b['error']}")
+        busy = c.engine_busy
+        busy_text = _fmt(busy["steps_per_s"]) if busy.get("ok") else "—"
+        if busy and not busy.get("ok") and busy.get("error"):
+            notes.append(f"{c.label} N = {c.n}: engine beside a busy process — {busy['error']}")
         sp = _speedup(c)
-        row = [c.label, _fmt(c.n, 6), no_gps, *cells, base, f"{sp:.1f}×" if sp else "—"]
+        row = [c.label, _fmt(c.n, 6), no_gps, *cells, busy_text, base, f"{sp:.1f}×" if sp else "—"]
         lines.append("| " + " | ".join(row) + " |")
     return "\n".join(lines), notes
 
@@ -806,6 +813,10 @@ def _markdown(cases: list[Case], args: argparse.Namespace, started: str) -> str:
         "matrices, (N, N) AVT channels, a Python loop of `np.linalg.lstsq` over GPS-denied "
         f"robots), run in its own worker; “—” where its (N, N) arrays (≈ 320·N² bytes) would "
         f"exceed {args.baseline_max_gb:g} GB. *speed-up*: steps/s over baseline steps/s. "
+        "*steps/s, busy core*: the same engine worker run again with a busy process beside "
+        "it (a Python loop holding one core, started by the benchmark): what a user sharing "
+        "the machine, or running a sweep, gets with the default `simulation.threads = "
+        '"auto"`. '
         "Paper: the full run (`simulation.record_dt` as in the scenario), "
         f"{_calls(1 if args.quick else args.repeat)}; swarm: "
         "`simulation.record_dt` = duration (two samples), so that recording does not dominate"
@@ -978,6 +989,10 @@ def main(argv: list[str] | None = None) -> int:
         "--out", type=Path, help="Markdown file (default benchmarks/results.md; --quick: none)"
     )
     ap.add_argument("--no-write", action="store_true", help="print only")
+    ap.add_argument(
+        "--no-busy", dest="busy", action="store_false",
+        help="skip the second timing of each paper/swarm case beside a busy process",
+    )  # fmt: skip
     args = ap.parse_args(argv)
     if args.worker:
         _worker(args.worker)
@@ -1001,6 +1016,17 @@ def main(argv: list[str] | None = None) -> int:
         print(f"[bench] {case.label} N={case.n}: engine …", file=sys.stderr, flush=True)
         case.engine = _run_worker(case.engine_spec, args.mem_limit_gb, timeout)
         print(f"[bench]   {_brief(case.engine)}", file=sys.stderr, flush=True)
+        if args.busy and case.label in ("paper", "swarm"):
+            print(f"[bench] {case.label} N={case.n}: engine beside a busy process …",
+                  file=sys.stderr, flush=True)  # fmt: skip
+            busy = subprocess.Popen([sys.executable, "-c", BUSY])
+            try:
+                time.sleep(1.0)
+                case.engine_busy = _run_worker(case.engine_spec, args.mem_limit_gb, timeout)
+            finally:
+                busy.kill()
+                busy.wait()
+            print(f"[bench]   {_brief(case.engine_busy)}", file=sys.stderr, flush=True)
         need = _bytes_gb(case.n)
         if case.no_baseline:
             case.baseline = {"ok": False, "skipped": True, "error": f"not run: {case.no_baseline}"}
@@ -1066,6 +1092,7 @@ def main(argv: list[str] | None = None) -> int:
                     "no_gps": c.no_gps,
                     "unavailable": c.unavailable,
                     "engine": c.engine,
+                    "engine_busy": c.engine_busy,
                     "baseline": c.baseline,
                     "load": c.load,
                 }

@@ -104,7 +104,8 @@ def test_run_quick_prints_a_numeric_table(tmp_path):
     rows = [ln for ln in proc.stdout.splitlines() if ln.startswith("| paper |")]
     assert len(rows) == 1, proc.stdout
     cells = [c.strip() for c in rows[0].strip("|").split("|")]
-    # case | N | no GPS | steps | wall s | steps/s | µs per robot-step | peak RSS | baseline | ×
+    # case | N | no GPS | steps | wall s | steps/s | µs per robot-step | peak RSS | steps/s beside
+    # a busy process | baseline | ×
     assert cells[1] == "6"
     number = re.compile(r"^[0-9][0-9 ]*(\.[0-9]+)?(e[+-]?[0-9]+)?×?$")
     for cell in cells[3:]:
@@ -159,3 +160,16 @@ def test_replay_benchmark_quick_runs_and_prints_its_tables():
     assert "| pose-ekf |" in proc.stdout and "24,000 readings" in proc.stdout
     raw = re.search(r"\| raw \| [\d.]+ \| ([\d.]+) \|", proc.stdout)
     assert raw and abs(float(raw.group(1)) - 0.215) < 0.002
+
+
+def test_memory_benchmark_reports_peak_and_bytes_per_robot():
+    """`benchmarks/memory.py` on two small swarms: a row per size and the per-robot line."""
+    proc = subprocess.run(
+        [sys.executable, str(BENCH / "memory.py"), "--sizes", "100,300", "--duration", "1",
+         "--no-write"],
+        capture_output=True, text=True, timeout=900,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    rows = [ln for ln in proc.stdout.splitlines() if re.match(r"^\| (100|300) \|", ln)]
+    assert len(rows) == 2, proc.stdout
+    assert re.search(r"Per robot \(slope from N = 100 to 300\): -?\d+ B", proc.stdout)

@@ -53,6 +53,36 @@ def test_cells_and_safety_stepping_equals_simulate():
     assert ref.metrics["neighbours"] == "cells"
 
 
+def test_channel_rows_only_for_gps_denied_robots_and_grown_by_set_gps():
+    """Large swarms keep range channels only for the robots that lose GPS at some step; a
+    robot whose GPS set_gps takes away mid-run gets its row then, with the same results as
+    if it had had one from the start."""
+    from avtflock.sim._state import with_channel_row
+
+    extra = {"robots.count": 80, "sensors.gps.never": [], "sensors.gps.lost_at": {"7": 3.0},
+             "sensors.gps.denied_fraction": 0.1, "robots.initial.kind": "lattice"}  # fmt: skip
+    scenario = _short(**extra)
+    lazy = Simulation(scenario, seed=2, metrics=False, neighbours="cells")
+    st = lazy._state
+    rows = np.flatnonzero(st.chan_row >= 0)
+    assert 0 < rows.size < 80 and 6 in rows  # robot 7 (0-based 6) loses GPS at 3 s
+    assert st.chan_value.shape[0] == rows.size
+    np.testing.assert_array_equal(st.chan_row[rows], np.arange(rows.size))
+    robot = int(np.flatnonzero(st.chan_row < 0)[0])  # has GPS throughout
+    eager = Simulation(scenario, seed=2, metrics=False, neighbours="cells")
+    for i in np.flatnonzero(eager._state.chan_row < 0):
+        eager._state = with_channel_row(eager._state, int(i))
+    assert eager._state.chan_value.shape[0] == 80
+    for sim in (lazy, eager):
+        sim.step(200)
+        sim.set_gps(robot, False)
+        sim.run()
+    assert lazy._state.chan_value.shape[0] == rows.size + 1
+    assert not lazy.result().gps[-1, robot]
+    np.testing.assert_array_equal(lazy.result().q_belief, eager.result().q_belief)
+    np.testing.assert_array_equal(lazy.result().q_true, eager.result().q_true)
+
+
 def test_state_between_steps_and_reset():
     scenario = _short()
     sim = Simulation(scenario, seed=0)
@@ -153,3 +183,18 @@ def test_heading_and_mode_after_sense():
     sim.sense()
     np.testing.assert_array_equal(sim.heading, ref.theta[0])
     np.testing.assert_array_equal(sim.mode, ref.mode[0])
+
+
+def test_a_large_swarm_keeps_under_1000_bytes_of_state_per_robot():
+    """Issue 12's memory bound (< 2 kB per robot plus the recorded series): the per-run state
+    and the step's scratch arrays of a 2 000-robot swarm (10 % without GPS, 5 % losing it)."""
+    scenario = load_scenario("swarm", {"robots.count": 2000, "simulation.duration": 1.0})
+    sim = Simulation(scenario, seed=0, metrics=False)
+    state = sum(a.nbytes for a in sim._state)
+    # the neighbour lists' buffers are a capacity (np.empty, 64 entries per robot: only the
+    # pages the lists fill become resident), the rest is written every step
+    capacity = sim._scratch.nbr_idx.nbytes + sim._scratch.nbr_d2.nbytes
+    scratch = sum(a.nbytes for a in sim._scratch) - capacity
+    assert state / 2000 < 500 and scratch / 2000 < 500, (state / 2000, scratch / 2000)
+    assert sim._scratch.nbr_idx.size <= 64 * 2000
+    assert sim._state.chan_value.shape[0] < 0.25 * 2000  # channels only for the GPS-denied

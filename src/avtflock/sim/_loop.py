@@ -69,9 +69,10 @@ MODE_GPS, MODE_MULTILATERATION, MODE_DEAD_RECKONING = 0, 1, 2
 def _channel(
     slot_anchor: np.ndarray, last_seen: np.ndarray, i: int, j: int, t: float, reset_after: float
 ) -> int:
-    """Channel index of reading (i, j): j itself (dense, one channel per pair), or a slot.
+    """Channel index of a reading of anchor j on channel row i (the reading robot's
+    ``chan_row``): j itself (dense, one channel per pair), or a slot.
 
-    Slot mode (``slot_anchor`` has shape (N, S)): the slot already tracking anchor j, else a
+    Slot mode (``slot_anchor`` has shape (R, S)): the slot already tracking anchor j, else a
     free slot, else the slot silent the longest (a stale channel would restart anyway; evicting
     a live one is the only way the two modes can differ, with more than S channels alive).
     """
@@ -204,6 +205,7 @@ def _run_chunk_impl(
     gps_until = world.gps_until
     q_ref = world.q_ref
     v_ref = world.v_ref
+    chan_row = st.chan_row
     chan_value = st.chan_value
     chan_buf = st.chan_buf
     velocity = st.velocity
@@ -279,9 +281,10 @@ def _run_chunk_impl(
                         read_v[i, n_read[i]] = reading
                         n_read[i] += 1
                         if channels:
-                            ch = _channel(slot_anchor, last_seen, i, j, t, reset_after)
+                            r = chan_row[i]
+                            ch = _channel(slot_anchor, last_seen, r, j, t, reset_after)
                             channel_step(
-                                chan_value, chan_buf, last_seen, i, ch, reading, t, er, params
+                                chan_value, chan_buf, last_seen, r, ch, reading, t, er, params
                             )
             # Beliefs: GPS fix, multilateration (eq. (18)-(20)), EKF update or dead reckoning.
             if pos_level:
@@ -358,14 +361,15 @@ def _run_chunk_impl(
                             use_v[m] = read_v[i, a]
                             m += 1
                     else:  # every channel read within reset_after whose anchor still has GPS
+                        r = chan_row[i]
                         for ch in range(n_chan):
-                            j = ch if slot_anchor.shape[1] == 0 else slot_anchor[i, ch]
+                            j = ch if slot_anchor.shape[1] == 0 else slot_anchor[r, ch]
                             if j < 0 or j == i or not avail[j]:
                                 continue
-                            seen = last_seen[i, ch]
+                            seen = last_seen[r, ch]
                             if seen > -np.inf and t - seen <= reset_after:
                                 use_j[m] = j
-                                use_v[m] = chan_value[i, ch]
+                                use_v[m] = chan_value[r, ch]
                                 m += 1
                     # increasing anchor index, as the dense reference (first usable = reference)
                     sort_by_key(use_j, use_v, 0, m)

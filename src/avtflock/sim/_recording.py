@@ -74,12 +74,13 @@ def record_sample(
             for i in range(n):
                 if avail[i]:
                     continue
+                r = st.chan_row[i]
                 for ch in range(n_chan):
-                    j = ch if st.slot_anchor.shape[1] == 0 else st.slot_anchor[i, ch]
+                    j = ch if st.slot_anchor.shape[1] == 0 else st.slot_anchor[r, ch]
                     if j < 0 or j == i or not avail[j]:
                         continue
-                    seen = st.last_seen[i, ch]
+                    seen = st.last_seen[r, ch]
                     if seen > -np.inf and t - seen <= er.reset_after:
-                        rec.range_filtered[row, i, j] = st.chan_value[i, ch]
+                        rec.range_filtered[row, i, j] = st.chan_value[r, ch]
     rec.q_ref[row, 0] = qrx
     rec.q_ref[row, 1] = qry

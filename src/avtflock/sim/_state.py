@@ -30,13 +30,17 @@ class State(NamedTuple):
     predicted: np.ndarray  # (N, 2) dead-reckoned belief for the next step
     integral: np.ndarray  # (N, 2) PI integral
     velocity: np.ndarray  # (N, 2) commanded velocity (Olfati-Saber law)
-    chan_value: np.ndarray  # (N, C) filtered range of each channel
-    last_seen: np.ndarray  # (N, C) time of each channel's last reading, s
-    chan_buf: np.ndarray  # (N, C, B) state of each channel's range filter
+    # Range channels: one row of C channels for each robot that is without GPS at some step
+    # (only those range; chan_row maps a robot to its row, -1 for none; every robot in dense
+    # runs), so that a large swarm keeps channels only for its GPS-denied robots.
+    chan_row: np.ndarray  # (N,) int64
+    chan_value: np.ndarray  # (R, C) filtered range of each channel
+    last_seen: np.ndarray  # (R, C) time of each channel's last reading, s
+    chan_buf: np.ndarray  # (R, C, B) state of each channel's range filter
     cov: np.ndarray  # (N, 3) EKF covariance [P_xx, P_xy, P_yy]
     pose_state: np.ndarray  # (N, 6) pose EKF [x, y, θ, b, k, β]; (0, 6) for the others
     pose_cov: np.ndarray  # (N, 36) its covariance, row-major; (0, 36)
-    slot_anchor: np.ndarray  # (N, S) anchor of each channel slot (cell mode); (N, 0) dense
+    slot_anchor: np.ndarray  # (R, S) anchor of each channel slot (cell mode); (R, 0) dense
     # (N,) dead-reckoned heading belief θ̂ (sensors.odometry.heading = "estimated"; the pose
     # EKF steers with its own θ, pose_state[:, 2]); (0,): the heading is known
     heading: np.ndarray
@@ -97,3 +101,25 @@ def make_scratch(n: int, max_anchors: int, cells: bool) -> Scratch:
         override=np.zeros((n, 2)),
         override_on=np.zeros(n, dtype=np.bool_),
     )
+
+
+def channel_arrays(rows: int, c: int, slots: int, state_size: int) -> dict[str, np.ndarray]:
+    """Fresh range channels: ``rows`` robots × ``c`` channels (``slots`` of them slotted)."""
+    return {
+        "chan_value": np.zeros((rows, c)),
+        "last_seen": np.full((rows, c), -np.inf),
+        "chan_buf": np.full((rows, c, state_size), np.nan),
+        "slot_anchor": np.full((rows, slots), -1, dtype=np.int64),
+    }
+
+
+def with_channel_row(st: State, robot: int) -> State:
+    """``st`` with a fresh channel row for ``robot`` (which had none: it had GPS throughout
+    the run until :meth:`avtflock.Simulation.set_gps` took it away); new arrays, old rows copied."""
+    rows, c = st.chan_value.shape
+    new = channel_arrays(rows + 1, c, st.slot_anchor.shape[1], st.chan_buf.shape[2])
+    for name, arr in new.items():
+        arr[:rows] = getattr(st, name)
+    chan_row = st.chan_row.copy()
+    chan_row[robot] = rows
+    return st._replace(chan_row=chan_row, **new)

@@ -104,7 +104,8 @@ class BatchSimulation:
         # the copies, not the robots, are spread over the cores: "auto" = every core
         self._threads = numba.get_num_threads() if threads is None else threads
         self._threads = _threads.resolve_threads(self._threads, len(simulations))
-        self._states = _typed(s._state for s in self.simulations)
+        self._state_objects = [s._state for s in self.simulations]
+        self._states = _typed(self._state_objects)
         self._scratches = _typed(s._scratch for s in self.simulations)
         self._recs = _typed(s._recording for s in self.simulations)
         self._rows = np.zeros(len(simulations), dtype=np.int64)
@@ -148,6 +149,12 @@ class BatchSimulation:
 
     def _call(self, k0: int, k1: int, resume: bool = False, pause: bool = False) -> None:
         self._window(k0, k1 + 1 if pause else k1)
+        if any(
+            s._state is not o for s, o in zip(self.simulations, self._state_objects, strict=True)
+        ):
+            # a copy's state was replaced (set_gps gave a robot range channels)
+            self._state_objects = [s._state for s in self.simulations]
+            self._states = _typed(self._state_objects)
         first = self.simulations[0]
         with _threads.using(self._threads):
             _run_batch(

@@ -199,15 +199,19 @@ class Simulation:
             "q_ref": np.empty((t_n, 2)),
             "safety": np.empty((t_n, n if scenario.safety.enabled else 0), dtype=np.int8),
         }
-        self._state = _initial_state(
-            scenario, pose, slots=2 * scenario.sensors.range.max_anchors if use_cells else 0
-        )
         self._records = scenario_records(scenario)
         self._world = _state.World(
             np.array(schedule.available_from, dtype=float),  # copies: set_gps writes them
             np.array(schedule.available_until, dtype=float),
             np.uint64(stream_key(seed)), np.zeros((0, 2)), np.zeros((0, 2)), 0,
         )  # fmt: skip
+        w = self._world
+        # channel rows: every robot (dense), or those without GPS at some step (cells)
+        end = n_steps * scenario.simulation.dt
+        denied = (w.gps_from > 0.0) | (w.gps_until <= end) | (not use_cells)
+        self._state = _initial_state(
+            scenario, pose, denied, slots=2 * scenario.sensors.range.max_anchors if use_cells else 0
+        )
         self._scratch = _state.make_scratch(n, scenario.sensors.range.max_anchors, use_cells)
         self._obstacles = ObstacleArrays.of(scenario.obstacles)
         self._controller = CONTROLLER_CODES[scenario.flocking.controller]
@@ -398,6 +402,8 @@ class Simulation:
             w.gps_until[robot] = min(w.gps_until[robot], t)
             if w.gps_from[robot] >= t:
                 w.gps_from[robot] = np.inf
+            if self._state.chan_row[robot] < 0:  # it will range: it needs range channels
+                self._state = _state.with_channel_row(self._state, robot)
 
     def series(self) -> dict[str, np.ndarray]:
         """The recorded series as read-only views of their whole buffers (names as in
@@ -632,10 +638,16 @@ def _resolve_backend(backend: str) -> str:
     return "numba"
 
 
-def _initial_state(scenario: Scenario, pose: np.ndarray, slots: int = 0) -> _state.State:
-    """The state at t = 0: ``slots`` channels per robot (cell lists), or one per robot."""
+def _initial_state(
+    scenario: Scenario, pose: np.ndarray, channel_rows: np.ndarray, slots: int = 0
+) -> _state.State:
+    """The state at t = 0: range channels for the robots flagged in ``channel_rows`` (N,),
+    ``slots`` of them per robot (cell lists), or one per robot."""
     n = pose.shape[0]
     c = slots if slots else n
+    chan_row = np.full(n, -1, dtype=np.int64)
+    rows = np.flatnonzero(channel_rows)
+    chan_row[rows] = np.arange(rows.size)
     entry = registry.get(scenario.estimator.kind)
     params = estimator_sections(scenario).get(entry.section)
     l_off = scenario.robots.offset
@@ -655,13 +667,11 @@ def _initial_state(scenario: Scenario, pose: np.ndarray, slots: int = 0) -> _sta
         predicted=predicted,  # the deployment point is known
         integral=np.zeros((n, 2)),
         velocity=np.zeros((n, 2)),
-        chan_value=np.zeros((n, c)),
-        last_seen=np.full((n, c), -np.inf),
-        chan_buf=np.full((n, c, entry.state_size(params)), np.nan),
+        chan_row=chan_row,
+        **_state.channel_arrays(rows.size, c, slots, entry.state_size(params)),
         cov=isotropic_covariance(prior_std, n),
         pose_state=pose_state,
         pose_cov=pose_cov,
-        slot_anchor=np.full((n, slots), -1, dtype=np.int64),
         heading=heading,
         sigma=np.zeros(n),
         safety_count=np.zeros((n, 2), dtype=np.int64),
