@@ -25,6 +25,7 @@ from scipy.optimize import linprog, nnls
 from avtflock.model.controllers import ObstacleArrays
 from avtflock.model.obstacles import Obstacles
 from avtflock.model.safety import (
+    BOX_ONLY,
     INFEASIBLE,
     MARGIN_COVARIANCE,
     MARGIN_FIXED,
@@ -703,7 +704,7 @@ def test_unicycle_driven_at_a_wall_keeps_its_offset_point_clear() -> None:
         status, ux, uy = safety_filter_row(
             0, 0.4, 0.0, q, NO_SIGMA, nbr, 0, 0, obs, pose[0, 2], ur, sr, *bufs
         )
-        assert status in (UNCHANGED, MODIFIED)
+        assert status in (UNCHANGED, MODIFIED, BOX_ONLY)  # turning: ω saturates at times
         inputs[0] = offset_inputs(pose[0, 2], ux, uy, ur)
         integrate_row(pose, inputs, 0, DT, False)
     # The arc of a held input departs from q + Δt u by O(Δt²): a small tolerance.

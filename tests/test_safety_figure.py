@@ -83,7 +83,7 @@ def test_runs_without_the_filter_and_older_run_directories_load_without_it(
     [
         (lambda s: s[:, :-1], "safety_status has shape"),
         (lambda s: s.astype(np.float64), "safety_status has dtype float64"),
-        (lambda s: np.where(s == 0, 3, s).astype(np.int8), "safety_status has values outside"),
+        (lambda s: np.where(s == 0, 4, s).astype(np.int8), "safety_status has values outside"),
     ],
 )
 def test_a_corrupt_safety_status_is_one_line(safe, tmp_path: Path, change, message) -> None:

@@ -50,7 +50,7 @@ def test_paper_safe_keeps_distance_and_clearance() -> None:
     assert m["min_obstacle_clearance_m"] >= 0.0
     assert m["final_goal_error_m"] < 0.5
     assert r.safety_status is not None and r.safety_status.shape == r.gps.shape
-    assert set(np.unique(r.safety_status)) <= {0, 1, 2}
+    assert set(np.unique(r.safety_status)) <= {0, 1, 2, 3}  # 3: the input box only
 
 
 def test_dense_and_cell_loops_filter_alike() -> None:

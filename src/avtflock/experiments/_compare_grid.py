@@ -30,6 +30,7 @@ SAFETY_METRICS = (
     ("min_interrobot_distance_run_m", "min distance, whole run [m]"),
     ("safety_active_fraction", "filter active [fraction of robot-steps]"),
     ("safety_infeasible_count", "filter infeasible [robot-steps]"),
+    ("safety_box_only_fraction", "input box only [fraction of robot-steps]"),
 )
 """Metric columns added when a run of the comparison had the safety filter on."""
 SAFETY_FLAG = "safety_active_fraction"

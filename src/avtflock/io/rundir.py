@@ -28,7 +28,7 @@ from avtflock.io.config import (
     validate_config,
 )
 from avtflock.io.staging import atomic_file, atomic_write_bytes, run_directory
-from avtflock.model.safety import INFEASIBLE, UNCHANGED
+from avtflock.model.safety import BOX_ONLY, UNCHANGED
 from avtflock.sim.results import (
     FORMAT,
     FORMAT_VERSION,
@@ -97,7 +97,7 @@ _SERIES_SHAPES: dict[str, tuple[str, str]] = {
 # The optional series (sim.results.OPTIONAL_SERIES_KEYS), checked when present: shape, and
 # their values (codes) within [low, high].
 _OPTIONAL_SHAPES: dict[str, tuple[str, int, int]] = {
-    "safety_status": ("TN", UNCHANGED, INFEASIBLE),
+    "safety_status": ("TN", UNCHANGED, BOX_ONLY),
 }
 # The true state and the reference: finite in every run that did not diverge (the ranges hold
 # NaN where there was no reading; the other series are used as they are).

@@ -72,7 +72,13 @@ error enters, and a known position error shifts the circle's or wall's distance 
 - Input box (eq. (16), Table 1): v = cos θ u_x + sin θ u_y ∈ [−v_max, v_max] (skipped if
   v_max is inf) and ω = (−sin θ u_x + cos θ u_y)/l ∈ [−ω_max, ω_max] (multiplied by l, the
   rows are unit vectors). A command inside this box is realised exactly: offset_inputs does
-  not saturate it.
+  not saturate it. In the frame of the heading the box is a rectangle with unit-vector sides,
+  so projecting u_ref onto it clips v and l ω separately — exactly what offset_inputs'
+  saturation does to u_ref. A step at which that clipped command already satisfies every
+  barrier is therefore no intervention of the filter's: its status is BOX_ONLY, told from
+  MODIFIED (a barrier active at the optimum) by :func:`box_only` (with the offset l = 1 cm of
+  ``paper``, any lateral command above l ω_max = 3 cm/s saturates ω: most of the steps at
+  which the command changes).
 
 The filter, the CBF quadratic programme (Ames et al. 2019; Wang et al. 2017):
 
@@ -152,9 +158,14 @@ Margin = Literal["none", "covariance"]
 MIN_DISTANCE_FRACTION = 0.5
 #: SafetyRecord.margin_mode codes.
 MARGIN_NONE, MARGIN_FIXED, MARGIN_COVARIANCE = 0, 1, 2
-#: Statuses of the filter: u_ref returned untouched, modified (constraints active), infeasible
-#: (the least-violating input).
-UNCHANGED, MODIFIED, INFEASIBLE = 0, 1, 2
+#: Statuses of the filter: u_ref returned untouched, modified (a barrier active), infeasible
+#: (the least-violating input), and modified by the input box alone (no barrier active at the
+#: optimum: u* is u_ref clipped to the box, what the unicycle's saturation would do anyway;
+#: :func:`safety_filter_row` tells it from MODIFIED, :func:`qp_project_2d` does not).
+UNCHANGED, MODIFIED, INFEASIBLE, BOX_ONLY = 0, 1, 2, 3
+#: Columns of the step loop's per-robot status counts (``State.safety_count``, status s
+#: counted in column s − 1): modified, infeasible, box only.
+STATUS_COUNT_COLUMNS = 3
 #: Relative feasibility tolerance: a_kᵀu ≥ b_k − (RTOL + KAPPA_TOL κ)(‖a_k‖ S + |b_k|), S the
 #: problem's scale ‖u_ref‖ + max_k |b_k|/‖a_k‖ (u is computed from u_ref and the lines: its
 #: rounding error scales with S), κ the condition number of the 2 × 2 system that gave an
@@ -764,6 +775,40 @@ def qp_project_2d(
 
 
 @kernel(_nrt=False)
+def box_only(
+    ux_ref: float, uy_ref: float, a: FloatArray, b: FloatArray, m: int, n_hard: int,
+    norms: FloatArray,
+) -> bool:  # fmt: skip
+    """Whether the optimum of :func:`qp_project_2d` (called before, status MODIFIED: ``norms``
+    filled) is the projection of u_ref onto the hard rows alone (the input box): that
+    projection, u_b, satisfies every soft row (barrier). Then u_b, optimal for the relaxed
+    problem and feasible for the full one, is its optimum: no barrier active, the command
+    changed only to fit the box. False without hard rows."""
+    if n_hard == 0:
+        return False
+    top = 0.0
+    for k in range(m):
+        if norms[k] > 0.0:
+            top = max(top, abs(b[k]) / norms[k])
+    scale = math.sqrt(ux_ref * ux_ref + uy_ref * uy_ref) + top
+    code, bx, by = _project(ux_ref, uy_ref, a, b, n_hard, n_hard, 0.0, norms, scale)
+    if code < 0:
+        return False
+    return _satisfies_others(a, b, norms, m, n_hard, 0.0, bx, by, scale, 1.0, -1, -1)
+
+
+@kernel(inline="always")
+def _classify(
+    status: int, ux_ref: float, uy_ref: float, a: FloatArray, b: FloatArray, m: int,
+    n_hard: int, norms: FloatArray,
+) -> int:  # fmt: skip
+    """MODIFIED told apart: BOX_ONLY if only the input box was active (:func:`box_only`)."""
+    if status == MODIFIED and box_only(ux_ref, uy_ref, a, b, m, n_hard, norms):
+        return BOX_ONLY
+    return status
+
+
+@kernel(_nrt=False)
 def safety_filter_row(
     i: int, ux_ref: float, uy_ref: float, q: FloatArray, sigma: FloatArray,
     nbr_idx: NDArray[np.int64], n0: int, n1: int, obs, th: float, ur: UnicycleRecord,
@@ -771,9 +816,13 @@ def safety_filter_row(
 ) -> tuple[int, float, float]:  # fmt: skip
     """Robot i's filtered command: :func:`safety_constraints_row` then :func:`qp_project_2d`
     (arguments as there; a_buf, b_buf, norm_buf (M, 2), (M,), (M,) scratch, M ≥
-    :func:`constraint_capacity`). Returns (status, ux, uy); (UNCHANGED, u_ref) when the
-    filter is off (``sr.enabled`` false)."""
+    :func:`constraint_capacity`). Returns (status, ux, uy), status UNCHANGED, MODIFIED (a
+    barrier active), INFEASIBLE or BOX_ONLY (only the input box active, :func:`box_only`; the
+    command is the same as MODIFIED's would be); (UNCHANGED, u_ref) when the filter is off
+    (``sr.enabled`` false)."""
     if not sr.enabled:
         return UNCHANGED, ux_ref, uy_ref
     m = safety_constraints_row(i, q, sigma, nbr_idx, n0, n1, obs, th, ur, sr, a_buf, b_buf)
-    return qp_project_2d(ux_ref, uy_ref, a_buf, b_buf, m, input_box_count(ur), norm_buf)
+    n_hard = input_box_count(ur)
+    status, ux, uy = qp_project_2d(ux_ref, uy_ref, a_buf, b_buf, m, n_hard, norm_buf)
+    return _classify(status, ux_ref, uy_ref, a_buf, b_buf, m, n_hard, norm_buf), ux, uy

@@ -241,8 +241,9 @@ class Robot:
 
     @property
     def safety_status(self) -> int:
-        """The safety filter's status at the last command: 0 unchanged, 1 modified,
-        2 infeasible (:mod:`avtflock.model.safety`); 0 when the filter is off."""
+        """The safety filter's status at the last command: 0 unchanged, 1 modified (a barrier
+        active), 2 infeasible, 3 only the input box active (:mod:`avtflock.model.safety`); 0
+        when the filter is off."""
         return self._safety_status
 
     def broadcast(self) -> Broadcast:

@@ -45,7 +45,9 @@ class State(NamedTuple):
     # EKF steers with its own θ, pose_state[:, 2]); (0,): the heading is known
     heading: np.ndarray
     sigma: np.ndarray  # (N,) position-estimate std σ the safety filter's margin uses, m
-    safety_count: np.ndarray  # (N, 2) steps the safety filter modified / found infeasible
+    # (N, 3) robot-steps the safety filter modified (a barrier active) / found infeasible /
+    # changed only to fit the input box (column status − 1)
+    safety_count: np.ndarray
 
 
 class Scratch(NamedTuple):

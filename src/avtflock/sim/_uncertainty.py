@@ -6,11 +6,22 @@ The arguments are the loop's per-robot arrays of this step: GPS flags, the EKFs'
 the GPS fixes (the anchors' broadcast positions), this step's range readings (anchor index and
 value per robot), the beliefs after this step's update, the dead-reckoned prediction they were
 updated from, and each robot's mode (GPS, multilateration, dead reckoning).
+
+Tried and not kept (issue 13; ``paper-safe``, ``estimator.kind = "raw"``, ``sensors.gps.never
+= [4, 5, 6]``, seeds 0–39, runs with a collision / with a robot inside the obstacle; margin
+``"none"``: 15 / 19, this module's bound at k = 2: 28 / 5). σ_i grown with what the robot can
+see of its estimator's inconsistency: the innovation ‖q̂_i − q̂_i⁻‖/√2 of its fix against its
+dead-reckoned prediction held with a 2 s decaying maximum, 29 / 1 (the flock broken, final
+goal error 7.4 m on average); the largest range residual |r_ij − ‖q̂_i − p_j‖| (a lower bound
+of ‖e_i‖ up to the range noise, 1-Lipschitz distance) with half the innovation, 26 / 0 at
+k = 2 (goal error 3.1 m), 24 / 7 at k = 1. Every larger σ means larger robust margins, which
+push robots apart and to the flock's edge where their anchors' geometry is worse; the
+collisions left are chiefly the raw fix's jumps and its steady bias with two anchors, which
+no per-robot σ on beliefs turns into a barrier that keeps the true distance (README, "Safety
+filter").
 """
 
 from __future__ import annotations
-
-import math
 
 import numpy as np
 
@@ -18,16 +29,6 @@ from avtflock._jit import kernel
 from avtflock.estimation.bounds import range_crlb_row
 from avtflock.estimation.pose_ekf import STATE as POSE_STATE
 from avtflock.model.safety import position_std
-
-#: A robot's mode this step (as in :mod:`avtflock.sim._loop`): its belief a fix of this step's
-#: ranges.
-MODE_MULTILATERATION = 1
-#: 1/√2: the innovation of two independent errors of equal covariance has twice their variance.
-INV_SQRT2 = 1.0 / math.sqrt(2.0)
-#: λ, per step: the peak hold decays as λ^k (0: no hold).
-INNOVATION_DECAY = 0.0
-INNOVATION_WEIGHT = 0.5
-RESIDUAL = True
 
 
 @kernel(_nrt=False)
@@ -51,18 +52,5 @@ def position_stds(
         else:
             b = range_crlb_row(fix, read_j[i], n_read[i], belief[i, 0], belief[i, 1],
                                sr.range_noise_std)  # fmt: skip
-            if mode[i] == MODE_MULTILATERATION:
-                s = b if b < np.inf else 0.0
-                if RESIDUAL:
-                    for a in range(n_read[i]):
-                        j = read_j[i, a]
-                        dx = belief[i, 0] - fix[j, 0]
-                        dy = belief[i, 1] - fix[j, 1]
-                        s = max(s, abs(read_v[i, a] - math.sqrt(dx * dx + dy * dy)))
-                if INNOVATION_WEIGHT > 0.0:
-                    dx = belief[i, 0] - predicted[i, 0]
-                    dy = belief[i, 1] - predicted[i, 1]
-                    s = max(s, INNOVATION_WEIGHT * math.sqrt(dx * dx + dy * dy))
-                sigma[i] = max(s, INNOVATION_DECAY * sigma[i])
-            elif b < np.inf:
+            if b < np.inf:
                 sigma[i] = b

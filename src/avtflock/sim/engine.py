@@ -42,6 +42,7 @@ from avtflock.estimation import registry
 from avtflock.estimation.ekf import isotropic_covariance
 from avtflock.estimation.pose_ekf import COV, STATE, pose_start
 from avtflock.model.controllers import CONTROLLER_CODES, ObstacleArrays
+from avtflock.model.safety import STATUS_COUNT_COLUMNS
 from avtflock.onboard.records import kernel_records
 from avtflock.sensing.noise import stream_key
 from avtflock.sensing.ranging import GPSSchedule
@@ -674,7 +675,7 @@ def _initial_state(
         pose_cov=pose_cov,
         heading=heading,
         sigma=np.zeros(n),
-        safety_count=np.zeros((n, 2), dtype=np.int64),
+        safety_count=np.zeros((n, STATUS_COUNT_COLUMNS), dtype=np.int64),
     )
 
 

@@ -239,6 +239,17 @@ def _rmse(x: NDArray[np.float64]) -> float | None:
     return float(np.sqrt(np.mean(x * x))) if x.size else None
 
 
+def _box_only(result: SimulationResult, safety_on: bool, robot_steps: int) -> dict[str, Any]:
+    """``safety_box_only_fraction`` (robot-steps at which only the input box was active,
+    status BOX_ONLY, column 2 of ``safety_counts``) when the filter is on, else nothing: runs
+    without the filter keep the keys they had before it."""
+    if not safety_on:
+        return {}
+    counts = result.safety_counts
+    value = float(counts[2] / robot_steps) if robot_steps and counts.size > 2 else None
+    return {"safety_box_only_fraction": value}
+
+
 def compute_metrics(result: SimulationResult) -> dict[str, Any]:
     """The metrics dictionary written to ``metrics.json`` (meanings in the README)."""
     sc = result.scenario
@@ -312,6 +323,7 @@ def compute_metrics(result: SimulationResult) -> dict[str, Any]:
         else None,
         "safety_infeasible_count": int(result.safety_counts[1]) if safety_on else None,
         **estimated,  # absent when the heading is known (results as before this key)
+        **_box_only(result, safety_on, robot_steps),  # absent when the filter is off
         "wall_time_s": result.wall_time_s,
     }
 
@@ -395,7 +407,16 @@ METRIC_MEANINGS: dict[str, tuple[str, str]] = {
     "safety_active_fraction": (
         "safety filter active [fraction]",
         "With [safety] enabled: the fraction of robot-steps at which the safety filter changed "
-        "the flocking command (a constraint was active or the QP infeasible); empty when off.",
+        "the flocking command (a constraint was active or the QP infeasible), including the "
+        "steps at which only the input box was (safety_box_only_fraction); empty when off.",
+    ),
+    "safety_box_only_fraction": (
+        "safety filter: input box only [fraction]",
+        "With [safety] enabled: the fraction of robot-steps at which the filter changed the "
+        "command only to fit the input box (|v| ≤ speed_max, |ω| ≤ omega_max: the command "
+        "clipped as the unicycle would saturate it), no barrier active; "
+        "safety_active_fraction minus this is the share of barrier interventions; empty when "
+        "off.",
     ),
     "safety_infeasible_count": (
         "safety filter infeasible [robot-steps]",

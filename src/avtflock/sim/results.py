@@ -38,14 +38,16 @@ inputs                  (T, N, 2)       applied [v, ω] after saturation, m/s an
 q_ref                   (T, 2)          reference q_d, m
 safety_status           (T, N) int8     only with ``[safety] enabled``: the safety filter's
                                         status at the recorded step, 0 command unchanged,
-                                        1 modified, 2 infeasible (the least-violating
-                                        command; :mod:`avtflock.model.safety`)
+                                        1 modified (a barrier active), 2 infeasible (the
+                                        least-violating command), 3 only the input box
+                                        active (the command clipped as the unicycle's
+                                        saturation would; :mod:`avtflock.model.safety`)
 ======================  ==============  ======================================================
 
 ``safety_status`` is optional (:data:`OPTIONAL_SERIES_KEYS`): absent when the filter is off
 and in run directories written before it was saved (``None`` after loading); the format
-version stays 1. ``safety_counts`` (robot-steps modified and infeasible over every step, not
-only the recorded ones) is not written: its totals are the ``safety_*`` metrics in
+version stays 1. ``safety_counts`` (robot-steps modified, infeasible and box-only over every
+step, not only the recorded ones) is not written: its totals are the ``safety_*`` metrics in
 ``metrics.json``; ``None`` after loading.
 
 With ``sensors.odometry.heading = "estimated"`` the result also holds ``theta_belief`` (T, N):
@@ -103,8 +105,8 @@ class SimulationResult:
     inputs: NDArray[np.float64]
     q_ref: NDArray[np.float64]
     theta_belief: NDArray[np.float64] | None = None
-    safety_status: NDArray[np.int8] | None = None  # (T, N) with [safety] enabled: 0/1/2
-    safety_counts: NDArray[np.int64] | None = None  # (2,) robot-steps modified, infeasible
+    safety_status: NDArray[np.int8] | None = None  # (T, N) with [safety] enabled: 0/1/2/3
+    safety_counts: NDArray[np.int64] | None = None  # (3,) modified, infeasible, box only
     wall_time_s: float = 0.0
     metrics: dict[str, Any] = field(default_factory=dict)
 

@@ -69,8 +69,9 @@ FIGURE_CAPTIONS = {
         "Cramér–Rao bound (dashed) and posterior bound (dotted)."
     ),
     SAFETY_FIGURE: (
-        "The safety filter over time: the fraction of robots whose command it changed (and "
-        "for which it was infeasible) at each sample; below, the closest two robots and the "
+        "The safety filter over time: the fraction of robots whose command it changed (of "
+        "them, those for which only the input box was active, and those for which it was "
+        "infeasible) at each sample; below, the closest two robots and the "
         "closest approach to an obstacle in true positions, against safety.min_distance and "
         "safety.obstacle_margin (dashed)."
     ),

@@ -2,8 +2,10 @@
 
 What the CBF filter (:mod:`avtflock.model.safety`) did over time and what it kept: the top
 panel is the fraction of robots whose flocking command the filter changed at each recorded
-sample (status modified or infeasible, ``SimulationResult.safety_status``) and the fraction
-for which it was infeasible (the least-violating command); the bottom panel is the smallest
+sample (any status but unchanged, ``SimulationResult.safety_status``), the fraction for which
+only the input box was active (status box-only: the command clipped as the unicycle's
+saturation would have clipped it, no barrier active), and the fraction for which it was
+infeasible (the least-violating command); the bottom panel is the smallest
 true distance between two robots and the smallest true clearance from a robot to an obstacle
 surface at each sample, from ``q_true``, against the filter's bounds ``safety.min_distance``
 (D) and ``safety.obstacle_margin`` (dashed). The filter only knows beliefs: the bottom panel
@@ -26,7 +28,7 @@ from matplotlib.axes import Axes
 from numpy.typing import NDArray
 
 from avtflock.model.obstacles import obstacle_clearance
-from avtflock.model.safety import INFEASIBLE, UNCHANGED
+from avtflock.model.safety import BOX_ONLY, INFEASIBLE, UNCHANGED
 from avtflock.sim.results import SimulationResult
 from avtflock.viz._figure_common import (
     MAX_POINTS,
@@ -58,6 +60,8 @@ class SafetySeries:
     idx : (T',) int — the recorded samples used (every k-th, the last kept).
     t : (T',) s.
     active : (T',) — fraction of robots whose command the filter changed (status ≥ 1).
+    box_only : (T',) — fraction of robots for which only the input box was active (status 3,
+        BOX_ONLY; included in ``active``).
     infeasible : (T',) — fraction of robots for which it was infeasible (status 2).
     min_distance : (T',) m — smallest true distance between two robots (NaN: < 2 robots).
     min_clearance : (T',) m or None — smallest true clearance to an obstacle surface
@@ -69,6 +73,7 @@ class SafetySeries:
     idx: NDArray[np.intp]
     t: NDArray[np.float64]
     active: NDArray[np.float64]
+    box_only: NDArray[np.float64]
     infeasible: NDArray[np.float64]
     min_distance: NDArray[np.float64]
     min_clearance: NDArray[np.float64] | None
@@ -112,6 +117,7 @@ def safety_series(result: SimulationResult) -> SafetySeries:
         idx=idx,
         t=result.t[idx],
         active=(s > UNCHANGED).mean(axis=1),
+        box_only=(s == BOX_ONLY).mean(axis=1),
         infeasible=(s == INFEASIBLE).mean(axis=1),
         min_distance=_min_pair_distance(q),
         min_clearance=clearance,
@@ -129,9 +135,10 @@ def plot_safety(result: SimulationResult, axes: Sequence[Axes] | None = None) ->
     """What the safety filter did and kept over time, two stacked panels (module docstring).
 
     Top: the fraction of robots whose command the filter changed at each recorded sample
-    (gid ``"active"``: modified or infeasible) and the fraction for which it was infeasible
-    (``"infeasible"``), in [0, 1]; the title gives the run's totals over every step
-    (``safety_active_fraction``, ``safety_infeasible_count`` of ``metrics.json``). Bottom: the
+    (gid ``"active"``: any status but unchanged), the fraction for which only the input box was
+    active (``"box_only"``) and the fraction for which it was infeasible (``"infeasible"``), in
+    [0, 1]; the title gives the run's totals over every step (``safety_active_fraction``,
+    ``safety_box_only_fraction``, ``safety_infeasible_count`` of ``metrics.json``). Bottom: the
     smallest true inter-robot distance (``"min_distance"``) and the smallest true obstacle
     clearance (``"min_clearance"``, with obstacles only) at each sample, with D
     (``"min_distance_bound"``, red dashed) and the obstacle margin (``"obstacle_margin"``,
@@ -173,6 +180,10 @@ def plot_safety(result: SimulationResult, axes: Sequence[Axes] | None = None) ->
     )
     ln.set_gid("active")
     (ln,) = top.plot(
+        s.t, s.box_only, color="tab:gray", linewidth=0.8, label="input box only (no barrier)"
+    )
+    ln.set_gid("box_only")
+    (ln,) = top.plot(
         s.t, s.infeasible, color="tab:red", linewidth=1.2, label="infeasible (least violation)"
     )
     ln.set_gid("infeasible")
@@ -182,7 +193,8 @@ def plot_safety(result: SimulationResult, axes: Sequence[Axes] | None = None) ->
     infeasible = m.get("safety_infeasible_count")
     top.set_title(
         f"Safety filter: command changed at {_percent(m, 'safety_active_fraction')} of "
-        f"robot-steps, infeasible at {'—' if infeasible is None else count_text(int(infeasible))}",
+        f"robot-steps (input box only {_percent(m, 'safety_box_only_fraction')}), infeasible at "
+        f"{'—' if infeasible is None else count_text(int(infeasible))}",
         fontsize=10,
     )
 
