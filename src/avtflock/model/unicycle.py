@@ -67,13 +67,25 @@ class UnicycleRecord(NamedTuple):
 @kernel(inline="always")
 def unicycle_rhs(th: float, v: float, w: float) -> tuple[float, float, float]:
     """Kinematics [ẋ, ẏ, θ̇] = [v cos θ, v sin θ, ω] (paper eq. (13))."""
-    return v * math.cos(th), v * math.sin(th), w
+    return unicycle_rhs_cs(math.cos(th), math.sin(th), v, w)
+
+
+@kernel(inline="always")
+def unicycle_rhs_cs(co: float, si: float, v: float, w: float) -> tuple[float, float, float]:
+    """:func:`unicycle_rhs` from cos θ and sin θ."""
+    return v * co, v * si, w
 
 
 @kernel(inline="always")
 def offset_point(x: float, y: float, th: float, offset: float) -> tuple[float, float]:
     """Offset-point output q_l = [x + l cos θ, y + l sin θ] (paper eq. (14))."""
-    return x + offset * math.cos(th), y + offset * math.sin(th)
+    return offset_point_cs(x, y, math.cos(th), math.sin(th), offset)
+
+
+@kernel(inline="always")
+def offset_point_cs(x: float, y: float, co: float, si: float, offset: float):
+    """:func:`offset_point` from cos θ and sin θ."""
+    return x + offset * co, y + offset * si
 
 
 @kernel(inline="always")
@@ -89,8 +101,12 @@ def offset_inputs(th: float, ux: float, uy: float, ur: UnicycleRecord) -> tuple[
     """Inputs [v, ω] = Λ⁻¹(θ) u that move the offset point at u (paper eq. (16); Λ⁻¹(θ) =
     [[cos θ, sin θ], [−sin θ/l, cos θ/l]], det Λ = l ≠ 0), then saturated: |v| ≤ speed_max,
     |ω| ≤ omega_max (Table 1)."""
-    co = math.cos(th)
-    si = math.sin(th)
+    return offset_inputs_cs(math.cos(th), math.sin(th), ux, uy, ur)
+
+
+@kernel(inline="always")
+def offset_inputs_cs(co: float, si: float, ux: float, uy: float, ur: UnicycleRecord):
+    """:func:`offset_inputs` from cos θ and sin θ (computed once per robot and step)."""
     v = co * ux + si * uy
     w = (co * uy - si * ux) / ur.offset
     return min(max(v, -ur.speed_max), ur.speed_max), min(max(w, -ur.omega_max), ur.omega_max)
@@ -100,15 +116,24 @@ def offset_inputs(th: float, ux: float, uy: float, ur: UnicycleRecord) -> tuple[
 def integrate_row(pose: FloatArray, inputs: FloatArray, i: int, dt: float, rk4: bool) -> None:
     """Advance robot i's pose by one step dt of eq. (13) with its inputs held (zero-order
     hold), in place: Euler (first order) or classical RK4."""
+    th = pose[i, 2]
+    integrate_row_cs(pose, inputs, i, dt, rk4, math.cos(th), math.sin(th))
+
+
+@kernel(_nrt=False)
+def integrate_row_cs(
+    pose: FloatArray, inputs: FloatArray, i: int, dt: float, rk4: bool, co: float, si: float
+) -> None:
+    """:func:`integrate_row` given cos θ and sin θ of the pose's heading (the first stage's;
+    computed once per robot and step)."""
     x, y, th = pose[i, 0], pose[i, 1], pose[i, 2]
     v, w = inputs[i, 0], inputs[i, 1]
+    k1x, k1y, k1t = unicycle_rhs_cs(co, si, v, w)
     if not rk4:
-        dx, dy, dth = unicycle_rhs(th, v, w)
-        pose[i, 0] = x + dt * dx
-        pose[i, 1] = y + dt * dy
-        pose[i, 2] = th + dt * dth
+        pose[i, 0] = x + dt * k1x
+        pose[i, 1] = y + dt * k1y
+        pose[i, 2] = th + dt * k1t
         return
-    k1x, k1y, k1t = unicycle_rhs(th, v, w)
     k2x, k2y, k2t = unicycle_rhs(th + 0.5 * dt * k1t, v, w)
     k3x, k3y, k3t = unicycle_rhs(th + 0.5 * dt * k2t, v, w)
     k4x, k4y, k4t = unicycle_rhs(th + dt * k3t, v, w)

@@ -63,7 +63,7 @@ def _mix(z: np.uint64) -> np.uint64:
     return z ^ (z >> np.uint64(31))
 
 
-@kernel
+@kernel(inline="always")
 def counter_bits(key: np.uint64, stream: int, step: int, i: int, j: int) -> np.uint64:
     """64 random bits for (key, stream, step, i, j): one SplitMix64 round per counter."""
     h = _mix(key ^ (np.uint64(stream) * GOLDEN))
@@ -72,13 +72,13 @@ def counter_bits(key: np.uint64, stream: int, step: int, i: int, j: int) -> np.u
     return _mix(h + np.uint64(j) * GOLDEN)
 
 
-@kernel
+@kernel(inline="always")
 def counter_uniform(key: np.uint64, stream: int, step: int, i: int, j: int) -> float:
     """Uniform draw in [0, 1) (the top 53 random bits) for (key, stream, step, i, j)."""
     return float(counter_bits(key, stream, step, i, j) >> np.uint64(11)) / TWO_POW_53
 
 
-@kernel
+@kernel(inline="always")
 def counter_normal(key: np.uint64, stream: int, step: int, i: int, j: int) -> float:
     """Standard normal draw (Box–Muller on streams ``stream`` and ``stream + 1``)."""
     u1 = counter_uniform(key, stream, step, i, j)

@@ -47,7 +47,15 @@ from avtflock.model.safety import (
     constraint_capacity,
     safety_filter_row,
 )
-from avtflock.model.unicycle import UnicycleRecord, integrate_row, offset_inputs, offset_point
+from avtflock.model.unicycle import (
+    UnicycleRecord,
+    integrate_row,
+    integrate_row_cs,
+    offset_inputs,
+    offset_inputs_cs,
+    offset_point,
+    offset_point_cs,
+)
 from avtflock.sensing.ranging import (
     SensorRecord,
     gps_fix,
@@ -163,6 +171,7 @@ def _run_chunk_impl(
     own = sc.own
     command = sc.command
     inputs = sc.inputs
+    cs = sc.heading_cs  # cos θ, sin θ of the true headings: computed once per robot and step
     believed_pose = np.empty((n, 3))
     th_hat = sc.th_hat  # the heading each robot steers and dead-reckons with this step
     status = sc.status  # the safety filter's, per robot (model.safety)
@@ -222,7 +231,10 @@ def _run_chunk_impl(
             for i in range(n):
                 avail[i] = gps_from[i] <= t and t < gps_until[i]
                 partner[i] = avail[i] or er.ranges_to_estimates
-                q[i, 0], q[i, 1] = offset_point(pose[i, 0], pose[i, 1], pose[i, 2], ur.offset)
+                cs[i, 0] = math.cos(pose[i, 2])
+                cs[i, 1] = math.sin(pose[i, 2])
+                q[i, 0], q[i, 1] = offset_point_cs(pose[i, 0], pose[i, 1], cs[i, 0], cs[i, 1],
+                                                   ur.offset)  # fmt: skip
             for i in range(n):
                 if avail[i]:
                     fix[i, 0], fix[i, 1] = gps_fix(world.key, k, i, q[i, 0], q[i, 1], sr)
@@ -487,7 +499,14 @@ def _run_chunk_impl(
                         safety_count[i, status[i] - 1] += 1
         # Unicycle inputs [v, ω] = Λ⁻¹(θ̂) u (eq. (16)), saturated.
         for i in prange(n):
-            inputs[i, 0], inputs[i, 1] = offset_inputs(th_hat[i], command[i, 0], command[i, 1], ur)
+            if estimated:
+                inputs[i, 0], inputs[i, 1] = offset_inputs(
+                    th_hat[i], command[i, 0], command[i, 1], ur
+                )
+            else:  # θ̂ = θ
+                inputs[i, 0], inputs[i, 1] = offset_inputs_cs(
+                    cs[i, 0], cs[i, 1], command[i, 0], command[i, 1], ur
+                )
         if row < k_rec.shape[0] and k == k_rec[row]:
             record_sample(
                 rec, row, st, q, belief, avail, mode, command, inputs, read_j, read_v, n_read,
@@ -512,7 +531,10 @@ def _run_chunk_impl(
                 world.key, k, i, inputs[i, 0], inputs[i, 1], sr
             )
         for i in prange(n):
-            integrate_row(believed_pose, odometry, i, dt, ur.rk4)
+            if estimated:
+                integrate_row(believed_pose, odometry, i, dt, ur.rk4)
+            else:  # its heading is θ
+                integrate_row_cs(believed_pose, odometry, i, dt, ur.rk4, cs[i, 0], cs[i, 1])
         for i in range(n):
             predicted[i, 0], predicted[i, 1] = offset_point(
                 believed_pose[i, 0], believed_pose[i, 1], believed_pose[i, 2], ur.offset
@@ -531,7 +553,7 @@ def _run_chunk_impl(
             for i in range(n):
                 position_predict(cov, i, th_hat[i], dt, ur.offset, er, params)
         for i in prange(n):
-            integrate_row(pose, inputs, i, dt, ur.rk4)
+            integrate_row_cs(pose, inputs, i, dt, ur.rk4, cs[i, 0], cs[i, 1])
         for i in range(n):  # the commanded velocity (the Olfati-Saber law's state)
             velocity[i, 0] = command[i, 0]
             velocity[i, 1] = command[i, 1]
