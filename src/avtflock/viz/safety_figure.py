@@ -193,7 +193,7 @@ def plot_safety(result: SimulationResult, axes: Sequence[Axes] | None = None) ->
     infeasible = m.get("safety_infeasible_count")
     top.set_title(
         f"Safety filter: command changed at {_percent(m, 'safety_active_fraction')} of "
-        f"robot-steps (input box only {_percent(m, 'safety_box_only_fraction')}), infeasible at "
+        f"robot-steps\n(input box only {_percent(m, 'safety_box_only_fraction')}), infeasible at "
         f"{'—' if infeasible is None else count_text(int(infeasible))}",
         fontsize=10,
     )
