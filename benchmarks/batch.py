@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numba
 import numpy as np
+from _common import cores  # benchmarks/ is on sys.path (a script)
 
 import avtflock
 
@@ -64,7 +65,7 @@ def main(argv: list[str] | None = None) -> int:
         print(rows[-1], flush=True)
     load1 = os.getloadavg()[0]
     text = "\n".join([
-        f"Measured {started} with `python benchmarks/batch.py` on {os.cpu_count()} cores "
+        f"Measured {started} with `python benchmarks/batch.py` on {cores()} "
         f"(numba {numba.__version__}, {numba.get_num_threads()} threads); `paper`, N = 6; "
         f"1-minute load average {load0:.2f} → {load1:.2f}.", "", *rows, "",
         "Target (issue 14): ≥ 2 000 000 robot-steps/s at B = 64 (step(n)); VMAS (CPU) "

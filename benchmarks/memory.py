@@ -14,11 +14,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import subprocess
 import sys
 import time
 from pathlib import Path
+
+from _common import cores  # benchmarks/ is on sys.path (a script)
 
 HERE = Path(__file__).resolve().parent
 WORKER = """
@@ -77,7 +78,7 @@ def main(argv: list[str] | None = None) -> int:
     per = (b["peak_mb"] - a["peak_mb"]) * 1e6 / (b["n"] - a["n"])
     series = (b["series_mb"] - a["series_mb"]) * 1e6 / (b["n"] - a["n"])
     text = "\n\n".join([
-        f"Measured {started} with `python benchmarks/memory.py` on {os.cpu_count()} cores: "
+        f"Measured {started} with `python benchmarks/memory.py` on {cores()}: "
         f"`simulate()` of the `swarm` scenario for {args.duration:g} s, recording every 1 s, "
         "end-of-run metrics on, each size in a fresh process (peak = VmHWM, MB = 10⁶ bytes).",
         "\n".join(lines),

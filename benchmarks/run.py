@@ -741,14 +741,9 @@ def _safety_targets(plain: Case | None, safe: Case | None, verdict: Any) -> list
 
 
 def _machine() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+    from _common import cpu_model  # benchmarks/ is the script's directory: on sys.path
+
+    cpu = cpu_model()
     try:
         mem = int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**30)
     except (ValueError, OSError):

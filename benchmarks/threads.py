@@ -20,6 +20,7 @@ import warnings
 from pathlib import Path
 
 import numba
+from _common import cores  # benchmarks/ is on sys.path (a script)
 
 import avtflock
 from avtflock.sim.threads import THREADS_FROM, resolve_threads
@@ -97,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
         busy.kill()
         busy.wait()
     text = "\n\n".join([
-        f"Measured {started} with `python benchmarks/threads.py` on {os.cpu_count()} cores "
+        f"Measured {started} with `python benchmarks/threads.py` on {cores()} "
         f"(numba {numba.__version__}, threading layer {numba.threading_layer()}, "
         f"OMP_WAIT_POLICY={os.environ.get('OMP_WAIT_POLICY')}); `auto` = one thread below "
         f"{THREADS_FROM} robots. 1-minute load average {load0:.2f} → {load1:.2f} before the "
