@@ -21,3 +21,10 @@ def cpu_model() -> str:
 def cores() -> str:
     """E.g. "2 cores (Intel(R) Xeon(R) Processor @ 2.00GHz)"."""
     return f"{os.cpu_count()} cores ({cpu_model()})"
+
+
+def publish(text: str, name: str, no_write: bool) -> None:
+    """Print a benchmark's Markdown and, unless ``no_write``, write it to benchmarks/<name>."""
+    print(text)
+    if not no_write:
+        (Path(__file__).resolve().parent / name).write_text(text + "\n")

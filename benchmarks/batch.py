@@ -15,15 +15,13 @@ import argparse
 import os
 import time
 import warnings
-from pathlib import Path
 
 import numba
 import numpy as np
-from _common import cores  # benchmarks/ is on sys.path (a script)
+from _common import cores, publish  # benchmarks/ is on sys.path (a script)
 
 import avtflock
 
-HERE = Path(__file__).resolve().parent
 VMAS_ROBOT_STEPS = 128 * 6
 
 
@@ -71,9 +69,7 @@ def main(argv: list[str] | None = None) -> int:
         "Target (issue 14): ≥ 2 000 000 robot-steps/s at B = 64 (step(n)); VMAS (CPU) "
         f"≈ {VMAS_ROBOT_STEPS} robot-steps/s for one 6-agent environment.",
     ])  # fmt: skip
-    print(text)
-    if not args.no_write:
-        (HERE / "batch.md").write_text(text + "\n")
+    publish(text, "batch.md", args.no_write)
     return 0
 
 

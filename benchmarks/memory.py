@@ -17,11 +17,9 @@ import json
 import subprocess
 import sys
 import time
-from pathlib import Path
 
-from _common import cores  # benchmarks/ is on sys.path (a script)
+from _common import cores, publish  # benchmarks/ is on sys.path (a script)
 
-HERE = Path(__file__).resolve().parent
 WORKER = """
 import json, sys, warnings
 warnings.simplefilter("ignore")
@@ -87,9 +85,7 @@ def main(argv: list[str] | None = None) -> int:
         "Targets (issue 12): peak < 400 MB at 100 000 robots; < 2 000 B per robot plus the "
         "recorded series.",
     ])  # fmt: skip
-    print(text)
-    if not args.no_write:
-        (HERE / "memory.md").write_text(text + "\n")
+    publish(text, "memory.md", args.no_write)
     return 0
 
 

@@ -19,14 +19,13 @@ import argparse
 import os
 import time
 import warnings
-from pathlib import Path
 
 import numpy as np
+from _common import publish  # benchmarks/ is on sys.path (a script)
 
 import avtflock
 from avtflock.sim._cells import build_cells
 
-HERE = Path(__file__).resolve().parent
 WARM_UP = 20  # steps before timing (the first steps of a run cost more: channels start)
 
 VARIANTS = {
@@ -119,9 +118,7 @@ def main(argv: list[str] | None = None) -> int:
         "are negligible; a recorded sample costs ≈ 0.2–0.3 µs per robot-step if taken every "
         "step.",
     ])  # fmt: skip
-    print(text)
-    if not args.no_write:
-        (HERE / "profile.md").write_text(text + "\n")
+    publish(text, "profile.md", args.no_write)
     return 0
 
 

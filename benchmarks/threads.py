@@ -17,15 +17,13 @@ import subprocess
 import sys
 import time
 import warnings
-from pathlib import Path
 
 import numba
-from _common import cores  # benchmarks/ is on sys.path (a script)
+from _common import cores, publish  # benchmarks/ is on sys.path (a script)
 
 import avtflock
 from avtflock.sim.threads import THREADS_FROM, resolve_threads
 
-HERE = Path(__file__).resolve().parent
 BUSY = "while True: pass"
 
 
@@ -108,9 +106,7 @@ def main(argv: list[str] | None = None) -> int:
         "Targets (issue 12): with a busy core, auto ≥ 0.9× one thread at 100, 1 000 and 10 000 "
         "robots; idle, ≥ 1.6× one thread at 10 000 and 100 000.",
     ])  # fmt: skip
-    print(text)
-    if not args.no_write:
-        (HERE / "threads.md").write_text(text + "\n")
+    publish(text, "threads.md", args.no_write)
     return 0
 
 

@@ -23,7 +23,7 @@ Two choices made for speed (measured with ``perf`` on ``paper``: the step went f
 
 - ``error_model="numpy"`` for every kernel: a float division by zero gives ±inf or NaN as in
   numpy instead of raising ZeroDivisionError, so numba emits no zero test and no exception
-  path around every division (which also kept its reference-count pruning from working).
+  path around every division (13.6 → 12.1 µs of the ``paper`` step, measured once mid-change).
 - ``_nrt=False`` (numba's option for code compiled without its reference-counting runtime)
   for the kernels called per robot that take arrays and allocate nothing: numba otherwise
   increments and decrements the count of each array argument at every call, two atomic
