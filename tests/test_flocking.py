@@ -28,6 +28,7 @@ from avtflock.model.flocking import (
     OlfatiSaberGains,
     PIGains,
     alpha_row,
+    alpha_sums_pairwise,
     navigation,
     obstacle_row,
     olfati_saber_row,
@@ -380,6 +381,44 @@ def test_alpha_gradient_equals_double_loop(
         rtol=0,
         atol=1e-12,
     )
+
+
+def _symmetric_lists(q: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """Each robot's neighbours within ``radius`` (all others if inf), increasing index."""
+    n = len(q)
+    d2 = ((q[None, :, :] - q[:, None, :]) ** 2).sum(axis=2)
+    rows = [[j for j in range(n) if j != i and d2[i, j] <= radius * radius] for i in range(n)]
+    starts = np.cumsum([0] + [len(r) for r in rows]).astype(np.int64)
+    flat = np.array([j for r in rows for j in r], dtype=np.int64)
+    return flat, starts
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    q=swarm,
+    params=param_sets,
+    law=st.sampled_from(["pi", "olfati-saber"]),
+    repulsion=st.sampled_from(["sigma", "unit"]),
+    radius=st.sampled_from([math.inf, 0.6, 0.3]),
+    seed=st.integers(0, 2**16),
+)
+def test_pairwise_alpha_sums_equal_rows_bit_for_bit(
+    q: np.ndarray, params: FlockingParams, law: str, repulsion: str, radius: float, seed: int
+) -> None:
+    """alpha_sums_pairwise (each pair once, the negated terms to the other robot) gives every
+    robot exactly alpha_row's four sums — not to a tolerance: the loop's results must not
+    depend on which of the two the build uses."""
+    p = dataclasses.replace(
+        params, controller=law, pi=dataclasses.replace(params.pi, repulsion=repulsion)
+    )
+    fr = p.record()
+    q = np.ascontiguousarray(q)
+    vel = np.random.default_rng(seed).normal(size=q.shape)
+    nb, starts = _symmetric_lists(q, radius)
+    out = np.full((len(q), 4), np.nan)
+    alpha_sums_pairwise(q, vel, nb, starts, out, fr)
+    rows = np.array([alpha_row(q, vel, i, nb, starts[i], starts[i + 1], fr) for i in range(len(q))])
+    assert np.array_equal(out, rows)  # bit for bit (no NaN: every entry written)
 
 
 def test_alpha_gradient_permutation_equivariant() -> None:

@@ -6,9 +6,12 @@ swarm (so that a robot may use what its neighbours computed in the first):
 
 - ``prepare(belief, i, obstacles, fr) -> (ox, oy)``: a robot's own term that neighbours may
   share (the PI law's obstacle term, eq. (21)'s second sum); stored as ``own[i]``.
-- ``command(belief, velocity, integral, own, i, neighbours, start, stop, obstacles, has_obstacles,
-  q_ref, v_ref, dt, fr) -> (ux, uy)``: the offset point's velocity command u_i, from robot i's
-  own belief and its neighbours' broadcast ones (``neighbours[start:stop]``, increasing index).
+- ``command(belief, velocity, integral, own, alpha, i, neighbours, start, stop, obstacles,
+  has_obstacles, q_ref, v_ref, dt, fr) -> (ux, uy)``: the offset point's velocity command u_i,
+  from robot i's own belief and its neighbours' broadcast ones (``neighbours[start:stop]``,
+  increasing index). ``alpha[i]`` holds robot i's α-lattice sums (gx, gy, cx, cy) of
+  :func:`~avtflock.model.flocking.alpha_row`, computed by the caller for every robot (the loop
+  evaluates each pair once: :func:`~avtflock.model.flocking.alpha_sums_pairwise`).
 
 ``obstacles`` is an :class:`ObstacleArrays`; ``fr`` the
 :class:`~avtflock.model.flocking.FlockingRecord` (both laws' gains). The loop dispatches on
@@ -28,7 +31,6 @@ from numba import literal_unroll
 
 from avtflock._jit import kernel
 from avtflock.model.flocking import (
-    alpha_row,
     navigation,
     obstacle_row,
     olfati_saber_row,
@@ -65,13 +67,12 @@ def pi_prepare(belief, i, obstacles, fr):
 
 @kernel(_nrt=False)
 def pi_command(
-    belief, velocity, integral, own, i, neighbours, start, stop, obstacles, has_obstacles,
+    belief, velocity, integral, own, alpha, i, neighbours, start, stop, obstacles, has_obstacles,
     qrx, qry, vrx, vry, dt, fr,
 ):  # fmt: skip
     """The paper's PI law, eq. (21)-(22): K_p^α g_i + K_i^α ∫g_i + K_p^β u^β_i − sat(K_p^γ
     (b_i − q_d)); updates robot i's integral."""
-    gx, gy, _, _ = alpha_row(belief, velocity, i, neighbours, start, stop, fr)
-    ux, uy = pi_alpha_command(gx, gy, integral, i, dt, fr)
+    ux, uy = pi_alpha_command(alpha[i, 0], alpha[i, 1], integral, i, dt, fr)
     if has_obstacles:
         bx, by = shared_obstacle_row(own, belief, i, neighbours, start, stop, fr)
         ux += fr.kp_beta * bx
@@ -88,14 +89,13 @@ def no_prepare(belief, i, obstacles, fr):
 
 @kernel(_nrt=False)
 def olfati_saber_command(
-    belief, velocity, integral, own, i, neighbours, start, stop, obstacles, has_obstacles,
+    belief, velocity, integral, own, alpha, i, neighbours, start, stop, obstacles, has_obstacles,
     qrx, qry, vrx, vry, dt, fr,
 ):  # fmt: skip
     """Olfati-Saber's law (eq. (9)-(12)): α acceleration c₁ᵅ g_i + c₂ᵅ Σ a_ij (p_j − p_i),
     then β and γ terms, integrated into a speed-limited velocity command."""
-    gx, gy, cx, cy = alpha_row(belief, velocity, i, neighbours, start, stop, fr)
-    ax = fr.c1_alpha * gx + fr.c2_alpha * cx
-    ay = fr.c1_alpha * gy + fr.c2_alpha * cy
+    ax = fr.c1_alpha * alpha[i, 0] + fr.c2_alpha * alpha[i, 2]
+    ay = fr.c1_alpha * alpha[i, 1] + fr.c2_alpha * alpha[i, 3]
     o = obstacles
     return olfati_saber_row(
         belief, velocity, i, ax, ay, o.circle_centers, o.circle_radii, o.wall_starts,
@@ -142,8 +142,8 @@ def controller_prepare(code, belief, i, obstacles, fr):
 
 @kernel(_nrt=False)
 def controller_command(
-    code, belief, velocity, integral, own, i, neighbours, start, stop, obstacles, has_obstacles,
-    qrx, qry, vrx, vry, dt, fr,
+    code, belief, velocity, integral, own, alpha, i, neighbours, start, stop, obstacles,
+    has_obstacles, qrx, qry, vrx, vry, dt, fr,
 ):  # fmt: skip
     """``command`` of controller ``code``."""
     ux = 0.0
@@ -151,7 +151,7 @@ def controller_command(
     for entry in literal_unroll(CONTROLLER_KERNELS):
         if entry[0] == code:
             ux, uy = entry[2](
-                belief, velocity, integral, own, i, neighbours, start, stop, obstacles,
+                belief, velocity, integral, own, alpha, i, neighbours, start, stop, obstacles,
                 has_obstacles, qrx, qry, vrx, vry, dt, fr,
             )  # fmt: skip
     return ux, uy

@@ -223,6 +223,37 @@ class FlockingRecord(NamedTuple):
     speed_limit: float
 
 
+@kernel(inline="always")
+def alpha_pair(
+    zx: float, zy: float, wx: float, wy: float, fr: FlockingRecord
+) -> tuple[bool, float, float, float, float]:
+    """The α terms one neighbour j adds to robot i, for z = b_j − b_i and w = p_j − p_i.
+
+    Returns (inside, fx, fy, cx, cy): φ_α(‖z‖_σ) n_ij (eq. (10), (21)) and, for Olfati-Saber's
+    law, ρ_h(‖z‖_σ/r_α) w (eq. (10)); ``inside`` False beyond r (ρ_h = 0: no terms). n_ij is
+    the σ-gradient, or, with unit repulsion in the PI law, the unit vector where φ_α < 0.
+    Exactly odd in (z, w) in IEEE arithmetic (−z gives the same norms and the negated terms):
+    the pair's two terms are computed once (:func:`alpha_sums_pairwise`).
+    """
+    sq = zx * zx + zy * zy
+    sn = sigma_norm_sq(sq, fr.epsilon)
+    if sn >= fr.r_alpha:
+        return False, 0.0, 0.0, 0.0, 0.0
+    f = phi_alpha(sn, fr.r_alpha, fr.d_alpha, fr.h, fr.a, fr.b)
+    if fr.unit_repulsion and f < 0.0 and fr.pi_law:
+        dist = math.sqrt(sq)
+        norm = dist if dist > 0.0 else 1.0
+    else:
+        norm = sigma_gradient_scale(sq, fr.epsilon)
+    cx = 0.0
+    cy = 0.0
+    if not fr.pi_law:
+        a = bump(sn / fr.r_alpha, fr.h)
+        cx = a * wx
+        cy = a * wy
+    return True, f * zx / norm, f * zy / norm, cx, cy
+
+
 @kernel(_nrt=False)
 def alpha_row(
     belief: FloatArray,
@@ -237,35 +268,68 @@ def alpha_row(
 
     Returns (gx, gy, cx, cy): the gradient Σ_j φ_α(‖b_j − b_i‖_σ) n_ij (eq. (10), (21)) and,
     for Olfati-Saber's law, the velocity consensus Σ_j ρ_h(‖b_j − b_i‖_σ/r_α)(p_j − p_i)
-    (eq. (10)). n_ij is the σ-gradient, or, with unit repulsion in the PI law, the unit vector
-    where φ_α < 0.
+    (eq. (10)); each neighbour's terms from :func:`alpha_pair`.
     """
-    eps = fr.epsilon
     gx = 0.0
     gy = 0.0
     cx = 0.0
     cy = 0.0
     for e in range(start, stop):
         j = neighbours[e]
-        zx = belief[j, 0] - belief[i, 0]
-        zy = belief[j, 1] - belief[i, 1]
-        sq = zx * zx + zy * zy
-        sn = sigma_norm_sq(sq, eps)
-        if sn >= fr.r_alpha:  # beyond r: ρ_h = 0, both terms exactly 0 (adding 0 changes nothing)
-            continue
-        f = phi_alpha(sn, fr.r_alpha, fr.d_alpha, fr.h, fr.a, fr.b)
-        if fr.unit_repulsion and f < 0.0 and fr.pi_law:
-            dist = math.sqrt(sq)
-            norm = dist if dist > 0.0 else 1.0
-        else:
-            norm = sigma_gradient_scale(sq, eps)
-        gx += f * zx / norm
-        gy += f * zy / norm
-        if not fr.pi_law:
-            a = bump(sn / fr.r_alpha, fr.h)
-            cx += a * (velocity[j, 0] - velocity[i, 0])
-            cy += a * (velocity[j, 1] - velocity[i, 1])
+        inside, fx, fy, ax, ay = alpha_pair(
+            belief[j, 0] - belief[i, 0], belief[j, 1] - belief[i, 1],
+            velocity[j, 0] - velocity[i, 0], velocity[j, 1] - velocity[i, 1], fr,
+        )  # fmt: skip
+        if inside:  # (beyond r nothing is added: adding 0 would change nothing either)
+            gx += fx
+            gy += fy
+            cx += ax
+            cy += ay
     return gx, gy, cx, cy
+
+
+@kernel(_nrt=False)
+def alpha_sums_pairwise(
+    belief: FloatArray,
+    velocity: FloatArray,
+    neighbours: NDArray[np.int64],
+    starts: NDArray[np.int64],
+    alpha: FloatArray,
+    fr: FlockingRecord,
+) -> None:
+    """:func:`alpha_row` of every robot into ``alpha`` (N, 4), each pair's terms computed once.
+
+    Robot i's neighbours are ``neighbours[starts[i]:starts[i + 1]]``, increasing index, and
+    the relation is symmetric (j lists i when i lists j). The pair (i, j), i < j, is computed
+    at robot i and adds +terms to i and the exactly negated terms to j (:func:`alpha_pair` is
+    odd); robots are visited in increasing index, so robot j still receives its terms in
+    increasing neighbour index — the same sums, bit for bit, as :func:`alpha_row` row by row
+    (tested), for half the pair evaluations. Serial (each robot writes another's row).
+    """
+    n = belief.shape[0]
+    for i in range(n):
+        alpha[i, 0] = 0.0
+        alpha[i, 1] = 0.0
+        alpha[i, 2] = 0.0
+        alpha[i, 3] = 0.0
+    for i in range(n):
+        for e in range(starts[i], starts[i + 1]):
+            j = neighbours[e]
+            if j < i:  # counted at robot j
+                continue
+            inside, fx, fy, ax, ay = alpha_pair(
+                belief[j, 0] - belief[i, 0], belief[j, 1] - belief[i, 1],
+                velocity[j, 0] - velocity[i, 0], velocity[j, 1] - velocity[i, 1], fr,
+            )  # fmt: skip
+            if inside:
+                alpha[i, 0] += fx
+                alpha[i, 1] += fy
+                alpha[i, 2] += ax
+                alpha[i, 3] += ay
+                alpha[j, 0] += -fx
+                alpha[j, 1] += -fy
+                alpha[j, 2] += -ax
+                alpha[j, 3] += -ay
 
 
 @kernel(_nrt=False)

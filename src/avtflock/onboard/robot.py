@@ -61,6 +61,7 @@ from avtflock.model.controllers import (
     controller_command,
     controller_prepare,
 )
+from avtflock.model.flocking import alpha_row
 from avtflock.model.safety import (
     MARGIN_COVARIANCE,
     constraint_capacity,
@@ -414,9 +415,11 @@ class Robot:
             own[row] = b.obstacle_term
             sigma[row] = b.sigma
         idx = np.arange(1, m + 1, dtype=np.int64)
+        alpha = np.zeros((m + 1, 4))
+        alpha[0] = alpha_row(belief, velocity, 0, idx, 0, m, self._fr)
         ux, uy = controller_command(
-            self._controller, belief, velocity, self._integral, own, 0, idx, 0, m, self._obs,
-            self._n_obs > 0, qrx, qry, vrx, vry, dt, self._fr,
+            self._controller, belief, velocity, self._integral, own, alpha, 0, idx, 0, m,
+            self._obs, self._n_obs > 0, qrx, qry, vrx, vry, dt, self._fr,
         )  # fmt: skip
         th = self._heading
         status = 0

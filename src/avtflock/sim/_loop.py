@@ -40,7 +40,7 @@ from avtflock.estimation.multilateration import (
 )
 from avtflock.estimation.pose_ekf import pose_ekf_fix, pose_predict, pose_update
 from avtflock.model.controllers import ObstacleArrays, controller_command, controller_prepare
-from avtflock.model.flocking import FlockingRecord
+from avtflock.model.flocking import FlockingRecord, alpha_row, alpha_sums_pairwise
 from avtflock.model.safety import (
     MARGIN_COVARIANCE,
     SafetyRecord,
@@ -187,6 +187,7 @@ def _run_chunk_impl(
     b_safe_t = np.empty((n_blocks, cap_safety))
     norm_safe_t = np.empty((n_blocks, cap_safety))
     odometry = np.empty((n, 2))
+    alpha = np.empty((n, 4))  # each robot's α-lattice sums (model.flocking.alpha_row)
     partner = np.empty(n, dtype=np.bool_)  # who can be ranged to: GPS robots (+ all, coop)
     cov_prior = np.empty((n, 3))
     cap = n  # candidate buffers hold every robot: no silent truncation
@@ -223,6 +224,9 @@ def _run_chunk_impl(
     override_on = sc.override_on
     override = sc.override
     k_rec = rec.k_rec
+    # dense runs build no cell lists: the placeholders, set once (cell runs rebuild per step)
+    g_starts, g_order, gx0, gy0, gcell, gnx, gny = no_cell_list(no_cells)
+    b_starts, b_order, bx0, by0, bcell, bnx, bny = no_cell_list(no_cells)
     for k in range(k0, k1 + 1 if pause else k1):
         c = k - world.ref_k0
         t = k * dt
@@ -249,8 +253,6 @@ def _run_chunk_impl(
                 _, g_starts, g_order, gx0, gy0, gcell, gnx, gny = build_cells(
                     q, partner, sr.max_range
                 )
-            else:
-                g_starts, g_order, gx0, gy0, gcell, gnx, gny = no_cell_list(no_cells)
             for block in prange(
                 n_blocks
             ):  # a contiguous block of robots per thread, one scratch row
@@ -414,8 +416,6 @@ def _run_chunk_impl(
                 _, b_starts, b_order, bx0, by0, bcell, bnx, bny = build_cells(
                     belief, everyone, fr.r
                 )
-            else:
-                b_starts, b_order, bx0, by0, bcell, bnx, bny = no_cell_list(no_cells)
             for i in prange(n):
                 if use_cells:
                     nbr_count[i] = cell_walk(
@@ -447,18 +447,25 @@ def _run_chunk_impl(
             if n_obs > 0:
                 for i in prange(n):
                     own[i, 0], own[i, 1] = controller_prepare(controller, belief, i, obs, fr)
+            if n_blocks == 1:  # serial: each pair's α terms once (the same sums, bit for bit)
+                alpha_sums_pairwise(belief, velocity, nbr_idx, nbr_start, alpha, fr)
+            else:
+                for i in prange(n):
+                    alpha[i, 0], alpha[i, 1], alpha[i, 2], alpha[i, 3] = alpha_row(
+                        belief, velocity, i, nbr_idx, nbr_start[i], nbr_start[i + 1], fr
+                    )
             for i in prange(n):
                 command[i, 0], command[i, 1] = controller_command(
-                    controller, belief, velocity, integral, own, i, nbr_idx, nbr_start[i],
+                    controller, belief, velocity, integral, own, alpha, i, nbr_idx, nbr_start[i],
                     nbr_start[i + 1], obs, n_obs > 0, qrx, qry, vrx, vry, dt, fr,
                 )  # fmt: skip
             # The heading each robot knows: the true one, or its belief θ̂ (the pose EKF's, updated
             # this step).
             for i in range(n):
-                th = pose[i, 2]
-                if estimated:
-                    th = pose_state[i, 2] if pose_level else heading[i]
-                th_hat[i] = th
+                th_hat[i] = pose[i, 2]
+            if estimated:  # (a separate loop: a branch on arrays per robot costs references)
+                for i in range(n):
+                    th_hat[i] = pose_state[i, 2] if pose_level else heading[i]
         if pause and k == k1:  # stop between the halves; the next call resumes here
             if nbr_idx.shape[0] != sc.nbr_idx.shape[0]:
                 return -1  # the lists outgrew sc.nbr_idx: the caller cannot resume
