@@ -66,6 +66,23 @@ def test_fast_path_taken_after_the_first_call_and_equal_to_simulate():
         np.testing.assert_array_equal(getattr(got, name), getattr(ref, name), err_msg=name)
 
 
+def test_the_threaded_build_takes_its_packed_fast_path_and_equals_simulate():
+    """A large swarm on two threads runs the parallel build: its own packed wrapper."""
+    scenario = load_scenario(
+        "swarm", {"robots.count": 120, "simulation.duration": 1.0, "simulation.threads": 2}
+    )
+    ref = simulate(scenario, seed=2, metrics=False)
+    sim = Simulation(scenario, seed=2, metrics=False)
+    assert sim._blocks == 2 and sim._fast is not None and sim._fast.entry is not None
+    watch = _watched(sim)
+    while not sim.done:
+        sim.step(1)
+    assert watch.calls == []
+    got = sim.result()
+    for name in ("q_true", "q_belief", "mode", "command", "inputs"):
+        np.testing.assert_array_equal(getattr(got, name), getattr(ref, name), err_msg=name)
+
+
 def test_sense_act_through_the_fast_path_equals_simulate():
     scenario = _short(**{"estimator.kind": "ekf"})
     ref = simulate(scenario, seed=1, metrics=False)

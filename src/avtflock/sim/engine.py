@@ -259,7 +259,7 @@ class Simulation:
             or f.adopt(self)
         ):  # the objects the entry point was typed for, or new ones of the same types
             call = f.entry
-            args = (k0, k1, *f.head, w, *f.mid, self._row, *f.tail, resume, pause)
+            args = f.arguments(k0, k1, self._row, resume, pause)
         else:
             call = self._loop
             args = (
