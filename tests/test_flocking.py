@@ -405,9 +405,10 @@ def _symmetric_lists(q: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarr
 def test_pairwise_alpha_sums_equal_rows_bit_for_bit(
     q: np.ndarray, params: FlockingParams, law: str, repulsion: str, radius: float, seed: int
 ) -> None:
-    """alpha_sums_pairwise (each pair once, the negated terms to the other robot) gives every
-    robot exactly alpha_row's four sums — not to a tolerance: the loop's results must not
-    depend on which of the two the build uses."""
+    """alpha_sums_pairwise over any block of robots (each pair inside it once, the negated
+    terms to the other robot) gives each of its robots exactly alpha_row's four sums — not
+    to a tolerance: the loop's results must not depend on how robots are split into blocks
+    (threads)."""
     p = dataclasses.replace(
         params, controller=law, pi=dataclasses.replace(params.pi, repulsion=repulsion)
     )
@@ -415,10 +416,19 @@ def test_pairwise_alpha_sums_equal_rows_bit_for_bit(
     q = np.ascontiguousarray(q)
     vel = np.random.default_rng(seed).normal(size=q.shape)
     nb, starts = _symmetric_lists(q, radius)
-    out = np.full((len(q), 4), np.nan)
-    alpha_sums_pairwise(q, vel, nb, starts, out, fr)
     rows = np.array([alpha_row(q, vel, i, nb, starts[i], starts[i + 1], fr) for i in range(len(q))])
-    assert np.array_equal(out, rows)  # bit for bit (no NaN: every entry written)
+    n = len(q)
+    cut = np.random.default_rng(seed + 1).integers(0, n + 1, size=2)
+    for lo, hi in [
+        (0, n),
+        (0, int(cut.min())),
+        (int(cut.min()), int(cut.max())),
+        (int(cut.max()), n),
+    ]:
+        out = np.full((n, 4), 7.0)  # (every entry of the block is written: 7.0 is no sum)
+        alpha_sums_pairwise(q, vel, nb, starts, out, lo, hi, fr)  # one block of robots
+        assert np.array_equal(out[lo:hi], rows[lo:hi])  # bit for bit
+        assert (out[:lo] == 7.0).all() and (out[hi:] == 7.0).all()  # only its own rows
 
 
 def test_alpha_gradient_permutation_equivariant() -> None:

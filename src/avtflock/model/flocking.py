@@ -295,27 +295,48 @@ def alpha_sums_pairwise(
     neighbours: NDArray[np.int64],
     starts: NDArray[np.int64],
     alpha: FloatArray,
+    lo: int,
+    hi: int,
     fr: FlockingRecord,
 ) -> None:
-    """:func:`alpha_row` of every robot into ``alpha`` (N, 4), each pair's terms computed once.
+    """:func:`alpha_row` of robots lo … hi − 1 into ``alpha[lo:hi]`` (rows of 4), each pair
+    of robots both in lo … hi − 1 computed once.
 
     Robot i's neighbours are ``neighbours[starts[i]:starts[i + 1]]``, increasing index, and
-    the relation is symmetric (j lists i when i lists j). The pair (i, j), i < j, is computed
-    at robot i and adds +terms to i and the exactly negated terms to j (:func:`alpha_pair` is
-    odd); robots are visited in increasing index, so robot j still receives its terms in
-    increasing neighbour index — the same sums, bit for bit, as :func:`alpha_row` row by row
-    (tested), for half the pair evaluations. Serial (each robot writes another's row).
+    the relation is symmetric (j lists i when i lists j). Robot i first sums its neighbours
+    below lo (they come first in its order); then robots are visited in increasing index and
+    robot i adds the terms of its neighbours j > i, also giving a neighbour j < hi the
+    exactly negated terms (:func:`alpha_pair` is odd). So robot j receives the terms of
+    i < j in increasing i, before adding its own: the same sums, bit for bit, as
+    :func:`alpha_row` (tested), with up to half the pair evaluations. Blocks that do not
+    overlap write disjoint rows: one block per thread.
     """
-    n = belief.shape[0]
-    for i in range(n):
-        alpha[i, 0] = 0.0
-        alpha[i, 1] = 0.0
-        alpha[i, 2] = 0.0
-        alpha[i, 3] = 0.0
-    for i in range(n):
+    for i in range(lo, hi):
+        gx = 0.0
+        gy = 0.0
+        cx = 0.0
+        cy = 0.0
         for e in range(starts[i], starts[i + 1]):
             j = neighbours[e]
-            if j < i:  # counted at robot j
+            if j >= lo:  # the rest are in the block or after it
+                break
+            inside, fx, fy, ax, ay = alpha_pair(
+                belief[j, 0] - belief[i, 0], belief[j, 1] - belief[i, 1],
+                velocity[j, 0] - velocity[i, 0], velocity[j, 1] - velocity[i, 1], fr,
+            )  # fmt: skip
+            if inside:
+                gx += fx
+                gy += fy
+                cx += ax
+                cy += ay
+        alpha[i, 0] = gx
+        alpha[i, 1] = gy
+        alpha[i, 2] = cx
+        alpha[i, 3] = cy
+    for i in range(lo, hi):
+        for e in range(starts[i], starts[i + 1]):
+            j = neighbours[e]
+            if j <= i:  # below lo: summed above; in the block: given by robot j
                 continue
             inside, fx, fy, ax, ay = alpha_pair(
                 belief[j, 0] - belief[i, 0], belief[j, 1] - belief[i, 1],
@@ -326,10 +347,11 @@ def alpha_sums_pairwise(
                 alpha[i, 1] += fy
                 alpha[i, 2] += ax
                 alpha[i, 3] += ay
-                alpha[j, 0] += -fx
-                alpha[j, 1] += -fy
-                alpha[j, 2] += -ax
-                alpha[j, 3] += -ay
+                if j < hi:
+                    alpha[j, 0] += -fx
+                    alpha[j, 1] += -fy
+                    alpha[j, 2] += -ax
+                    alpha[j, 3] += -ay
 
 
 @kernel(_nrt=False)

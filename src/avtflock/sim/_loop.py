@@ -40,7 +40,7 @@ from avtflock.estimation.multilateration import (
 )
 from avtflock.estimation.pose_ekf import pose_ekf_fix, pose_predict, pose_update
 from avtflock.model.controllers import ObstacleArrays, controller_command, controller_prepare
-from avtflock.model.flocking import FlockingRecord, alpha_row, alpha_sums_pairwise
+from avtflock.model.flocking import FlockingRecord, alpha_sums_pairwise
 from avtflock.model.safety import (
     MARGIN_COVARIANCE,
     SafetyRecord,
@@ -447,13 +447,10 @@ def _run_chunk_impl(
             if n_obs > 0:
                 for i in prange(n):
                     own[i, 0], own[i, 1] = controller_prepare(controller, belief, i, obs, fr)
-            if n_blocks == 1:  # serial: each pair's α terms once (the same sums, bit for bit)
-                alpha_sums_pairwise(belief, velocity, nbr_idx, nbr_start, alpha, fr)
-            else:
-                for i in prange(n):
-                    alpha[i, 0], alpha[i, 1], alpha[i, 2], alpha[i, 3] = alpha_row(
-                        belief, velocity, i, nbr_idx, nbr_start[i], nbr_start[i + 1], fr
-                    )
+            for block in prange(n_blocks):  # α sums, each pair in a block once (bit for bit)
+                lo = block * n // n_blocks
+                hi = (block + 1) * n // n_blocks
+                alpha_sums_pairwise(belief, velocity, nbr_idx, nbr_start, alpha, lo, hi, fr)
             for i in prange(n):
                 command[i, 0], command[i, 1] = controller_command(
                     controller, belief, velocity, integral, own, alpha, i, nbr_idx, nbr_start[i],
