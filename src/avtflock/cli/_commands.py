@@ -161,7 +161,7 @@ def run(
         typer.Option(
             metavar="N|auto",
             help="Threads of the simulation (simulation.threads): auto (default) uses one "
-            "below 500 robots, else every core; the results do not depend on it.",
+            "below 5 000 robots, else every core; the results do not depend on it.",
             show_default=False,
         ),
     ] = None,

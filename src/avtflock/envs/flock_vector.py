@@ -26,6 +26,7 @@ import numpy as np
 from avtflock.envs.flock_v0 import FlockEnv
 from avtflock.sim.batch import BatchSimulation
 from avtflock.sim.scenario import Scenario
+from avtflock.sim.threads import THREADS_FROM
 
 __all__ = ["FlockVectorEnv"]
 
@@ -50,10 +51,10 @@ class FlockVectorEnv:
         for e in self.envs:
             e._batched = True
         first = self.envs[0]
-        if first.scenario.robots.count >= 500 and first.scenario.simulation.threads != 1:
+        if first.scenario.robots.count >= THREADS_FROM and first.scenario.simulation.threads != 1:
             raise ValueError(
-                "scenario: a vector env batches runs of fewer than 500 robots (each on one "
-                "thread); set simulation.threads = 1 for larger ones"
+                f"scenario: a vector env batches runs of fewer than {THREADS_FROM} robots (each "
+                "on one thread); set simulation.threads = 1 for larger ones"
             )
         self.possible_agents = first.possible_agents
         self._batch: BatchSimulation | None = None

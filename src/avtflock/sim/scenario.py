@@ -49,7 +49,7 @@ class Simulation:
     record_dt : float > 0, s — one sample of the time series every this long (≥ dt; rounded
         to a whole number of steps, :attr:`Scenario.record_every`).
     settle_time : float ≥ 0, s — the lattice metrics are computed after this time.
-    threads : "auto" or int ≥ 1 — threads of the compiled loop: "auto" one below 500 robots,
+    threads : "auto" or int ≥ 1 — threads of the compiled loop: "auto" one below 5 000 robots,
         else every core numba may use (a sweep's workers: one each); a number, exactly that
         many. Results do not depend on it (:mod:`avtflock.sim.threads`).
     """

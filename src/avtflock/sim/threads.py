@@ -36,8 +36,12 @@ import numba  # noqa: E402  (after the wait policy: OpenMP reads it when it star
 from avtflock.errors import InputError  # noqa: E402
 
 #: Robots from which ``simulation.threads = "auto"`` runs the threaded build (below: one
-#: thread); the crossover measured on a 2-core machine (benchmarks/results.md "Threads").
-THREADS_FROM = 500
+#: thread). Measured on the 2-core machine (benchmarks/threads.md, 2026-12-17, after the
+#: serial build began to evaluate each robot pair once): two threads gain 1.2-1.4× idle from
+#: 1 000 to 4 000 robots but lose (0.80-0.89×) when another process holds a core; from
+#: 10 000 they win (1.2×) or draw (1.02×). Below the threshold "auto" is never slower than
+#: one thread, whatever else runs.
+THREADS_FROM = 5000
 
 
 class ThreadCountError(InputError):
