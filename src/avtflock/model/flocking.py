@@ -254,6 +254,17 @@ def alpha_pair(
     return True, f * zx / norm, f * zy / norm, cx, cy
 
 
+@kernel(inline="always")
+def alpha_pair_of(
+    belief: FloatArray, velocity: FloatArray, i: int, j: int, fr: FlockingRecord
+) -> tuple[bool, float, float, float, float]:
+    """:func:`alpha_pair` of neighbour j of robot i (z = b_j − b_i, w = p_j − p_i)."""
+    return alpha_pair(
+        belief[j, 0] - belief[i, 0], belief[j, 1] - belief[i, 1],
+        velocity[j, 0] - velocity[i, 0], velocity[j, 1] - velocity[i, 1], fr,
+    )  # fmt: skip
+
+
 @kernel(_nrt=False)
 def alpha_row(
     belief: FloatArray,
@@ -276,10 +287,7 @@ def alpha_row(
     cy = 0.0
     for e in range(start, stop):
         j = neighbours[e]
-        inside, fx, fy, ax, ay = alpha_pair(
-            belief[j, 0] - belief[i, 0], belief[j, 1] - belief[i, 1],
-            velocity[j, 0] - velocity[i, 0], velocity[j, 1] - velocity[i, 1], fr,
-        )  # fmt: skip
+        inside, fx, fy, ax, ay = alpha_pair_of(belief, velocity, i, j, fr)
         if inside:  # (beyond r nothing is added: adding 0 would change nothing either)
             gx += fx
             gy += fy
@@ -320,10 +328,7 @@ def alpha_sums_pairwise(
             j = neighbours[e]
             if j >= lo:  # the rest are in the block or after it
                 break
-            inside, fx, fy, ax, ay = alpha_pair(
-                belief[j, 0] - belief[i, 0], belief[j, 1] - belief[i, 1],
-                velocity[j, 0] - velocity[i, 0], velocity[j, 1] - velocity[i, 1], fr,
-            )  # fmt: skip
+            inside, fx, fy, ax, ay = alpha_pair_of(belief, velocity, i, j, fr)
             if inside:
                 gx += fx
                 gy += fy
@@ -338,10 +343,7 @@ def alpha_sums_pairwise(
             j = neighbours[e]
             if j <= i:  # below lo: summed above; in the block: given by robot j
                 continue
-            inside, fx, fy, ax, ay = alpha_pair(
-                belief[j, 0] - belief[i, 0], belief[j, 1] - belief[i, 1],
-                velocity[j, 0] - velocity[i, 0], velocity[j, 1] - velocity[i, 1], fr,
-            )  # fmt: skip
+            inside, fx, fy, ax, ay = alpha_pair_of(belief, velocity, i, j, fr)
             if inside:
                 alpha[i, 0] += fx
                 alpha[i, 1] += fy

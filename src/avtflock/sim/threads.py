@@ -37,10 +37,9 @@ from avtflock.errors import InputError  # noqa: E402
 
 #: Robots from which ``simulation.threads = "auto"`` runs the threaded build (below: one
 #: thread). Measured on the 2-core machine (benchmarks/threads.md, 2026-12-17, after the
-#: serial build began to evaluate each robot pair once): two threads gain 1.2-1.4× idle from
-#: 1 000 to 4 000 robots but lose (0.80-0.89×) when another process holds a core; from
-#: 10 000 they win (1.2×) or draw (1.02×). Below the threshold "auto" is never slower than
-#: one thread, whatever else runs.
+#: serial build began to evaluate each robot pair once): two threads gained 1.03-1.44× idle
+#: from 1 000 to 4 000 robots but lost (0.80-0.89×) when another process held a core; at
+#: 10 000 1.20-1.39× idle and 0.88-1.02× beside a busy core.
 THREADS_FROM = 5000
 
 
