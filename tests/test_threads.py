@@ -42,6 +42,24 @@ def test_bit_identical_whatever_the_thread_count(safety):
     )
 
 
+@pytest.mark.parametrize("room", [1, 4])
+def test_neighbour_lists_that_outgrow_their_room_change_nothing(monkeypatch, room):
+    """Cell-mode neighbour lists are filled in one walk per robot, each block of robots in its
+    share of ``nbr_idx``; a list past its share is walked again at its place (and the array
+    grown). Starting with room for 1 or 4 neighbours a robot (the swarm has ≈ 6) takes that
+    path at the first step: the same bits as the default room, on one thread and on all."""
+    from avtflock.sim import _state
+
+    over = {"robots.count": 300, "simulation.duration": 1.0}
+    ref = avtflock.simulate(avtflock.load_scenario("swarm", over), seed=3).series()
+    monkeypatch.setattr(_state, "CELL_NEIGHBOURS", room)
+    for threads in sorted({1, MANY}):
+        sc = avtflock.load_scenario("swarm", {**over, "simulation.threads": threads})
+        got = avtflock.simulate(sc, seed=3).series()
+        for key, arr in ref.items():
+            np.testing.assert_array_equal(arr, got[key], err_msg=f"{key}, {threads} threads")
+
+
 def test_auto_uses_one_thread_below_the_crossover():
     assert resolve_threads("auto", 6) == 1
     assert resolve_threads("auto", THREADS_FROM - 1) == 1

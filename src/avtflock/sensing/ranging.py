@@ -454,21 +454,36 @@ def select_nearest(
 ) -> None:
     """Mark in ``selected[:ncand]`` the ``max_anchors`` nearest of the candidates
     ``cand_j[:ncand]`` at true distances ``cand_d`` (ties by index), ``preferred`` partners
-    first (the cooperative estimator: GPS robots before the GPS-denied ones). Paper §4.3."""
+    first (the cooperative estimator: GPS robots before the GPS-denied ones). Paper §4.3.
+
+    The candidates are ordered by (preferred first, distance, index), a strict total order
+    (indices are distinct); ``max_anchors`` passes each mark the first unmarked one: the same
+    set as ranking every candidate against every other, in O(max_anchors · ncand)."""
     for a in range(ncand):
-        if ncand <= max_anchors:
-            selected[a] = True
-            continue
-        rank = 0
-        pa = preferred[cand_j[a]]
-        for b in range(ncand):
-            pb = preferred[cand_j[b]]
-            if (pb and not pa) or (
-                pb == pa
-                and (cand_d[b] < cand_d[a] or (cand_d[b] == cand_d[a] and cand_j[b] < cand_j[a]))
+        selected[a] = ncand <= max_anchors
+    if ncand <= max_anchors:
+        return
+    for _ in range(max_anchors):
+        best = -1
+        pbest = False
+        for a in range(ncand):
+            if selected[a]:
+                continue
+            pa = preferred[cand_j[a]]
+            if (
+                best < 0
+                or (pa and not pbest)
+                or (
+                    pa == pbest
+                    and (
+                        cand_d[a] < cand_d[best]
+                        or (cand_d[a] == cand_d[best] and cand_j[a] < cand_j[best])
+                    )
+                )
             ):
-                rank += 1
-        selected[a] = rank < max_anchors
+                best = a
+                pbest = pa
+        selected[best] = True
 
 
 @kernel

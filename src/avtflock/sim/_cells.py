@@ -49,12 +49,14 @@ def cell_walk(
     out_j: np.ndarray,
     out_d2: np.ndarray,
     start: int,
+    limit: int,
 ) -> int:
     """Cell-list members j != skip within ``radius`` of (px, py) (``<`` if strict, else ``<=``).
 
     Returns their count; when ``start >= 0`` also writes their indices and squared distances
     to out_j / out_d2[start:start + count], sorted by index (so that sums over neighbours run
-    in the same order as the dense path).
+    in the same order as the dense path) — if they fit below ``limit``: past it nothing is
+    written (the count is still returned, and the caller must walk again with more room).
     """
     cx = int(math.floor((px - x0) / cell))
     cy = int(math.floor((py - y0) / cell))
@@ -71,11 +73,11 @@ def cell_walk(
                 dy = pos[j, 1] - py
                 d2 = dx * dx + dy * dy
                 if (d2 < r2) if strict else (d2 <= r2):
-                    if start >= 0:
+                    if start >= 0 and start + count < limit:
                         out_j[start + count] = j
                         out_d2[start + count] = d2
                     count += 1
-    if start >= 0:
+    if start >= 0 and start + count <= limit:
         sort_by_key(out_j, out_d2, start, count)
     return count
 

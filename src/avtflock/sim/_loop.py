@@ -205,6 +205,7 @@ def _run_chunk_impl(
     ones = np.ones(n_chan, dtype=np.bool_)
     nbr_start = sc.nbr_start
     nbr_count = np.zeros(n, dtype=np.int64)
+    block_end = np.zeros(n_blocks, dtype=np.int64)  # where each block's neighbour lists end
     everyone = np.ones(n, dtype=np.bool_)
     no_cells = np.zeros(1, dtype=np.int64)
     nbr_idx = sc.nbr_idx
@@ -267,7 +268,7 @@ def _run_chunk_impl(
                     if use_cells:
                         ncand = cell_walk(
                             q, q[i, 0], q[i, 1], i, sr.max_range, False, g_starts, g_order,
-                            gx0, gy0, gcell, gnx, gny, cand_j, cand_d, 0,
+                            gx0, gy0, gcell, gnx, gny, cand_j, cand_d, 0, cap,
                         )  # fmt: skip
                         for a in range(ncand):
                             cand_d[a] = math.sqrt(cand_d[a])
@@ -410,37 +411,57 @@ def _run_chunk_impl(
                         belief[i, 0] = predicted[i, 0]
                         belief[i, 1] = predicted[i, 1]
                         mode[i] = MODE_DEAD_RECKONING
-            # Neighbour lists on the beliefs (what robots broadcast): all others, or within r;
-            # counted, then filled (both per robot, in parallel), each list sorted by index.
+            # Neighbour lists on the beliefs (what robots broadcast): all others, or within r,
+            # each list sorted by index. Cell mode: one walk per robot, each block of robots
+            # filling its share of nbr_idx, then the blocks moved together; a block that did
+            # not fit its share has every list walked again at its place.
+            span = nbr_idx.shape[0]
             if use_cells:
                 _, b_starts, b_order, bx0, by0, bcell, bnx, bny = build_cells(
                     belief, everyone, fr.r
                 )
-            for i in prange(n):
-                if use_cells:
-                    nbr_count[i] = cell_walk(
-                        belief, belief[i, 0], belief[i, 1], i, fr.r, True, b_starts, b_order,
-                        bx0, by0, bcell, bnx, bny, nbr_idx, nbr_d2, -1,
-                    )  # fmt: skip
-                else:
+                for block in prange(n_blocks):
+                    at = block * span // n_blocks
+                    for i in range(block * n // n_blocks, (block + 1) * n // n_blocks):
+                        nbr_count[i] = cell_walk(
+                            belief, belief[i, 0], belief[i, 1], i, fr.r, True, b_starts,
+                            b_order, bx0, by0, bcell, bnx, bny, nbr_idx, nbr_d2, at,
+                            (block + 1) * span // n_blocks,
+                        )  # fmt: skip
+                        at += nbr_count[i]
+                    block_end[block] = at
+            else:
+                for i in range(n):
                     nbr_count[i] = n - 1
             for i in range(n):
                 nbr_start[i + 1] = nbr_start[i] + nbr_count[i]
-            if nbr_start[n] > nbr_idx.shape[0]:
-                nbr_idx = np.empty(2 * nbr_start[n], dtype=np.int64)
-                nbr_d2 = np.empty(2 * nbr_start[n])
-            for i in prange(n):
-                if use_cells:
-                    cell_walk(
-                        belief, belief[i, 0], belief[i, 1], i, fr.r, True, b_starts, b_order,
-                        bx0, by0, bcell, bnx, bny, nbr_idx, nbr_d2, nbr_start[i],
-                    )  # fmt: skip
-                else:
-                    e_ = nbr_start[i]
-                    for j in range(n):
-                        if j != i:
-                            nbr_idx[e_] = j
-                            e_ += 1
+            fits = use_cells
+            for block in range(n_blocks if use_cells else 0):
+                fits = fits and block_end[block] <= (block + 1) * span // n_blocks
+            if fits:  # move block b's lists from its share down to their place
+                for block in range(1, n_blocks):
+                    src = block * span // n_blocks
+                    dst = nbr_start[block * n // n_blocks]  # <= src: the blocks before fitted
+                    for a in range(nbr_start[(block + 1) * n // n_blocks] - dst):
+                        nbr_idx[dst + a] = nbr_idx[src + a]
+                        nbr_d2[dst + a] = nbr_d2[src + a]
+            else:
+                if nbr_start[n] > nbr_idx.shape[0]:
+                    nbr_idx = np.empty(2 * nbr_start[n], dtype=np.int64)
+                    nbr_d2 = np.empty(2 * nbr_start[n])
+                for i in prange(n):
+                    if use_cells:
+                        cell_walk(
+                            belief, belief[i, 0], belief[i, 1], i, fr.r, True, b_starts,
+                            b_order, bx0, by0, bcell, bnx, bny, nbr_idx, nbr_d2, nbr_start[i],
+                            nbr_idx.shape[0],
+                        )  # fmt: skip
+                    else:
+                        e_ = nbr_start[i]
+                        for j in range(n):
+                            if j != i:
+                                nbr_idx[e_] = j
+                                e_ += 1
             # Flocking law on the beliefs (model/controllers.py): each robot's shared term, then
             # its command from its neighbours' broadcasts.
             vrx, vry = v_ref[c, 0], v_ref[c, 1]
