@@ -233,19 +233,22 @@ def _run_chunk_impl(
         t = k * dt
         qrx, qry = q_ref[c, 0], q_ref[c, 1]
         if not (resume and k == k0):  # else the previous call ran this step's first half
-            for i in range(n):
+            for i in prange(n):  # GPS, heading, offset point (eq. (14)), fix, the EKF's prior
                 avail[i] = gps_from[i] <= t and t < gps_until[i]
                 partner[i] = avail[i] or er.ranges_to_estimates
                 cs[i, 0] = math.cos(pose[i, 2])
                 cs[i, 1] = math.sin(pose[i, 2])
                 q[i, 0], q[i, 1] = offset_point_cs(pose[i, 0], pose[i, 1], cs[i, 0], cs[i, 1],
                                                    ur.offset)  # fmt: skip
-            for i in range(n):
                 if avail[i]:
                     fix[i, 0], fix[i, 1] = gps_fix(world.key, k, i, q[i, 0], q[i, 1], sr)
                 else:
                     fix[i, 0] = np.nan
                     fix[i, 1] = np.nan
+                if pos_level:
+                    cov_prior[i, 0] = cov[i, 0]
+                    cov_prior[i, 1] = cov[i, 1]
+                    cov_prior[i, 2] = cov[i, 2]
             # Ranging of GPS-denied robots to their nearest partners — GPS robots, and for the
             # cooperative EKF the others after them — each reading into its range channel — at the
             # steps of the ranging rate, all selected partners or one of them (round-robin).
@@ -302,11 +305,6 @@ def _run_chunk_impl(
                                 chan_value, chan_buf, last_seen, r, ch, reading, t, er, params
                             )
             # Beliefs: GPS fix, multilateration (eq. (18)-(20)), EKF update or dead reckoning.
-            if pos_level:
-                for i in range(n):
-                    cov_prior[i, 0] = cov[i, 0]
-                    cov_prior[i, 1] = cov[i, 1]
-                    cov_prior[i, 2] = cov[i, 2]
             for block in prange(n_blocks):
                 use_j = use_j_t[block]
                 use_v = use_v_t[block]
@@ -543,7 +541,8 @@ def _run_chunk_impl(
         # Dead reckoning integrates the measured inputs (odometry: applied + noise) with the
         # robot's own motion model, from the pose behind its believed offset point at the
         # heading it steered with (θ̂ then advances with it); then the true motion (eq. (13)).
-        for i in range(n):
+        # Each robot's own state only: one parallel loop.
+        for i in prange(n):
             if estimated:
                 believed_pose[i, 0], believed_pose[i, 1] = offset_point(
                     belief[i, 0], belief[i, 1], th_hat[i], -ur.offset
@@ -555,32 +554,26 @@ def _run_chunk_impl(
             odometry[i, 0], odometry[i, 1] = odometry_reading(
                 world.key, k, i, inputs[i, 0], inputs[i, 1], sr
             )
-        for i in prange(n):
             if estimated:
                 integrate_row(believed_pose, odometry, i, dt, ur.rk4)
             else:  # its heading is θ
                 integrate_row_cs(believed_pose, odometry, i, dt, ur.rk4, cs[i, 0], cs[i, 1])
-        for i in range(n):
             predicted[i, 0], predicted[i, 1] = offset_point(
                 believed_pose[i, 0], believed_pose[i, 1], believed_pose[i, 2], ur.offset
             )
             if estimated:
                 heading[i] = believed_pose[i, 2]
-        if pose_level:  # the pose EKF predicts with the odometry (its own heading)
-            for i in range(n):
+            if pose_level:  # the pose EKF predicts with the odometry (its own heading)
                 pose_predict(
                     pose_state, pose_cov, i, odometry[i, 0], odometry[i, 1], dt, ur.offset, params
                 )
                 if not avail[i]:
                     predicted[i, 0] = pose_state[i, 0]
                     predicted[i, 1] = pose_state[i, 1]
-        if pos_level:  # EKF covariance prediction
-            for i in range(n):
+            if pos_level:  # EKF covariance prediction
                 position_predict(cov, i, th_hat[i], dt, ur.offset, er, params)
-        for i in prange(n):
             integrate_row_cs(pose, inputs, i, dt, ur.rk4, cs[i, 0], cs[i, 1])
-        for i in range(n):  # the commanded velocity (the Olfati-Saber law's state)
-            velocity[i, 0] = command[i, 0]
+            velocity[i, 0] = command[i, 0]  # the commanded velocity (the Olfati-Saber law's state)
             velocity[i, 1] = command[i, 1]
     return row
 
