@@ -62,21 +62,23 @@ def cell_walk(
     cy = int(math.floor((py - y0) / cell))
     r2 = radius * radius
     count = 0
-    for gy in range(max(cy - 1, 0), min(cy + 2, ny)):
-        for gx in range(max(cx - 1, 0), min(cx + 2, nx)):
-            c = gx + gy * nx
-            for s_ in range(starts[c], starts[c + 1]):
-                j = order[s_]
-                if j == skip:
-                    continue
-                dx = pos[j, 0] - px
-                dy = pos[j, 1] - py
-                d2 = dx * dx + dy * dy
-                if (d2 < r2) if strict else (d2 <= r2):
-                    if start >= 0 and start + count < limit:
-                        out_j[start + count] = j
-                        out_d2[start + count] = d2
-                    count += 1
+    gx0 = max(cx - 1, 0)
+    gx1 = min(cx + 2, nx)
+    for gy in range(max(cy - 1, 0), min(cy + 2, ny) if gx0 < gx1 else 0):
+        # the row's cells gx0 … gx1 − 1 are consecutive in ``order``: one run of members
+        # (fewer, longer loops; the same members in the same order as cell by cell)
+        for s_ in range(starts[gx0 + gy * nx], starts[gx1 + gy * nx]):
+            j = order[s_]
+            if j == skip:
+                continue
+            dx = pos[j, 0] - px
+            dy = pos[j, 1] - py
+            d2 = dx * dx + dy * dy
+            if (d2 < r2) if strict else (d2 <= r2):
+                if start >= 0 and start + count < limit:
+                    out_j[start + count] = j
+                    out_d2[start + count] = d2
+                count += 1
     if start >= 0 and start + count <= limit:
         sort_by_key(out_j, out_d2, start, count)
     return count
