@@ -43,6 +43,7 @@ bench: $(VENV)/.installed  # benchmarks/run.py: tables into benchmarks/results.m
 	$(BIN)/python benchmarks/batch.py
 	$(BIN)/python benchmarks/step_overhead.py
 	$(BIN)/python benchmarks/profile.py
+	-$(BIN)/python benchmarks/perf_profile.py  # needs perf and gdb: skipped (exit 2) without
 	$(BIN)/python benchmarks/memory.py
 
 lint: $(VENV)/.installed-test

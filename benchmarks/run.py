@@ -441,6 +441,10 @@ def _e2e_markdown(rows: list[dict[str, Any]], started: str) -> str:
     return "\n".join(lines) + "\n" + E2E_END + "\n"
 
 
+def _read(path: Path) -> str:
+    return path.read_text() if path.is_file() else ""
+
+
 def _splice_e2e(path: Path, section: str) -> str:
     """``path``'s text with its end-to-end section replaced by ``section`` (or appended)."""
     old = path.read_text() if path.is_file() else ""
@@ -1074,7 +1078,8 @@ def main(argv: list[str] | None = None) -> int:
             raw["e2e"] = e2e_raw
             js.write_text(json.dumps(raw, indent=1, default=str) + "\n")
             return 0
-        out.write_text(text)
+        kept = re.search(r"<!-- profile -->.*?<!-- /profile -->\n?", _read(out), re.S)
+        out.write_text(text + ("\n" + kept.group(0) if kept else ""))  # perf_profile.py's
         raw = {
             "started": started,
             "machine": _machine(),

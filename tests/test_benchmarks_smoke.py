@@ -173,3 +173,24 @@ def test_memory_benchmark_reports_peak_and_bytes_per_robot():
     rows = [ln for ln in proc.stdout.splitlines() if re.match(r"^\| (100|300) \|", ln)]
     assert len(rows) == 2, proc.stdout
     assert re.search(r"Per robot \(slope from N = 100 to 300\): -?\d+ B", proc.stdout)
+
+
+def test_perf_profile_names_parts_and_keeps_the_other_sections(tmp_path, monkeypatch):
+    """benchmarks/perf_profile.py (perf + gdb, not run here): kernels map to the step's parts
+    (demangled by gdb or not), and its section replaces only itself in results.md."""
+    monkeypatch.syspath_prepend(str(BENCH))
+    spec = importlib.util.spec_from_file_location("bench_perf_profile", BENCH / "perf_profile.py")
+    pp = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(pp)
+    assert pp._part("avtflock::sim::_cells::cell_walk").startswith("neighbour search")
+    assert pp._part("avtflock::estimation::avt::avt_channel_update").startswith("range filters")
+    assert pp._part("avtflock::model::flocking::alpha_sums_pairwise").startswith("flocking")
+    assert pp._part("_ZN8avtflock3sim10_recording27record_sampleB4v3").startswith("recording")
+    assert pp._part("_ZN8avtflock3sim5_loop30run_chunk_serial").startswith("the loop")
+    assert pp._part("libm __cos_fma (/usr/lib/libm.so.6)").startswith("libm")
+    assert pp._part("PyObject_GetBuffer (libpython)").startswith("other")
+    out = tmp_path / "results.md"
+    out.write_text("table\n\n<!-- profile -->\nold\n<!-- /profile -->\n\n<!-- e2e -->\ne\n")
+    text = pp._splice(out, "<!-- profile -->\nnew\n<!-- /profile -->\n")
+    assert "new" in text and "old" not in text
+    assert text.startswith("table") and "<!-- e2e -->" in text
