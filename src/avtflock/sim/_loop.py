@@ -427,6 +427,10 @@ def _run_chunk_impl(
                             (block + 1) * span // n_blocks,
                         )  # fmt: skip
                         at += nbr_count[i]
+                        if n_obs > 0:  # robot i's own (shared) term: its belief only
+                            own[i, 0], own[i, 1] = controller_prepare(
+                                controller, belief, i, obs, fr
+                            )
                     block_end[block] = at
             else:
                 for i in range(n):
@@ -463,7 +467,7 @@ def _run_chunk_impl(
             # Flocking law on the beliefs (model/controllers.py): each robot's shared term, then
             # its command from its neighbours' broadcasts.
             vrx, vry = v_ref[c, 0], v_ref[c, 1]
-            if n_obs > 0:
+            if n_obs > 0 and not use_cells:  # (cell mode: with the neighbour lists)
                 for i in prange(n):
                     own[i, 0], own[i, 1] = controller_prepare(controller, belief, i, obs, fr)
             for block in prange(n_blocks):  # α sums, each pair in a block once (bit for bit)
