@@ -13,6 +13,11 @@ samples: the first and the last) and the end-of-run metrics off, it times
 
 each as the best of ``--repeats`` repeats (the machine is shared: the minimum is the least
 disturbed), and prints the overhead of a call = (µs per call) − (µs per fused step).
+
+It also times the whole ``paper`` run as the scenario defines it (950 s, a sample every
+0.1 s) with the end-of-run metrics off, stepped after construction (issue 12: ≥ 300 000
+steps/s): construction, the first step and :meth:`~avtflock.Simulation.result` are the fixed
+cost of a run, outside the rate, as in ``benchmarks/run.py``'s steps/s.
 """
 
 from __future__ import annotations
@@ -81,6 +86,21 @@ def measure(calls: int = FUSED_STEPS, repeats: int = 7) -> dict[str, float]:
     }
 
 
+def paper_rate(repeats: int = 5) -> float:
+    """Steps/s of the whole ``paper`` run (its own recording, metrics off): best of
+    ``repeats``, steps 1 … n_steps in one ``step()`` call after the first."""
+    scenario = avtflock.load_scenario("paper")
+    sim = Simulation(scenario, seed=0, metrics=False)
+    best = float("inf")
+    for _ in range(repeats):
+        sim.reset()
+        sim.step(1)
+        t0 = time.perf_counter()
+        sim.step(sim.n_steps - 1)
+        best = min(best, time.perf_counter() - t0)
+    return (sim.n_steps - 1) / best
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument(
@@ -95,6 +115,9 @@ def main(argv: list[str] | None = None) -> None:
     print(f"  step({args.calls})            {r['fused_us']:8.2f} µs per step")
     print(f"  overhead step(1)        {r['step1_overhead_us']:8.2f} µs per step (target ≤ 20)")
     print(f"  overhead act            {r['act_overhead_us']:8.2f} µs per step (target ≤ 20)")
+    rate = paper_rate(args.repeats)
+    print(f"paper, whole run (its recording every 0.1 s), metrics off: {rate:,.0f} steps/s "
+          f"(target ≥ 300,000; best of {args.repeats})")  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -193,7 +193,7 @@ def test_a_large_swarm_keeps_under_1000_bytes_of_state_per_robot():
     state = sum(a.nbytes for a in sim._state)
     # the neighbour lists' buffers are a capacity (np.empty, 64 entries per robot: only the
     # pages the lists fill become resident), the rest is written every step
-    capacity = sim._scratch.nbr_idx.nbytes + sim._scratch.nbr_d2.nbytes
+    capacity = sim._scratch.nbr_idx.nbytes
     scratch = sum(a.nbytes for a in sim._scratch) - capacity
     assert state / 2000 < 500 and scratch / 2000 < 500, (state / 2000, scratch / 2000)
     assert sim._scratch.nbr_idx.size <= 64 * 2000

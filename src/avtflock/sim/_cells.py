@@ -31,6 +31,19 @@ def sort_by_key(keys: np.ndarray, values: np.ndarray, start: int, count: int) ->
         values[b + 1] = v
 
 
+@kernel(inline="always")
+def sort_keys(keys: np.ndarray, start: int, count: int) -> None:
+    """Insertion sort of keys[start:start+count] by increasing key (:func:`sort_by_key`
+    without values)."""
+    for a in range(start + 1, start + count):
+        k = keys[a]
+        b = a - 1
+        while b >= start and keys[b] > k:
+            keys[b + 1] = keys[b]
+            b -= 1
+        keys[b + 1] = k
+
+
 @kernel(_nrt=False)
 def cell_walk(
     pos: np.ndarray,
@@ -54,13 +67,15 @@ def cell_walk(
     """Cell-list members j != skip within ``radius`` of (px, py) (``<`` if strict, else ``<=``).
 
     Returns their count; when ``start >= 0`` also writes their indices and squared distances
-    to out_j / out_d2[start:start + count], sorted by index (so that sums over neighbours run
+    to out_j / out_d2[start:start + count] (no distances if ``out_d2`` is empty), sorted by
+    index (so that sums over neighbours run
     in the same order as the dense path) — if they fit below ``limit``: past it nothing is
     written (the count is still returned, and the caller must walk again with more room).
     """
     cx = int(math.floor((px - x0) / cell))
     cy = int(math.floor((py - y0) / cell))
     r2 = radius * radius
+    with_d2 = out_d2.shape[0] > 0
     count = 0
     gx0 = max(cx - 1, 0)
     gx1 = min(cx + 2, nx)
@@ -77,10 +92,14 @@ def cell_walk(
             if (d2 < r2) if strict else (d2 <= r2):
                 if start >= 0 and start + count < limit:
                     out_j[start + count] = j
-                    out_d2[start + count] = d2
+                    if with_d2:
+                        out_d2[start + count] = d2
                 count += 1
     if start >= 0 and start + count <= limit:
-        sort_by_key(out_j, out_d2, start, count)
+        if with_d2:
+            sort_by_key(out_j, out_d2, start, count)
+        else:
+            sort_keys(out_j, start, count)
     return count
 
 

@@ -209,7 +209,7 @@ def _run_chunk_impl(
     everyone = np.ones(n, dtype=np.bool_)
     no_cells = np.zeros(1, dtype=np.int64)
     nbr_idx = sc.nbr_idx
-    nbr_d2 = sc.nbr_d2  # squared distances, filled alongside (cell mode)
+    no_d2 = np.empty(0)  # the neighbour lists keep no distances
     # Array fields read inside the loops, bound once: numba counts a reference at every read of
     # a NamedTuple's array field (two atomic operations each), per robot and step otherwise.
     gps_from = world.gps_from
@@ -423,7 +423,7 @@ def _run_chunk_impl(
                     for i in range(block * n // n_blocks, (block + 1) * n // n_blocks):
                         nbr_count[i] = cell_walk(
                             belief, belief[i, 0], belief[i, 1], i, fr.r, True, b_starts,
-                            b_order, bx0, by0, bcell, bnx, bny, nbr_idx, nbr_d2, at,
+                            b_order, bx0, by0, bcell, bnx, bny, nbr_idx, no_d2, at,
                             (block + 1) * span // n_blocks,
                         )  # fmt: skip
                         at += nbr_count[i]
@@ -446,16 +446,14 @@ def _run_chunk_impl(
                     dst = nbr_start[block * n // n_blocks]  # <= src: the blocks before fitted
                     for a in range(nbr_start[(block + 1) * n // n_blocks] - dst):
                         nbr_idx[dst + a] = nbr_idx[src + a]
-                        nbr_d2[dst + a] = nbr_d2[src + a]
             else:
                 if nbr_start[n] > nbr_idx.shape[0]:
                     nbr_idx = np.empty(2 * nbr_start[n], dtype=np.int64)
-                    nbr_d2 = np.empty(2 * nbr_start[n])
                 for i in prange(n):
                     if use_cells:
                         cell_walk(
                             belief, belief[i, 0], belief[i, 1], i, fr.r, True, b_starts,
-                            b_order, bx0, by0, bcell, bnx, bny, nbr_idx, nbr_d2, nbr_start[i],
+                            b_order, bx0, by0, bcell, bnx, bny, nbr_idx, no_d2, nbr_start[i],
                             nbr_idx.shape[0],
                         )  # fmt: skip
                     else:

@@ -72,7 +72,6 @@ class Scratch(NamedTuple):
     n_read: np.ndarray  # (N,) int64: how many
     nbr_start: np.ndarray  # (N + 1,) int64: robot i's neighbours are nbr_idx[start[i]:start[i+1]]
     nbr_idx: np.ndarray  # (E,) int64, E = N (N − 1) dense, 64 N with cell lists (grown as needed)
-    nbr_d2: np.ndarray  # (E,) squared distances (cell lists)
     override: np.ndarray  # (N, 2) a command set from outside (Simulation), used where
     override_on: np.ndarray  # (N,) bool is true, in place of the flocking law's
 
@@ -101,7 +100,6 @@ def make_scratch(n: int, max_anchors: int, cells: bool) -> Scratch:
         n_read=np.zeros(n, dtype=np.int64),
         nbr_start=np.zeros(n + 1, dtype=np.int64),
         nbr_idx=np.empty(edges, dtype=np.int64),
-        nbr_d2=np.empty(edges),
         override=np.zeros((n, 2)),
         override_on=np.zeros(n, dtype=np.bool_),
     )
