@@ -228,6 +228,14 @@ def _run_chunk_impl(
     # dense runs build no cell lists: the placeholders, set once (cell runs rebuild per step)
     g_starts, g_order, gx0, gy0, gcell, gnx, gny = no_cell_list(no_cells)
     b_starts, b_order, bx0, by0, bcell, bnx, bny = no_cell_list(no_cells)
+    if not use_cells:  # dense: every robot's neighbours are all the others, every step
+        for i in range(n):
+            nbr_start[i + 1] = nbr_start[i] + n - 1
+            e_ = nbr_start[i]
+            for j in range(n):
+                if j != i:
+                    nbr_idx[e_] = j
+                    e_ += 1
     for k in range(k0, k1 + 1 if pause else k1):
         c = k - world.ref_k0
         t = k * dt
@@ -409,12 +417,13 @@ def _run_chunk_impl(
                         belief[i, 0] = predicted[i, 0]
                         belief[i, 1] = predicted[i, 1]
                         mode[i] = MODE_DEAD_RECKONING
-            # Neighbour lists on the beliefs (what robots broadcast): all others, or within r,
-            # each list sorted by index. Cell mode: one walk per robot, each block of robots
-            # filling its share of nbr_idx, then the blocks moved together; a block that did
-            # not fit its share has every list walked again at its place.
-            span = nbr_idx.shape[0]
+            # Neighbour lists on the beliefs (what robots broadcast), each sorted by index:
+            # dense mode, all others (filled before the loop); cell mode, those within r, in
+            # one walk per robot, each block of robots filling its share of nbr_idx, then the
+            # blocks moved together; a block that did not fit its share has every list walked
+            # again at its place.
             if use_cells:
+                span = nbr_idx.shape[0]
                 _, b_starts, b_order, bx0, by0, bcell, bnx, bny = build_cells(
                     belief, everyone, fr.r
                 )
@@ -432,36 +441,26 @@ def _run_chunk_impl(
                                 controller, belief, i, obs, fr
                             )
                     block_end[block] = at
-            else:
                 for i in range(n):
-                    nbr_count[i] = n - 1
-            for i in range(n):
-                nbr_start[i + 1] = nbr_start[i] + nbr_count[i]
-            fits = use_cells
-            for block in range(n_blocks if use_cells else 0):
-                fits = fits and block_end[block] <= (block + 1) * span // n_blocks
-            if fits:  # move block b's lists from its share down to their place
-                for block in range(1, n_blocks):
-                    src = block * span // n_blocks
-                    dst = nbr_start[block * n // n_blocks]  # <= src: the blocks before fitted
-                    for a in range(nbr_start[(block + 1) * n // n_blocks] - dst):
-                        nbr_idx[dst + a] = nbr_idx[src + a]
-            else:
-                if nbr_start[n] > nbr_idx.shape[0]:
-                    nbr_idx = np.empty(2 * nbr_start[n], dtype=np.int64)
-                for i in prange(n):
-                    if use_cells:
+                    nbr_start[i + 1] = nbr_start[i] + nbr_count[i]
+                fits = True
+                for block in range(n_blocks):
+                    fits = fits and block_end[block] <= (block + 1) * span // n_blocks
+                if fits:  # move block b's lists from its share down to their place
+                    for block in range(1, n_blocks):
+                        src = block * span // n_blocks
+                        dst = nbr_start[block * n // n_blocks]  # <= src: earlier blocks fitted
+                        for a in range(nbr_start[(block + 1) * n // n_blocks] - dst):
+                            nbr_idx[dst + a] = nbr_idx[src + a]
+                else:
+                    if nbr_start[n] > nbr_idx.shape[0]:
+                        nbr_idx = np.empty(2 * nbr_start[n], dtype=np.int64)
+                    for i in prange(n):
                         cell_walk(
                             belief, belief[i, 0], belief[i, 1], i, fr.r, True, b_starts,
                             b_order, bx0, by0, bcell, bnx, bny, nbr_idx, no_d2, nbr_start[i],
-                            nbr_idx.shape[0],
+                            nbr_start[i + 1],
                         )  # fmt: skip
-                    else:
-                        e_ = nbr_start[i]
-                        for j in range(n):
-                            if j != i:
-                                nbr_idx[e_] = j
-                                e_ += 1
             # Flocking law on the beliefs (model/controllers.py): each robot's shared term, then
             # its command from its neighbours' broadcasts.
             vrx, vry = v_ref[c, 0], v_ref[c, 1]
