@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import platform
+import re
 from pathlib import Path
 
 
@@ -28,3 +29,19 @@ def publish(text: str, name: str, no_write: bool) -> None:
     print(text)
     if not no_write:
         (Path(__file__).resolve().parent / name).write_text(text + "\n")
+
+
+def section(text: str, begin: str, end: str) -> str:
+    """The ``begin`` … ``end`` section of ``text`` (markers and its newline included), or ""."""
+    found = re.search(re.escape(begin) + ".*?" + re.escape(end) + "\n?", text, re.S)
+    return found.group(0) if found else ""
+
+
+def splice(path: Path, text: str, begin: str, end: str) -> str:
+    """``path``'s text with its ``begin`` … ``end`` section replaced by ``text`` (or appended):
+    a script's own section of a Markdown file that others write too (results.md)."""
+    old = path.read_text() if path.is_file() else ""
+    kept = section(old, begin, end)
+    if kept:
+        return old.replace(kept, text, 1)
+    return old.rstrip("\n") + ("\n\n" if old.strip() else "") + text

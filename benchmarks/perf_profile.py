@@ -30,7 +30,7 @@ import textwrap
 import time
 from pathlib import Path
 
-from _common import cores  # benchmarks/ is on sys.path (a script)
+from _common import cores, splice  # benchmarks/ is on sys.path (a script)
 
 HERE = Path(__file__).resolve().parent
 BEGIN, END = "<!-- profile -->", "<!-- /profile -->"
@@ -139,14 +139,6 @@ def profile(n: int, steps: int, frequency: int) -> tuple[float, dict[str, int]]:
     return us, counts
 
 
-def _splice(path: Path, section: str) -> str:
-    old = path.read_text() if path.is_file() else ""
-    pattern = re.compile(re.escape(BEGIN) + ".*?" + re.escape(END) + "\n?", re.S)
-    if pattern.search(old):
-        return pattern.sub(lambda _: section, old, count=1)
-    return old.rstrip("\n") + ("\n\n" if old.strip() else "") + section
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--sizes", default="10000,100000")
@@ -196,7 +188,7 @@ def main(argv: list[str] | None = None) -> int:
     print(text)
     if not args.no_write:
         out = HERE / "results.md"
-        out.write_text(_splice(out, text + "\n"))
+        out.write_text(splice(out, text + "\n", BEGIN, END))
     return 0
 
 

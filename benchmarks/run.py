@@ -47,7 +47,6 @@ import json
 import math
 import os
 import platform
-import re
 import resource
 import shutil
 import subprocess
@@ -60,6 +59,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from _common import section, splice  # benchmarks/ is on sys.path (a script)
 
 HERE = Path(__file__).resolve().parent
 RESULT_PREFIX = "BENCH-RESULT "
@@ -87,6 +87,7 @@ SAFETY_RECORD_DT = 0.1
 SAFETY_COST_RATIO = 1.5
 CASES = ("paper", "swarm", "swarm+safety", "e2e")
 E2E_BEGIN, E2E_END = "<!-- e2e -->", "<!-- /e2e -->"
+PROFILE_MARKERS = ("<!-- profile -->", "<!-- /profile -->")  # benchmarks/perf_profile.py's
 
 
 # ------------------------------------------------------------------------------- worker side
@@ -441,17 +442,9 @@ def _e2e_markdown(rows: list[dict[str, Any]], started: str) -> str:
     return "\n".join(lines) + "\n" + E2E_END + "\n"
 
 
-def _read(path: Path) -> str:
-    return path.read_text() if path.is_file() else ""
-
-
 def _splice_e2e(path: Path, section: str) -> str:
     """``path``'s text with its end-to-end section replaced by ``section`` (or appended)."""
-    old = path.read_text() if path.is_file() else ""
-    pattern = re.compile(re.escape(E2E_BEGIN) + ".*?" + re.escape(E2E_END) + "\n?", re.S)
-    if pattern.search(old):
-        return pattern.sub(lambda _: section, old, count=1)
-    return old.rstrip("\n") + ("\n\n" if old.strip() else "") + section
+    return splice(path, section, E2E_BEGIN, E2E_END)
 
 
 # ------------------------------------------------------------------------------- parent side
@@ -1078,8 +1071,8 @@ def main(argv: list[str] | None = None) -> int:
             raw["e2e"] = e2e_raw
             js.write_text(json.dumps(raw, indent=1, default=str) + "\n")
             return 0
-        kept = re.search(r"<!-- profile -->.*?<!-- /profile -->\n?", _read(out), re.S)
-        out.write_text(text + ("\n" + kept.group(0) if kept else ""))  # perf_profile.py's
+        kept = section(out.read_text() if out.is_file() else "", *PROFILE_MARKERS)
+        out.write_text(text + ("\n" + kept if kept else ""))  # perf_profile.py's section
         raw = {
             "started": started,
             "machine": _machine(),

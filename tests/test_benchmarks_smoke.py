@@ -191,6 +191,6 @@ def test_perf_profile_names_parts_and_keeps_the_other_sections(tmp_path, monkeyp
     assert pp._part("PyObject_GetBuffer (libpython)").startswith("other")
     out = tmp_path / "results.md"
     out.write_text("table\n\n<!-- profile -->\nold\n<!-- /profile -->\n\n<!-- e2e -->\ne\n")
-    text = pp._splice(out, "<!-- profile -->\nnew\n<!-- /profile -->\n")
+    text = pp.splice(out, "<!-- profile -->\nnew\n<!-- /profile -->\n", pp.BEGIN, pp.END)
     assert "new" in text and "old" not in text
     assert text.startswith("table") and "<!-- e2e -->" in text
