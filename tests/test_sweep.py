@@ -184,7 +184,14 @@ def _start(sweep_file: Path, out: Path, *extra: str) -> subprocess.Popen:
         text=True,
         env=env,
         start_new_session=True,  # its own process group, so that we can see its workers go
+        preexec_fn=_default_sigint,
     )
+
+
+def _default_sigint() -> None:
+    # As from a terminal: where these tests run SIGINT may be inherited ignored (a shell's
+    # background job), and an ignored SIGINT would be inherited by the sweep's workers too.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def _wait_for_runs(out: Path, n: int, proc: subprocess.Popen, timeout: float = 60.0) -> int:
@@ -242,6 +249,97 @@ def test_ctrl_c_cancels_and_says_how_many_are_done(sweep_file, tmp_path):
     assert "Traceback" not in stderr
     done = len(list((tmp_path / "runs").glob("*.json")))
     assert f"interrupted: {done} of 20 runs done" in stderr
+
+
+SLOW_WORKER_START = """\
+import sys, time
+if "--multiprocessing-fork" in sys.argv:  # only the pool's spawned workers start slowly
+    time.sleep(4)
+"""
+
+
+def _start_with_slow_workers(sweep_file: Path, out: Path, site: Path) -> subprocess.Popen:
+    """A sweep on 2 workers whose start-up (before any import) takes 4 s, as the import of
+    numba can on a loaded machine; returns once both workers exist."""
+    site.mkdir()
+    (site / "sitecustomize.py").write_text(SLOW_WORKER_START)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(site), str(SRC)])}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "avtflock.cli", "sweep", str(sweep_file), "--out", str(out)]
+        + ["--no-plots", "--workers", "2"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        start_new_session=True,
+        preexec_fn=_default_sigint,
+    )
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and proc.poll() is None:
+        if len(_workers_starting(proc.pid)) >= 2:
+            return proc
+        time.sleep(0.02)
+    os.killpg(proc.pid, signal.SIGKILL)
+    raise AssertionError("the two workers did not start within 60 s")
+
+
+def _workers_starting(pgid: int) -> list[int]:
+    """The spawned workers in process group ``pgid`` that have got as far as deciding what
+    SIGINT does (ignore it, or Python's KeyboardInterrupt): before, SIGINT kills silently."""
+    found = []
+    for cmdline in Path("/proc").glob("[0-9]*/cmdline"):
+        try:
+            pid = int(cmdline.parent.name)
+            if b"--multiprocessing-fork" not in cmdline.read_bytes() or os.getpgid(pid) != pgid:
+                continue
+            if _sigint_mask(pid, "SigCgt") or _sigint_mask(pid, "SigIgn"):
+                found.append(pid)
+        except (OSError, ProcessLookupError, ValueError):
+            continue
+    return found
+
+
+def _sigint_mask(pid: int, field: str) -> bool:
+    """Whether SIGINT is in the signal set ``field`` (SigIgn, SigCgt) of /proc/pid/status."""
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith(f"{field}:"):
+            return bool(int(line.split()[1], 16) & (1 << (signal.SIGINT - 1)))
+    raise ValueError(f"no {field} in /proc/{pid}/status")
+
+
+@pytest.mark.skipif(not Path("/proc/self/cmdline").exists(), reason="needs Linux's /proc")
+def test_workers_still_starting_exit_when_the_sweep_is_killed(sweep_file, tmp_path):
+    proc = _start_with_slow_workers(sweep_file, tmp_path / "out", tmp_path / "site")
+    os.kill(proc.pid, signal.SIGKILL)  # before the workers ran a line of avtflock
+    proc.communicate(timeout=60)  # their pipes close once they are gone
+    assert _group_gone(proc.pid), "worker processes outlived the killed sweep"
+
+
+@pytest.mark.skipif(not Path("/proc/self/cmdline").exists(), reason="needs Linux's /proc")
+def test_ctrl_c_while_workers_start_is_one_line_not_their_tracebacks(sweep_file, tmp_path):
+    proc = _start_with_slow_workers(sweep_file, tmp_path / "out", tmp_path / "site")
+    # A worker that takes Ctrl-C while it imports prints KeyboardInterrupt's traceback, unless
+    # the sweep's SIGTERM kills it first (a race: this is how CI saw it, now and then).
+    workers = _workers_starting(proc.pid)
+    ignoring = [_sigint_mask(pid, "SigIgn") for pid in workers]
+    os.killpg(proc.pid, signal.SIGINT)  # the whole group, workers included, as a terminal does
+    _, stderr = proc.communicate(timeout=60)
+    assert _group_gone(proc.pid)
+    assert proc.returncode == 130, stderr
+    assert "Traceback" not in stderr and "KeyboardInterrupt" not in stderr, stderr
+    assert "interrupted: 0 of 20 runs done" in stderr
+    assert ignoring == [True, True], "workers must ignore SIGINT from their first instruction"
+
+
+def test_a_worker_whose_sweep_is_gone_exits_at_once():
+    code = (
+        "from avtflock.experiments._executors import _worker_init\n"
+        "_worker_init(-1)\n"  # -1: never our parent's pid
+        "print('still here')\n"
+    )
+    env = {**os.environ, "PYTHONPATH": str(SRC)}
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+    assert (p.returncode, p.stdout, p.stderr) == (1, "", ""), p.stdout + p.stderr
 
 
 def test_a_failing_run_stops_the_sweep_and_keeps_the_others(sweep_file, tmp_path, monkeypatch):

@@ -157,12 +157,32 @@ def _ignore_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
-def _worker_init() -> None:
-    # Ctrl-C in a terminal reaches the whole process group: only the parent handles it.
+def _worker_init(parent: int) -> None:
+    """Pool worker start-up. ``parent``: the sweep's pid, passed by the sweep itself: a worker
+    still importing when the sweep was SIGKILLed would read its new parent from getppid()."""
+    # Ctrl-C in a terminal reaches the whole process group: only the parent handles it. (The
+    # worker was spawned ignoring it already, see _sigint_ignored: this is for the record.)
     _ignore_sigint()
     # A pool worker would outlive a SIGKILLed parent: exit as soon as we are reparented.
-    parent = os.getppid()
+    if os.getppid() != parent:
+        os._exit(1)
     threading.Thread(target=_exit_when_orphaned, args=(parent,), daemon=True).start()
+
+
+@contextlib.contextmanager
+def _sigint_ignored() -> Iterator[None]:
+    """Ignore SIGINT while worker processes are spawned: an ignored signal stays ignored
+    through exec, so a Ctrl-C while a worker imports (seconds on a loaded machine) is not a
+    traceback from the worker. (A blocked mask is not inherited by spawn; a handler is reset.)
+    A Ctrl-C within this window is lost: it spans only the first submissions."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def _exit_when_orphaned(parent: int) -> None:
@@ -215,12 +235,24 @@ sweep gives up; runs in flight on a broken pool are run again on the new one."""
 def _pool_pass(pending: Sequence[SweepRun], on_done: _OnDone, workers: int) -> list[SweepRun]:
     """Run ``pending`` on a fresh pool; return the runs lost to a broken pool."""
     executor = ProcessPoolExecutor(
-        max_workers=workers, mp_context=_mp_context(), initializer=_worker_init
+        max_workers=workers,
+        mp_context=_mp_context(),
+        initializer=_worker_init,
+        initargs=(os.getpid(),),
     )
     failure: SweepRunError | None = None
     lost: list[SweepRun] = []
     try:
-        futures = {executor.submit(_run_one, r.scenario_toml, r.seed, True): r for r in pending}
+        # A spawning pool starts a worker at a submission while it has fewer than `workers`
+        # and none idle: the first `workers` submissions start them all.
+        with _sigint_ignored():
+            futures = {
+                executor.submit(_run_one, r.scenario_toml, r.seed, True): r
+                for r in pending[:workers]
+            }
+        futures |= {
+            executor.submit(_run_one, r.scenario_toml, r.seed, True): r for r in pending[workers:]
+        }
         for fut in as_completed(futures):
             if fut.cancelled():
                 continue
