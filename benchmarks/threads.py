@@ -1,11 +1,13 @@
 """Threads on an idle and on a shared machine (issue 12): ``python benchmarks/threads.py``.
 
 For each swarm size N: steps/s of the ``swarm`` scenario on one thread
-(``simulation.threads = 1``, the serial build) and on every core (``simulation.threads = N``
-cores, the threaded build), and what ``"auto"`` chooses; first on the machine as it is, then
-with one busy process beside it (a Python loop, started here, holding a core). Each number
-is the best of ``--repeat`` interleaved timings (1 2 2 1 …) of ``--robot-steps`` robot-steps
-after two warm-up steps, recording only the first and last sample, metrics off. Prints a
+(``simulation.threads = 1``, the serial build), on every core (``simulation.threads`` = the
+cores, the threaded build) and with ``"auto"`` (from THREADS_FROM robots it times both during
+the run and runs the faster: avtflock.sim.threads.ThreadChooser; below, one thread); first
+on the machine as it is, then with one busy process beside it (a Python loop, started here,
+holding a core). Each number is the best of ``--repeat`` interleaved timings (1 2 auto auto
+2 1 …) of ``--robot-steps`` robot-steps after two warm-up steps, recording only the first
+and last sample, metrics off; "auto" includes its probes of the slower choice. Prints a
 Markdown table and writes ``benchmarks/threads.md`` (unless ``--no-write``).
 """
 
@@ -27,8 +29,9 @@ from avtflock.sim.threads import THREADS_FROM, resolve_threads
 BUSY = "while True: pass"
 
 
-def rate(n: int, threads: int, robot_steps: int) -> float:
-    """Steps/s of an N-robot swarm on ``threads`` threads."""
+def rate(n: int, threads: int | str, robot_steps: int) -> tuple[float, str]:
+    """Steps/s of an N-robot swarm on ``threads`` threads (or "auto"), and how "auto" shared
+    the steps between thread counts ("" for a fixed count)."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         sc = avtflock.load_scenario("swarm", {"robots.count": n, "simulation.threads": threads})
@@ -42,33 +45,38 @@ def rate(n: int, threads: int, robot_steps: int) -> float:
     steps = max(10, robot_steps // n)
     t0 = time.perf_counter()
     sim.step(steps)
-    return steps / (time.perf_counter() - t0)
+    took = time.perf_counter() - t0
+    chooser = sim._chooser
+    return steps / took, chooser.summary() if chooser is not None else ""
 
 
 def measure(sizes: list[int], repeat: int, robot_steps: int) -> list[dict]:
     many = numba.config.NUMBA_NUM_THREADS
     rows = []
     for n in sizes:
-        got: dict[int, list[float]] = {1: [], many: []}
+        measured = resolve_threads("auto", n) > 1  # below THREADS_FROM, auto is one thread
+        order = (1, many, "auto", "auto", many, 1) if measured else (1, many, many, 1)
+        got: dict[int | str, list[tuple[float, str]]] = {1: [], many: [], "auto": []}
         for _ in range(repeat):
-            for t in (1, many, many, 1):
+            for t in order:
                 got[t].append(rate(n, t, robot_steps))
-        one, all_ = max(got[1]), max(got[many])
-        auto = resolve_threads("auto", n)
-        rows.append({"n": n, "one": one, "many": all_, "auto": auto,
-                     "auto_rate": one if auto == 1 else all_})  # fmt: skip
-        print(f"  N={n}: 1 thread {one:.1f}, {many} threads {all_:.1f} steps/s", flush=True)
+        one, all_ = max(got[1])[0], max(got[many])[0]
+        auto, split = max(got["auto"]) if measured else (one, "1 thread (below THREADS_FROM)")
+        rows.append({"n": n, "one": one, "many": all_, "auto_rate": auto, "split": split})
+        print(f"  N={n}: 1 thread {one:.1f}, {many} threads {all_:.1f}, auto {auto:.1f} "
+              f"steps/s ({split})", flush=True)  # fmt: skip
     return rows
 
 
 def _table(title: str, rows: list[dict], many: int) -> str:
     out = [f"**{title}**", "",
-           f"| N | 1 thread steps/s | {many} threads steps/s | {many} / 1 | auto | auto / 1 |",
-           "|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
+           f"| N | 1 thread steps/s | {many} threads steps/s | {many} / 1 | auto steps/s "
+           "| auto / 1 | auto's steps |",
+           "|---:|---:|---:|---:|---:|---:|---|"]  # fmt: skip
     for r in rows:
         out.append(
             f"| {r['n']} | {r['one']:.1f} | {r['many']:.1f} | {r['many'] / r['one']:.2f}× "
-            f"| {r['auto']} | {r['auto_rate'] / r['one']:.2f}× |"
+            f"| {r['auto_rate']:.1f} | {r['auto_rate'] / r['one']:.2f}× | {r['split']} |"
         )
     return "\n".join(out)
 
@@ -77,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--sizes", default="100,1000,10000,100000", help="comma-separated robot counts")
     ap.add_argument("--repeat", type=int, default=2)
-    ap.add_argument("--robot-steps", type=int, default=300_000)
+    ap.add_argument("--robot-steps", type=int, default=3_000_000)
     ap.add_argument("--no-write", action="store_true")
     args = ap.parse_args(argv)
     sizes = [int(s) for s in args.sizes.split(",")]
@@ -99,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
         f"Measured {started} with `python benchmarks/threads.py` on {cores()} "
         f"(numba {numba.__version__}, threading layer {numba.threading_layer()}, "
         f"OMP_WAIT_POLICY={os.environ.get('OMP_WAIT_POLICY')}); `auto` = one thread below "
-        f"{THREADS_FROM} robots. 1-minute load average {load0:.2f} → {load1:.2f} before the "
+        f"{THREADS_FROM} robots, from there measured during the run. 1-minute load average {load0:.2f} → {load1:.2f} before the "
         "busy process.",
         _table("As the machine was", idle, many),
         _table("With one busy process beside it (a Python loop holding a core)", shared, many),

@@ -47,7 +47,8 @@ class _Refused(Exception):
 
 
 def _watched(sim: Simulation, refuse: bool = False) -> _Counting:
-    sim._loop = watch = _Counting(sim._loop, refuse)
+    n = sim._current_threads
+    sim._loops[n] = watch = _Counting(sim._loops[n], refuse)
     return watch
 
 
@@ -55,7 +56,7 @@ def test_fast_path_taken_after_the_first_call_and_equal_to_simulate():
     scenario = _short()
     ref = simulate(scenario, seed=4, metrics=False)
     sim = Simulation(scenario, seed=4, metrics=False)
-    assert sim._fast is not None and sim._fast.entry is not None  # resolved by reset()
+    assert sim._fast[1].entry is not None  # resolved by reset()
     watch = _watched(sim)
     while not sim.done:
         sim.step(1)
@@ -73,7 +74,7 @@ def test_the_threaded_build_takes_its_packed_fast_path_and_equals_simulate():
     )
     ref = simulate(scenario, seed=2, metrics=False)
     sim = Simulation(scenario, seed=2, metrics=False)
-    assert sim._blocks == 2 and sim._fast is not None and sim._fast.entry is not None
+    assert sim._current_threads == 2 and sim._fast[2].entry is not None
     watch = _watched(sim)
     while not sim.done:
         sim.step(1)
@@ -109,7 +110,7 @@ def test_a_new_world_of_the_same_types_keeps_the_fast_path():
     sim._world = sim._world._replace()  # a new object (as when the reference window moves)
     sim.step(2)
     assert watch.calls == []
-    assert sim._fast.world is sim._world
+    assert sim._fast[1].world is sim._world
 
 
 def test_the_reference_window_moving_keeps_the_fast_path(monkeypatch):
@@ -176,7 +177,7 @@ def test_a_new_state_of_the_same_types_keeps_the_fast_path():
     watch = _watched(sim, refuse=True)
     sim._state = sim._state._replace(pose=sim._state.pose.copy())
     sim.step(1)
-    assert watch.calls == [] and sim._fast.state is sim._state
+    assert watch.calls == [] and sim._fast[1].state is sim._state
 
 
 def test_step_counts_must_be_integers():
@@ -193,9 +194,9 @@ def test_no_fast_path_without_the_jit():
         "from avtflock.sim.engine import Simulation\n"
         "sc = avtflock.load_scenario('paper', {'simulation.duration': 0.1})\n"
         "sim = Simulation(sc, seed=0, metrics=False)\n"
-        "assert sim._fast is not None and sim._fast.entry is None, sim._fast\n"
+        "assert sim._fast[1].entry is None, sim._fast\n"
         "sim.step(1); sim.sense(); sim.act(sense_next=True); sim.run()\n"
-        "assert sim.done and sim._fast.entry is None\n"
+        "assert sim.done and sim._fast[1].entry is None\n"
         "print('ok')\n"
     )
     env = {**os.environ, "NUMBA_DISABLE_JIT": "1"}

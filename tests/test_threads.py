@@ -5,18 +5,27 @@ the process cannot start is one clear error; waiting threads sleep unless told o
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 
 import numba
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import avtflock
 from avtflock.experiments._executors import _run_one
 from avtflock.io.config import to_toml
 from avtflock.sim import threads as _threads
-from avtflock.sim.threads import THREADS_FROM, ThreadCountError, pinned, resolve_threads
+from avtflock.sim.threads import (
+    THREADS_FROM,
+    ThreadChooser,
+    ThreadCountError,
+    pinned,
+    resolve_threads,
+)
 from tests.helpers import invoke, run_cli
 
 MANY = numba.config.NUMBA_NUM_THREADS
@@ -116,3 +125,127 @@ def test_waiting_threads_sleep_unless_the_environment_says_otherwise():
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
     assert out.stdout.strip() == "active"
     assert _threads.max_threads() == MANY
+
+
+class _Clock:
+    """A clock the test moves: ``run(threads, steps)`` advances it by the steps' cost."""
+
+    def __init__(self, step_seconds: dict[int, float]) -> None:
+        self.t = 0.0
+        self.step_seconds = step_seconds
+
+    def __call__(self) -> float:
+        return self.t
+
+    def run(self, chooser: ThreadChooser, max_steps: int = 1024) -> tuple[int, int]:
+        n_threads, steps = chooser.next_call(max_steps)
+        seconds = steps * self.step_seconds[n_threads]
+        self.t += seconds
+        chooser.record(n_threads, steps, seconds)
+        return n_threads, steps
+
+
+def _run_for(clock: _Clock, chooser: ThreadChooser, seconds: float) -> None:
+    end = clock.t + seconds
+    while clock.t < end:
+        clock.run(chooser)
+
+
+def test_the_chooser_keeps_two_threads_where_they_pay_and_probes_less_and_less():
+    clock = _Clock({2: 0.005, 1: 0.009})  # two threads 1.8x
+    chooser = ThreadChooser(2, clock=clock)
+    _run_for(clock, chooser, 60.0)
+    assert chooser.current == 2 and chooser.switches == 0
+    on_one = chooser.steps_on[1] / sum(chooser.steps_on.values())
+    assert 0 < on_one < 0.01  # probes: 0.05 s after epochs of 0.05, 0.5, 1, 2, 4, 8, 8 … s
+    assert chooser.most_used() == 2
+    assert re.fullmatch(r"2 threads 99\.\d %, 1 thread 0\.\d % \(0 switches\)", chooser.summary())
+
+
+@given(slower=st.floats(1.1, 10.0), step=st.floats(1e-4, 0.05), many=st.integers(2, 8))
+@settings(max_examples=50, deadline=None)
+def test_the_chooser_moves_to_one_thread_when_another_process_holds_a_core(slower, step, many):
+    clock = _Clock({many: step * slower, 1: step})
+    chooser = ThreadChooser(many, clock=clock)
+    _run_for(clock, chooser, 60.0)
+    assert chooser.current == 1 and chooser.switches == 1
+    # the time lost against one thread all along: the first epoch, then the probes
+    lost = chooser.steps_on[many] * step * (slower - 1)
+    assert lost <= 0.5 * slower + 0.05 * 10 * (slower - 1) + 10 * step * slower
+
+
+def test_the_chooser_follows_the_load_when_it_changes():
+    clock = _Clock({2: 0.005, 1: 0.009})
+    chooser = ThreadChooser(2, clock=clock)
+    _run_for(clock, chooser, 30.0)
+    assert chooser.current == 2
+    clock.step_seconds = {2: 0.02, 1: 0.01}  # another process starts: two threads 0.5x
+    _run_for(clock, chooser, 8.0 + 1024 * 0.02 + 1.0)  # an epoch, a call running over, a probe
+    assert chooser.current == 1
+    clock.step_seconds = {2: 0.005, 1: 0.009}  # it ends
+    _run_for(clock, chooser, 1.0)  # the switch restarted the epochs at 0.5 s
+    assert chooser.current == 2 and chooser.switches == 2
+
+
+def test_a_call_that_compiled_does_not_count():
+    clock = _Clock({2: 0.005, 1: 0.009})
+    chooser = ThreadChooser(2, clock=clock)
+    _run_for(clock, chooser, 1.0)
+    n_threads, steps = chooser.next_call(1024)
+    assert n_threads == 1  # the probe, which (say) loaded the serial build: 3 s
+    clock.t += 3.0
+    chooser.record(1, steps, 3.0, measured=False)
+    assert chooser.next_call(1024)[0] == 1  # probed again, not judged by the load
+    with pytest.raises(ValueError, match="many: a choice needs at least 2 threads"):
+        ThreadChooser(1)
+
+
+class _Alternating:
+    """A stand-in chooser that switches the thread count at every call of a few steps."""
+
+    def __init__(self, many: int) -> None:
+        self.current, self.many, self.calls = many, many, []
+
+    def next_call(self, max_steps: int) -> tuple[int, int]:
+        self.current = 1 if self.current == self.many else self.many
+        return self.current, min(max_steps, 3)
+
+    def record(self, n_threads, steps, seconds, measured=True) -> None:
+        self.calls.append((n_threads, steps, measured))
+
+    def most_used(self) -> int:
+        return self.many
+
+    def summary(self) -> str:
+        return "alternating"
+
+
+@needs_two
+def test_switching_threads_between_calls_changes_no_bit():
+    """The engine may change the thread count (and build) at any call: the same bits as one
+    thread throughout; the calls after each build's first are timed (they went the fast way)."""
+    over = {"robots.count": 300, "simulation.duration": 1.0}
+    ref = avtflock.simulate(avtflock.load_scenario("swarm", over), seed=5).series()
+    sc = avtflock.load_scenario("swarm", {**over, "simulation.threads": MANY})
+    sim = avtflock.Simulation(sc, seed=5)
+    sim._chooser = chooser = _Alternating(MANY)
+    result = sim.run()
+    for key, arr in ref.items():
+        np.testing.assert_array_equal(arr, result.series()[key], err_msg=key)
+    assert {t for t, _, _ in chooser.calls} == {1, MANY}
+    assert [m for _, _, m in chooser.calls].count(False) == 1  # the serial build's first call
+    assert result.metrics["threads_steps"] == "alternating"
+
+
+@needs_two
+def test_auto_from_the_crossover_measures_and_says_so():
+    sc = avtflock.load_scenario("swarm", {"robots.count": THREADS_FROM, "simulation.duration": 0.3})
+    r = avtflock.simulate(sc, seed=0, metrics=False)
+    assert r.metrics["threads"] in (1, MANY)
+    assert re.fullmatch(rf"{MANY} threads [\d.]+ %, 1 thread [\d.]+ % \(\d+ switch(es)?\)",
+                        r.metrics["threads_steps"])  # fmt: skip
+    fixed = avtflock.load_scenario(
+        "swarm", {"robots.count": THREADS_FROM, "simulation.duration": 0.3,
+                  "simulation.threads": MANY},
+    )  # fmt: skip
+    assert "threads_steps" not in avtflock.simulate(fixed, seed=0, metrics=False).metrics

@@ -85,13 +85,15 @@ class FastPath:
     __slots__ = ("entry", "state", "world", "obstacles", "records", "recording", "scratch",
                  "types", "fixed", "packed")  # fmt: skip
 
-    def __init__(self, entry: Any, sim: Simulation | None = None, types: tuple = ()) -> None:
+    def __init__(
+        self, entry: Any, sim: Simulation | None = None, types: tuple = (), blocks: int = 1
+    ) -> None:
         self.entry = entry  # None: no fast path
         self.types = types  # the numba types of the objects of _objects()
         self.state = self.world = self.obstacles = None  # (no fast path: never the objects)
         self.records = self.recording = self.scratch = None
         if sim is not None:
-            self.fixed = (sim._n_steps, sim._dt, sim._controller, sim._use_cells, sim._blocks)
+            self.fixed = (sim._n_steps, sim._dt, sim._controller, sim._use_cells, blocks)
             self._take(sim)
 
     @staticmethod
@@ -112,9 +114,9 @@ class FastPath:
                 pause)  # fmt: skip
 
     @classmethod
-    def resolve(cls, loop: Any, args: tuple[Any, ...], sim: Simulation) -> FastPath:
+    def resolve(cls, loop: Any, args: tuple[Any, ...], sim: Simulation, blocks: int) -> FastPath:
         """The packed entry point of ``loop`` (a numba dispatcher) for ``args``' types exactly
-        (the arguments ``sim`` has just passed it)."""
+        (the arguments ``sim`` has just passed it, ``blocks`` its blocks of robots)."""
         overloads = getattr(loop, "overloads", None)
         if not overloads or id(loop) not in _PACKED:  # NUMBA_DISABLE_JIT=1: plain functions
             return cls(None)
@@ -124,7 +126,7 @@ class FastPath:
             types = tuple(_numba_type(o) for o in cls._objects(sim))
         except Exception:  # an argument numba cannot type as it did: stay with the dispatcher
             return cls(None)
-        fast = cls(None, sim, types)
+        fast = cls(None, sim, types, blocks)
         packed = _PACKED[id(loop)]
         signature = tuple(_numba_type(a) for a in fast.arguments(0, 0, 0, False, False))
         fast.entry = packed.compile(signature)  # its entry point: compiled or loaded once

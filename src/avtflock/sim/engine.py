@@ -37,7 +37,6 @@ from typing import Any, Literal
 
 import numpy as np
 
-from avtflock.errors import InputError
 from avtflock.estimation import registry
 from avtflock.estimation.ekf import isotropic_covariance
 from avtflock.estimation.pose_ekf import COV, STATE, pose_start
@@ -48,6 +47,12 @@ from avtflock.sensing.noise import stream_key
 from avtflock.sensing.ranging import GPSSchedule
 from avtflock.sim import _loop, _state, threads
 from avtflock.sim._fastpath import FastPath
+from avtflock.sim._memory import (  # noqa: F401  (re-exported: the engine's API)
+    RunTooLargeError,
+    available_memory,
+    check_memory,
+    estimate_memory,
+)
 from avtflock.sim._placement import (  # noqa: F401  (re-exported: the engine's API)
     RSA_JAMMING_COVERAGE,
     InitialPlacementError,
@@ -221,32 +226,44 @@ class Simulation:
         )
         # threads only where they pay (sim/threads.py); the count never changes the numbers
         self._threads = threads.resolve_threads(scenario.simulation.threads, n)
-        self._loop = _loop.run_chunk_parallel if self._threads > 1 else _loop.run_chunk
-        self._blocks = self._threads
+        self._chooser = (  # "auto" on several threads: measured during the run
+            threads.ThreadChooser(self._threads)
+            if scenario.simulation.threads == "auto" and self._threads > 1
+            else None
+        )
+        self._loops = {1: _loop.run_chunk, self._threads: _loop.run_chunk_parallel}
         self._n_steps = n_steps
         self._dt = float(scenario.simulation.dt)
         self._chunk = chunk_steps(n)
-        self._fast: FastPath | None = None  # resolved by the first call (compile or load)
+        self._fast: dict[int, FastPath] = {}  # by thread count: resolved by its first call
         self._k = 0  # the next step to run
         self._half = False  # the first half of step _k has run (sense), not its second
         self._row = 0  # the next sample to write
         self._result: SimulationResult | None = None
         self._call(0, 0)  # compile or load the loop (Ctrl-C meanwhile is held: _signals)
+        if self._chooser is not None:  # and the serial one, which the chooser will time
+            self._call(0, 0, n_threads=1)
 
-    def _call(self, k0: int, k1: int, resume: bool = False, pause: bool = False) -> None:
+    def _call(
+        self, k0: int, k1: int, resume: bool = False, pause: bool = False, n_threads: int = 0
+    ) -> bool:
         """Run steps k0 … k1 − 1 in one call of the compiled loop (``resume``: from the second
-        half of step k0; ``pause``: then the first half of step k1).
+        half of step k0; ``pause``: then the first half of step k1) on ``n_threads`` threads
+        (0: the current choice); true if it went the fast way.
 
-        The first call goes through numba's dispatcher (which compiles or loads the loop and
-        types every argument); the next ones call the compiled overload directly
-        (:class:`FastPath`) as long as the argument objects keep their types."""
+        The first call of a build (the serial one, or the threaded one) goes through numba's
+        dispatcher (which compiles or loads the loop and types every argument); the next ones
+        call the compiled overload directly (:class:`FastPath`) as long as the argument
+        objects keep their types."""
+        n_threads = n_threads or self._current_threads
+        loop = self._loops[n_threads]  # the serial build on 1 thread, else the threaded one
         dt = self._dt
         stop = k1 + 1 if pause else k1
         w = self._world
         if stop > k0 and not (w.ref_k0 <= k0 and stop <= w.ref_k0 + w.q_ref.shape[0]):
             q_ref, v_ref = reference_window(self.scenario, k0, stop, self._chunk)
             self._world = w = w._replace(q_ref=q_ref, v_ref=v_ref, ref_k0=k0)
-        st, sc, f = self._state, self._scratch, self._fast
+        st, sc, f = self._state, self._scratch, self._fast.get(n_threads)
         if f is not None and (
             (
                 w is f.world
@@ -261,26 +278,31 @@ class Simulation:
             call = f.entry
             args = f.arguments(k0, k1, self._row, resume, pause)
         else:
-            call = self._loop
+            call = loop
             args = (
                 k0, k1, self._n_steps, dt, st, w, self._obstacles, self._controller,
-                *self._records, self._recording, self._row, self._use_cells, self._blocks, sc,
+                *self._records, self._recording, self._row, self._use_cells, n_threads, sc,
                 resume, pause,
             )  # fmt: skip
-        if self._threads == 1:  # the serial build: numba's thread count does not matter
+        if n_threads == 1:  # the serial build: numba's thread count does not matter
             row = call(*args)
         else:
-            with threads.using(self._threads):
+            with threads.using(n_threads):
                 row = call(*args)
-        if call is self._loop and (f is None or f.entry is not None):
+        if call is loop and (f is None or f.entry is not None):
             # typed and checked by the dispatcher: resolve (again) the overload it ran
-            self._fast = FastPath.resolve(self._loop, args, self)
+            self._fast[n_threads] = FastPath.resolve(loop, args, self, n_threads)
         if row < 0:
             raise RuntimeError(
                 "the neighbour lists outgrew their buffer in a paused step; step this "
                 "scenario with step() (whole steps) or neighbours='dense'"
             )
         self._row = row
+        return call is not loop
+
+    @property
+    def _current_threads(self) -> int:
+        return self._threads if self._chooser is None else self._chooser.current
 
     @property
     def n_steps(self) -> int:
@@ -428,8 +450,16 @@ class Simulation:
         if target > n_steps:
             target = n_steps
         ran = target - self._k
-        for k1 in chunk_ends(self._k, target, n_steps, self._chunk):
-            self._call(self._k, k1, resume=self._half)
+        choose = self._chooser
+        while True:
+            n_threads, chunk = (0, self._chunk) if choose is None else choose.next_call(self._chunk)
+            k1 = next(chunk_ends(self._k, target, n_steps, chunk), None)
+            if k1 is None:
+                break
+            start = time.perf_counter()
+            fast = self._call(self._k, k1, resume=self._half, n_threads=n_threads)
+            if choose is not None:
+                choose.record(n_threads, k1 - self._k, time.perf_counter() - start, fast)
             self._half = False
             self._k = k1
             if progress is not None:
@@ -509,7 +539,9 @@ class Simulation:
         values = compute_metrics(series) if self._metrics else {}
         values["backend"] = self._backend
         values["neighbours"] = "cells" if self._use_cells else "dense"
-        values["threads"] = self._threads
+        values["threads"] = self._threads if self._chooser is None else self._chooser.most_used()
+        if self._chooser is not None:
+            values["threads_steps"] = self._chooser.summary()
         values["wall_time_s"] = time.perf_counter() - self._start_wall
         # The result is built complete: the series with their metrics and wall time.
         self._result = dataclasses.replace(
@@ -554,68 +586,6 @@ def reference_window(scenario: Scenario, k0: int, stop: int, chunk: int):
 
 
 DENSE_MAX_ROBOTS = 64
-
-
-class RunTooLargeError(InputError):
-    """A run whose recorded series would not fit in this machine's memory."""
-
-
-#: Bytes per robot and recorded sample besides the ranges: q_true, theta, q_belief, command,
-#: inputs (9 float64), gps and mode (2 bytes), and theta_belief when the heading is estimated
-#: (``_HEADING_BYTES_PER_ROBOT``); with the end-of-run metrics' temporaries about twice that is
-#: in memory at once.
-_SAMPLE_BYTES_PER_ROBOT = 9 * 8 + 2
-_HEADING_BYTES_PER_ROBOT = 8
-_WORKING_FACTOR = 2.0
-
-
-def estimate_memory(scenario: Scenario, cells: bool) -> int:
-    """Bytes a run of ``scenario`` needs for its recorded series and their metrics (an upper
-    estimate; the step state itself is O(N) and small beside it). ``cells``: cell-list runs
-    record no (N, N) range series."""
-    n = scenario.robots.count
-    samples = scenario.n_steps // scenario.record_every + 2
-    per_robot = _SAMPLE_BYTES_PER_ROBOT
-    if scenario.sensors.odometry.heading == "estimated":
-        per_robot += _HEADING_BYTES_PER_ROBOT
-    per_sample = n * per_robot + (0 if cells else 2 * 8 * n * n) + 16
-    return int(_WORKING_FACTOR * samples * per_sample)
-
-
-def available_memory() -> int | None:
-    """Bytes of memory available to a new allocation (Linux ``MemAvailable``), None if unknown."""
-    try:
-        with open("/proc/meminfo") as fh:
-            for line in fh:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except (OSError, ValueError, IndexError):
-        pass
-    try:
-        import os
-
-        return int(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
-    except (ValueError, OSError, AttributeError):
-        return None
-
-
-def check_memory(scenario: Scenario, cells: bool, available: int | None = None) -> None:
-    """Refuse, before allocating anything, a run that needs more than 80 % of the available
-    memory: one line with the estimate and the keys that change it."""
-    need = estimate_memory(scenario, cells)
-    have = available_memory() if available is None else available
-    if have is None or need <= 0.8 * have:
-        return
-    gib = 2.0**30
-    samples = scenario.n_steps // scenario.record_every + 1
-    ranges = "" if cells else " and their (N, N) ranges"
-    record_dt = scenario.record_every * scenario.simulation.dt
-    raise RunTooLargeError(
-        f"simulation: this run needs about {need / gib:.3g} GiB for {samples} recorded samples "
-        f"of {scenario.robots.count} robots{ranges}, and {have / gib:.3g} GiB of memory is "
-        f"available; raise simulation.record_dt (now {record_dt:g} s), shorten "
-        f"simulation.duration (now {scenario.simulation.duration:g} s) or lower robots.count"
-    )
 
 
 Backend = Literal["auto", "numba", "numpy"]

@@ -26,8 +26,10 @@ fewer, one. A number: exactly that many (at most ``numba.config.NUMBA_NUM_THREAD
 from __future__ import annotations
 
 import contextlib
+import math
 import os
-from collections.abc import Iterator
+import time
+from collections.abc import Callable, Iterator
 
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
@@ -93,3 +95,100 @@ def pinned(threads: int = 1) -> Iterator[None]:
     several processes sharing the cores."""
     with using(min(threads, numba.get_num_threads())):
         yield
+
+
+class ThreadChooser:
+    """Which of one thread and ``many`` runs the next call of the compiled loop, chosen from
+    the wall time of the calls of this run (``simulation.threads = "auto"``, from
+    :data:`THREADS_FROM` robots).
+
+    Whether two threads pay depends on what else the machine runs, now: idle, two threads
+    gained 1.4-1.9× at 10 000 robots; beside a process holding a core they lost up to 0.85×.
+    So the run measures. It starts on ``many`` threads; each *epoch* (calls of the current
+    choice, cut to end when the epoch does) is followed by a *probe*: one short call (about
+    ``probe_seconds``) on the other choice. The faster per step of the probe and of the call
+    just before it is the choice of the next epoch. The first epoch is as short as a probe (the
+    run compares both at once); an epoch that confirmed the choice is followed by one twice as
+    long (at least ``first_epoch``, at most ``max_epoch``); a switch starts again at
+    ``first_epoch``. Steady state, the probes take < 1 % of the time; if the load changes, the
+    run follows it within an epoch (and the call running when it changed). The numbers never
+    depend on it (each robot's arithmetic is the same on any thread count:
+    tests/test_threads.py).
+
+    Pure bookkeeping (no numba): :meth:`next_call` says how to run the next call,
+    :meth:`record` is told how long it took. A call that also compiled or loaded its build
+    is recorded with ``measured=False``: it does not count.
+    """
+
+    def __init__(
+        self,
+        many: int,
+        probe_seconds: float = 0.05,
+        first_epoch: float = 0.5,
+        max_epoch: float = 8.0,
+        clock: Callable[[], float] = time.perf_counter,
+    ) -> None:
+        if many < 2:
+            raise ValueError(f"many: a choice needs at least 2 threads, got {many}")
+        self.many = many
+        self.current = many
+        self.probe_seconds = probe_seconds
+        self.first_epoch = first_epoch
+        self.max_epoch = max_epoch
+        self._clock = clock
+        self._epoch = probe_seconds
+        self._epoch_end: float | None = None
+        self._rate: dict[int, float] = {}  # steps per second of the latest measured call
+        self._probing = False
+        self.steps_on = {many: 0, 1: 0}  # steps run on each choice
+        self.switches = 0
+
+    @property
+    def other(self) -> int:
+        return 1 if self.current == self.many else self.many
+
+    def next_call(self, max_steps: int) -> tuple[int, int]:
+        """(threads, at most how many steps) of the next call."""
+        now = self._clock()
+        if self._epoch_end is None:
+            self._epoch_end = now + self._epoch
+        rate = self._rate.get(self.current)
+        if rate is None:  # nothing measured yet: a short first call
+            return self.current, max(1, min(max_steps, 8))
+        if now >= self._epoch_end:
+            self._probing = True
+            probe_rate = self._rate.get(self.other, rate)
+            return self.other, max(1, min(max_steps, math.ceil(self.probe_seconds * probe_rate)))
+        left = math.ceil((self._epoch_end - now) * rate)
+        return self.current, max(1, min(max_steps, left))
+
+    def record(self, threads: int, steps: int, seconds: float, measured: bool = True) -> None:
+        """A call of ``steps`` steps on ``threads`` threads took ``seconds``."""
+        self.steps_on[threads] = self.steps_on.get(threads, 0) + steps
+        probe, self._probing = self._probing, False
+        if not measured or steps <= 0 or seconds <= 0.0:
+            return  # (a probe not measured is tried again at the next call)
+        self._rate[threads] = steps / seconds
+        if not probe or threads != self.other:
+            return
+        if self._rate[threads] > self._rate[self.current]:
+            self.current = threads
+            self.switches += 1
+            self._epoch = self.first_epoch
+        else:
+            self._epoch = min(max(2.0 * self._epoch, self.first_epoch), self.max_epoch)
+        self._epoch_end = self._clock() + self._epoch
+
+    def most_used(self) -> int:
+        """The thread count that ran the most steps (``many`` on a tie)."""
+        return max(self.steps_on, key=lambda t: (self.steps_on[t], t))
+
+    def summary(self) -> str:
+        """How the steps were shared, e.g. ``"2 threads 97.2 %, 1 thread 2.8 % (1 switch)"``."""
+        total = sum(self.steps_on.values()) or 1
+        parts = [
+            f"{t} thread{'s' if t > 1 else ''} {100 * n / total:.1f} %"
+            for t, n in sorted(self.steps_on.items(), reverse=True)
+        ]
+        switches = f"{self.switches} switch{'es' if self.switches != 1 else ''}"
+        return f"{', '.join(parts)} ({switches})"
