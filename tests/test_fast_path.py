@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from avtflock.io.config import load_scenario
+from avtflock.sim import _loop
 from avtflock.sim.engine import Simulation, simulate
 
 
@@ -57,6 +58,7 @@ def test_fast_path_taken_after_the_first_call_and_equal_to_simulate():
     ref = simulate(scenario, seed=4, metrics=False)
     sim = Simulation(scenario, seed=4, metrics=False)
     assert sim._fast[1].entry is not None  # resolved by reset()
+    assert sim._loops == {1: _loop.run_chunk}  # one thread: the serial build only
     watch = _watched(sim)
     while not sim.done:
         sim.step(1)
@@ -75,6 +77,7 @@ def test_the_threaded_build_takes_its_packed_fast_path_and_equals_simulate():
     ref = simulate(scenario, seed=2, metrics=False)
     sim = Simulation(scenario, seed=2, metrics=False)
     assert sim._current_threads == 2 and sim._fast[2].entry is not None
+    assert sim._loops == {1: _loop.run_chunk, 2: _loop.run_chunk_parallel}
     watch = _watched(sim)
     while not sim.done:
         sim.step(1)

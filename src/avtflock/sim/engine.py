@@ -231,7 +231,9 @@ class Simulation:
             if scenario.simulation.threads == "auto" and self._threads > 1
             else None
         )
-        self._loops = {1: _loop.run_chunk, self._threads: _loop.run_chunk_parallel}
+        self._loops = {1: _loop.run_chunk}  # the serial build on one thread, else the threaded
+        if self._threads > 1:
+            self._loops[self._threads] = _loop.run_chunk_parallel
         self._n_steps = n_steps
         self._dt = float(scenario.simulation.dt)
         self._chunk = chunk_steps(n)
@@ -256,7 +258,7 @@ class Simulation:
         call the compiled overload directly (:class:`FastPath`) as long as the argument
         objects keep their types."""
         n_threads = n_threads or self._current_threads
-        loop = self._loops[n_threads]  # the serial build on 1 thread, else the threaded one
+        loop = self._loops[n_threads]
         dt = self._dt
         stop = k1 + 1 if pause else k1
         w = self._world
