@@ -83,9 +83,11 @@ def _table(title: str, rows: list[dict], many: int) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--sizes", default="100,1000,10000,100000", help="comma-separated robot counts")
+    ap.add_argument(
+        "--sizes", default="100,1000,2000,10000,100000", help="comma-separated robot counts"
+    )
     ap.add_argument("--repeat", type=int, default=2)
-    ap.add_argument("--robot-steps", type=int, default=3_000_000)
+    ap.add_argument("--robot-steps", type=int, default=6_000_000)
     ap.add_argument("--no-write", action="store_true")
     args = ap.parse_args(argv)
     sizes = [int(s) for s in args.sizes.split(",")]
@@ -107,8 +109,8 @@ def main(argv: list[str] | None = None) -> int:
         f"Measured {started} with `python benchmarks/threads.py` on {cores()} "
         f"(numba {numba.__version__}, threading layer {numba.threading_layer()}, "
         f"OMP_WAIT_POLICY={os.environ.get('OMP_WAIT_POLICY')}); `auto` = one thread below "
-        f"{THREADS_FROM} robots, from there measured during the run. 1-minute load average {load0:.2f} → {load1:.2f} before the "
-        "busy process.",
+        f"{THREADS_FROM} robots, from there measured during the run. 1-minute load average "
+        f"{load0:.2f} → {load1:.2f} before the busy process.",
         _table("As the machine was", idle, many),
         _table("With one busy process beside it (a Python loop holding a core)", shared, many),
         "Targets (issue 12): with a busy core, auto ≥ 0.9× one thread at 100, 1 000 and 10 000 "

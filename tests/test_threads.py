@@ -157,7 +157,7 @@ def test_the_chooser_keeps_two_threads_where_they_pay_and_probes_less_and_less()
     _run_for(clock, chooser, 60.0)
     assert chooser.current == 2 and chooser.switches == 0
     on_one = chooser.steps_on[1] / sum(chooser.steps_on.values())
-    assert 0 < on_one < 0.01  # probes: 0.05 s after epochs of 0.05, 0.5, 1, 2, 4, 8, 8 … s
+    assert 0 < on_one < 0.01  # probes: 0.05 s after epochs of 0.05, 1, 2, 4, 8, 16, 16 … s
     assert chooser.most_used() == 2
     assert re.fullmatch(r"2 threads 99\.\d %, 1 thread 0\.\d % \(0 switches\)", chooser.summary())
 
@@ -180,11 +180,18 @@ def test_the_chooser_follows_the_load_when_it_changes():
     _run_for(clock, chooser, 30.0)
     assert chooser.current == 2
     clock.step_seconds = {2: 0.02, 1: 0.01}  # another process starts: two threads 0.5x
-    _run_for(clock, chooser, 8.0 + 1024 * 0.02 + 1.0)  # an epoch, a call running over, a probe
+    _run_for(clock, chooser, 16.0 + 1024 * 0.02 + 1.0)  # an epoch, a call running over, a probe
     assert chooser.current == 1
     clock.step_seconds = {2: 0.005, 1: 0.009}  # it ends
-    _run_for(clock, chooser, 1.0)  # the switch restarted the epochs at 0.5 s
+    _run_for(clock, chooser, 16.0 + 1024 * 0.01 + 1.0)  # the same bound
     assert chooser.current == 2 and chooser.switches == 2
+
+
+def test_the_chooser_does_not_flap_between_two_about_equal():
+    clock = _Clock({2: 0.0100, 1: 0.0099})  # one thread 1 % faster: within the 3 % margin
+    chooser = ThreadChooser(2, clock=clock)
+    _run_for(clock, chooser, 60.0)
+    assert chooser.switches == 0
 
 
 def test_a_call_that_compiled_does_not_count():
@@ -249,3 +256,10 @@ def test_auto_from_the_crossover_measures_and_says_so():
                   "simulation.threads": MANY},
     )  # fmt: skip
     assert "threads_steps" not in avtflock.simulate(fixed, seed=0, metrics=False).metrics
+
+
+def test_the_cli_help_states_the_crossover_in_use():
+    """``--threads``' help writes the crossover out (the CLI does not import numba for it)."""
+    res = invoke("run", "--help")
+    text = " ".join(res.output.replace("│", " ").split())
+    assert f"below {THREADS_FROM:,} robots".replace(",", " ") in text, text

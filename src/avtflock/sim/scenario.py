@@ -49,9 +49,10 @@ class Simulation:
     record_dt : float > 0, s — one sample of the time series every this long (≥ dt; rounded
         to a whole number of steps, :attr:`Scenario.record_every`).
     settle_time : float ≥ 0, s — the lattice metrics are computed after this time.
-    threads : "auto" or int ≥ 1 — threads of the compiled loop: "auto" one below 5 000 robots,
-        else every core numba may use (a sweep's workers: one each); a number, exactly that
-        many. Results do not depend on it (:mod:`avtflock.sim.threads`).
+    threads : "auto" or int ≥ 1 — threads of the compiled loop: "auto" one below
+        :data:`~avtflock.sim.threads.THREADS_FROM` robots, else one or every core numba may
+        use, whichever the run measures faster (a sweep's workers: one each); a number,
+        exactly that many. Results do not depend on it (:mod:`avtflock.sim.threads`).
     """
 
     duration: Annotated[float, Gt(0)] = 1000.0

@@ -7,7 +7,11 @@ and there the choice matters:
 - **Threads only where they pay.** Each step of the threaded loop opens a few parallel regions
   (OpenMP, numba's "omp" layer), each ending in a barrier that costs microseconds. Below
   :data:`THREADS_FROM` robots a step is too short to amortise them and one thread is faster
-  (measured, benchmarks/results.md "Threads"): ``"auto"`` then runs the serial build.
+  (measured, benchmarks/threads.md): ``"auto"`` then runs the serial build.
+- **Measured during the run.** From :data:`THREADS_FROM` robots, whether the threads pay
+  depends on what else the machine runs: ``"auto"`` times the run's own calls on both
+  choices and runs the faster (:class:`ThreadChooser`); the run's metrics say which ran how
+  many steps (``threads``, ``threads_steps``).
 - **Waiting threads sleep.** libgomp's default lets a thread that reached a barrier spin for a
   while before it sleeps; when another process holds a core, the spinning threads and that
   process take turns on it and a 1 000-robot run became 13x slower than on one thread (21.9
@@ -18,9 +22,10 @@ and there the choice matters:
 - **Sweeps pin one thread per worker** (:func:`pinned`): a sweep already runs one process per
   core; threads inside them would only compete.
 
-``"auto"``: :data:`THREADS_FROM` robots or more, :func:`numba.get_num_threads` threads (all
-cores, unless ``NUMBA_NUM_THREADS``, ``numba.set_num_threads`` or a sweep's pin says fewer);
-fewer, one. A number: exactly that many (at most ``numba.config.NUMBA_NUM_THREADS``).
+``"auto"``: :data:`THREADS_FROM` robots or more, one thread or :func:`numba.get_num_threads`
+threads (all cores, unless ``NUMBA_NUM_THREADS``, ``numba.set_num_threads`` or a sweep's pin
+says fewer), whichever the run measures faster; fewer robots, one. A number: exactly that
+many (at most ``numba.config.NUMBA_NUM_THREADS``).
 """
 
 from __future__ import annotations
@@ -37,12 +42,12 @@ import numba  # noqa: E402  (after the wait policy: OpenMP reads it when it star
 
 from avtflock.errors import InputError  # noqa: E402
 
-#: Robots from which ``simulation.threads = "auto"`` runs the threaded build (below: one
-#: thread). Measured on the 2-core machine (benchmarks/threads.md, 2026-12-17, after the
-#: serial build began to evaluate each robot pair once): two threads gained 1.03-1.44× idle
-#: from 1 000 to 4 000 robots but lost (0.80-0.89×) when another process held a core; at
-#: 10 000 1.20-1.39× idle and 0.88-1.02× beside a busy core.
-THREADS_FROM = 5000
+#: Robots from which ``simulation.threads = "auto"`` may run the threaded build (below: one
+#: thread, the serial build). Measured on the 2-core machine (benchmarks/threads.md,
+#: 2026-12-17 16:50, AMD EPYC): two threads gained 1.04× idle at 1 000 robots (not worth the
+#: probes), 1.31× at 2 000, 1.47× at 10 000; beside a busy core 0.90×, 0.86×, 1.04×. From here
+#: the run measures both (:class:`ThreadChooser`), so that a busy core costs little.
+THREADS_FROM = 2000
 
 
 class ThreadCountError(InputError):
@@ -56,7 +61,8 @@ def max_threads() -> int:
 
 def resolve_threads(requested: int | str, n_robots: int) -> int:
     """The thread count of a run of ``n_robots`` robots for ``simulation.threads`` =
-    ``requested`` ("auto" or a number ≥ 1).
+    ``requested`` ("auto" or a number ≥ 1): for "auto" with more than one, the most the run
+    may use (it chooses between one and that: :class:`ThreadChooser`).
 
     Raises
     ------
@@ -106,8 +112,9 @@ class ThreadChooser:
     gained 1.4-1.9× at 10 000 robots; beside a process holding a core they lost up to 0.85×.
     So the run measures. It starts on ``many`` threads; each *epoch* (calls of the current
     choice, cut to end when the epoch does) is followed by a *probe*: one short call (about
-    ``probe_seconds``) on the other choice. The faster per step of the probe and of the call
-    just before it is the choice of the next epoch. The first epoch is as short as a probe (the
+    ``probe_seconds``) on the other choice. The probe, if faster per step than the epoch by
+    more than ``margin`` (3 %: no flapping between two about equal), is the choice of the next
+    epoch; else the current choice stays. The first epoch is as short as a probe (the
     run compares both at once); an epoch that confirmed the choice is followed by one twice as
     long (at least ``first_epoch``, at most ``max_epoch``); a switch starts again at
     ``first_epoch``. Steady state, the probes take < 1 % of the time; if the load changes, the
@@ -124,8 +131,9 @@ class ThreadChooser:
         self,
         many: int,
         probe_seconds: float = 0.05,
-        first_epoch: float = 0.5,
-        max_epoch: float = 8.0,
+        first_epoch: float = 1.0,
+        max_epoch: float = 16.0,
+        margin: float = 0.03,
         clock: Callable[[], float] = time.perf_counter,
     ) -> None:
         if many < 2:
@@ -135,10 +143,12 @@ class ThreadChooser:
         self.probe_seconds = probe_seconds
         self.first_epoch = first_epoch
         self.max_epoch = max_epoch
+        self.margin = margin
         self._clock = clock
         self._epoch = probe_seconds
         self._epoch_end: float | None = None
         self._rate: dict[int, float] = {}  # steps per second of the latest measured call
+        self._epoch_run = [0, 0.0]  # measured steps and seconds of the current choice's epoch
         self._probing = False
         self.steps_on = {many: 0, 1: 0}  # steps run on each choice
         self.switches = 0
@@ -170,8 +180,13 @@ class ThreadChooser:
             return  # (a probe not measured is tried again at the next call)
         self._rate[threads] = steps / seconds
         if not probe or threads != self.other:
+            self._epoch_run[0] += steps
+            self._epoch_run[1] += seconds
             return
-        if self._rate[threads] > self._rate[self.current]:
+        epoch_steps, epoch_seconds = self._epoch_run
+        epoch_rate = epoch_steps / epoch_seconds if epoch_seconds > 0 else self._rate[self.current]
+        self._epoch_run = [0, 0.0]
+        if self._rate[threads] > epoch_rate * (1.0 + self.margin):
             self.current = threads
             self.switches += 1
             self._epoch = self.first_epoch
