@@ -161,7 +161,7 @@ def run(
         typer.Option(
             metavar="N|auto",
             help="Threads of the simulation (simulation.threads): auto (default) uses one "
-            "below 2 000 robots, else one or every core, whichever it measures "
+            "below 1 000 robots, else one or every core, whichever it measures "
             "faster during the run; the results do not depend on it.",
             show_default=False,
         ),

@@ -44,10 +44,10 @@ from avtflock.errors import InputError  # noqa: E402
 
 #: Robots from which ``simulation.threads = "auto"`` may run the threaded build (below: one
 #: thread, the serial build). Measured on the 2-core machine (benchmarks/threads.md,
-#: 2026-12-17 16:50, AMD EPYC): two threads gained 1.04× idle at 1 000 robots (not worth the
-#: probes), 1.31× at 2 000, 1.47× at 10 000; beside a busy core 0.90×, 0.86×, 1.04×. From here
-#: the run measures both (:class:`ThreadChooser`), so that a busy core costs little.
-THREADS_FROM = 2000
+#: 2026-12-17 17:01, AMD EPYC): two threads gained 0.41× idle at 100 robots, 1.35-1.49× at
+#: 1 000, 1.43× at 2 000 and 1.4-2.0× at 10 000; beside a busy core 0.35×, 0.84×, 0.93×,
+#: 0.99×. From here the run measures both (:class:`ThreadChooser`): a busy core costs little.
+THREADS_FROM = 1000
 
 
 class ThreadCountError(InputError):

@@ -52,6 +52,7 @@ RUN_KEYS = (
     "backend",
     "neighbours",
     "threads",
+    "threads_steps",
 )
 """Metrics keys that describe the run rather than measure it (shown in the summary)."""
 
@@ -191,7 +192,9 @@ def summary_html(result: SimulationResult) -> str:
     if "neighbours" in result.metrics:
         rows.append(("neighbour search", str(result.metrics["neighbours"])))
     if "threads" in result.metrics:
-        rows.append(("threads", str(result.metrics["threads"])))
+        split = result.metrics.get("threads_steps")
+        threads = str(result.metrics["threads"])
+        rows.append(("threads", f"{threads} (auto: {split})" if split else threads))
     table = table_html(
         [[escape(k), v if k == "reference" else escape(v)] for k, v in rows], table_id="summary"
     )
