@@ -110,7 +110,8 @@ def simulate(
         dropout, GPS noise, odometry noise).
         The same seed gives bit-identical results on the same machine and backend.
     progress : callable(step, n_steps), optional
-        Called after every chunk of steps (:func:`chunk_steps`: 1 024 to 16 384 steps).
+        Called after every call of the compiled loop: a chunk of steps (:func:`chunk_steps`:
+        1 024 to 16 384 steps), or fewer while ``"auto"`` threads time their choice.
     backend : {"auto", "numba"}
         The compiled step loop (:mod:`avtflock.sim._loop`); both names mean it (kept for
         scripts that pass it). For a pure-Python run to debug a kernel, set the environment
@@ -440,7 +441,8 @@ class Simulation:
         """Run the next ``n`` steps (fewer at the end of the run); returns how many ran.
 
         Reaching the last step also records the final sample (t = duration), after which
-        :attr:`done` is true. ``progress(step, n_steps)`` is called after every chunk.
+        :attr:`done` is true. ``progress(step, n_steps)`` is called after every call of the
+        compiled loop (a chunk, or fewer steps while ``"auto"`` threads time their choice).
         """
         n = operator.index(n)
         if n < 0:
