@@ -187,6 +187,17 @@ def test_the_chooser_follows_the_load_when_it_changes():
     assert chooser.current == 2 and chooser.switches == 2
 
 
+@pytest.mark.parametrize("one_step", [0.1, 2.0])  # 100 000 robots; a million and more
+def test_probes_that_are_one_long_step_stay_a_small_share_of_the_time(one_step):
+    clock = _Clock({2: 0.6 * one_step, 1: one_step})
+    chooser = ThreadChooser(2, clock=clock)
+    clock.run(chooser)  # the first call
+    start, on_one = clock.t, chooser.steps_on[1]
+    _run_for(clock, chooser, 600.0)
+    probes = (chooser.steps_on[1] - on_one) * one_step
+    assert chooser.current == 2 and probes <= 0.05 * (clock.t - start) + one_step
+
+
 def test_the_chooser_does_not_flap_between_two_about_equal():
     clock = _Clock({2: 0.0100, 1: 0.0099})  # one thread 1 % faster: within the 3 % margin
     chooser = ThreadChooser(2, clock=clock)

@@ -114,13 +114,14 @@ class ThreadChooser:
     choice, cut to end when the epoch does) is followed by a *probe*: one short call (about
     ``probe_seconds``) on the other choice. The probe, if faster per step than the epoch by
     more than ``margin`` (3 %: no flapping between two about equal), is the choice of the next
-    epoch; else the current choice stays. The first epoch is as short as a probe (the
-    run compares both at once); an epoch that confirmed the choice is followed by one twice as
-    long (at least ``first_epoch``, at most ``max_epoch``); a switch starts again at
-    ``first_epoch``. Steady state, the probes take < 1 % of the time; if the load changes, the
-    run follows it within an epoch (and the call running when it changed). The numbers never
-    depend on it (each robot's arithmetic is the same on any thread count:
-    tests/test_threads.py).
+    epoch; else the current choice stays. The first epoch is as short as a probe (the run
+    compares both at once); an epoch that confirmed the choice is followed by one twice as long
+    (at least ``first_epoch``, at most ``max_epoch``); a switch starts again at
+    ``first_epoch``. An epoch also lasts at least 1 / ``probe_share`` probes (a probe is at
+    least one step: ≈ 0.1 s on one thread at 100 000 robots). Steady state, the probes take
+    < 1 % of the time (at most ``probe_share``); if the load changes, the run follows it
+    within an epoch (and the call running when it changed). The numbers never depend on it
+    (each robot's arithmetic is the same on any thread count: tests/test_threads.py).
 
     Pure bookkeeping (no numba): :meth:`next_call` says how to run the next call,
     :meth:`record` is told how long it took. A call that also compiled or loaded its build
@@ -134,6 +135,7 @@ class ThreadChooser:
         first_epoch: float = 1.0,
         max_epoch: float = 16.0,
         margin: float = 0.03,
+        probe_share: float = 0.05,
         clock: Callable[[], float] = time.perf_counter,
     ) -> None:
         if many < 2:
@@ -144,6 +146,7 @@ class ThreadChooser:
         self.first_epoch = first_epoch
         self.max_epoch = max_epoch
         self.margin = margin
+        self.probe_share = probe_share
         self._clock = clock
         self._epoch = probe_seconds
         self._epoch_end: float | None = None
@@ -186,12 +189,13 @@ class ThreadChooser:
         epoch_steps, epoch_seconds = self._epoch_run
         epoch_rate = epoch_steps / epoch_seconds if epoch_seconds > 0 else self._rate[self.current]
         self._epoch_run = [0, 0.0]
+        shortest = max(self.first_epoch, seconds / self.probe_share)
         if self._rate[threads] > epoch_rate * (1.0 + self.margin):
             self.current = threads
             self.switches += 1
-            self._epoch = self.first_epoch
+            self._epoch = shortest
         else:
-            self._epoch = min(max(2.0 * self._epoch, self.first_epoch), self.max_epoch)
+            self._epoch = max(min(2.0 * self._epoch, self.max_epoch), shortest)
         self._epoch_end = self._clock() + self._epoch
 
     def most_used(self) -> int:
