@@ -34,8 +34,15 @@ def main() -> None:
         from avtflock.cli._common import _STATE
         from avtflock.cli._errors import _error_boundary, _say_interrupted
     except KeyboardInterrupt:  # Ctrl-C while starting up (numpy, numba, typer import)
+        import os
+        import signal
+
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # a second Ctrl-C changes nothing now
         sys.stderr.write("interrupted (Ctrl-C) while starting; nothing was written\n")
-        sys.exit(130)
+        sys.stderr.flush()
+        # Out at once: nothing was written, and a half-imported library's shutdown could still
+        # end the process by the signal instead (exit -2: seen once in CI, not reproduced).
+        os._exit(130)
     try:
         code = app(standalone_mode=False)
     except typer.Exit as exc:
