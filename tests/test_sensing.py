@@ -22,6 +22,7 @@ from avtflock.sensing.noise import (
     stream_key,
 )
 from avtflock.sensing.ranging import (
+    SELECT_BY_RANK,
     GPSParams,
     GPSSchedule,
     OdometryParams,
@@ -60,7 +61,8 @@ def _select(
     pref = np.zeros(n_robots, bool) if preferred is None else np.array(preferred, bool)
     selected = np.zeros(len(cand_j), bool)
     j, d = np.array(cand_j, np.int64), np.array(cand_d, float)
-    select_nearest(j, d, len(cand_j), max_anchors, pref, selected)
+    work = np.empty(max(max_anchors, min(len(cand_j), SELECT_BY_RANK)), np.int64)
+    select_nearest(j, d, len(cand_j), max_anchors, pref, selected, work)
     return selected.tolist()
 
 
@@ -154,13 +156,13 @@ def test_select_nearest_reads_and_writes_only_the_first_ncand() -> None:
     cand_j = np.array([1, 2, 3, 99], np.int64)  # entry 3 is stale: beyond ncand
     cand_d = np.array([2.0, 1.0, 3.0, -1.0])
     selected = np.array([False, False, False, True])
-    select_nearest(cand_j, cand_d, 3, 1, np.zeros(4, bool), selected)
+    select_nearest(cand_j, cand_d, 3, 1, np.zeros(4, bool), selected, np.empty(1, np.int64))
     assert selected.tolist() == [False, True, False, True]
 
 
 @settings(max_examples=200, deadline=None)
 @given(
-    st.integers(1, 12).flatmap(
+    st.sampled_from([1, 3, 8, 12, 40, SELECT_BY_RANK, SELECT_BY_RANK + 1, 150]).flatmap(
         lambda n: st.tuples(
             st.permutations(list(range(n))),
             st.lists(st.integers(0, 4), min_size=n, max_size=n),  # few values: many ties

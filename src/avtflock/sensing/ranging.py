@@ -443,6 +443,25 @@ def sensor_record(
     )  # fmt: skip
 
 
+SELECT_BY_RANK = 64
+"""Candidates up to which :func:`select_nearest` ranks all pairs (O(n²), branch-free)."""
+
+
+@kernel(inline="always")
+def _ranks_before(
+    cand_j: NDArray[np.int64], cand_d: NDArray[np.float64], preferred: NDArray[np.bool_],
+    a: int, b: int,
+) -> bool:  # fmt: skip
+    """Whether candidate a comes before b in (preferred first, distance, index) order."""
+    pa = preferred[cand_j[a]]
+    pb = preferred[cand_j[b]]
+    if pa != pb:
+        return pa
+    if cand_d[a] != cand_d[b]:
+        return cand_d[a] < cand_d[b]
+    return cand_j[a] < cand_j[b]
+
+
 @kernel(_nrt=False)
 def select_nearest(
     cand_j: NDArray[np.int64],
@@ -451,39 +470,52 @@ def select_nearest(
     max_anchors: int,
     preferred: NDArray[np.bool_],
     selected: NDArray[np.bool_],
+    work: NDArray[np.int64],
 ) -> None:
     """Mark in ``selected[:ncand]`` the ``max_anchors`` nearest of the candidates
     ``cand_j[:ncand]`` at true distances ``cand_d`` (ties by index), ``preferred`` partners
     first (the cooperative estimator: GPS robots before the GPS-denied ones). Paper §4.3.
 
     The candidates are ordered by (preferred first, distance, index), a strict total order
-    (indices are distinct); ``max_anchors`` passes each mark the first unmarked one: the same
-    set as ranking every candidate against every other, in O(max_anchors · ncand)."""
+    (indices are distinct), so the ``max_anchors`` first are one set. Up to
+    ``SELECT_BY_RANK`` candidates, each is kept if fewer than ``max_anchors`` rank before it
+    (all pairs compared, without branches: fast for the usual dozen or two); beyond, the
+    first ones are kept in order in ``work`` while the candidates are read once, each
+    displacing the last kept if it ranks before it. ``work``: int64 scratch, at least
+    ``max_anchors`` and ``min(ncand, SELECT_BY_RANK)`` long.
+    """
     for a in range(ncand):
         selected[a] = ncand <= max_anchors
     if ncand <= max_anchors:
         return
-    for _ in range(max_anchors):
-        best = -1
-        pbest = False
+    if ncand <= SELECT_BY_RANK:
         for a in range(ncand):
-            if selected[a]:
+            work[a] = preferred[cand_j[a]]
+        for a in range(ncand):
+            pa = work[a]
+            da = cand_d[a]
+            ja = cand_j[a]
+            rank = 0
+            for b in range(ncand):
+                pb = work[b]
+                db = cand_d[b]
+                rank += (pb > pa) | ((pb == pa) & ((db < da) | ((db == da) & (cand_j[b] < ja))))
+            selected[a] = rank < max_anchors
+        return
+    kept = 0
+    for a in range(ncand):
+        if kept == max_anchors:
+            if not _ranks_before(cand_j, cand_d, preferred, a, work[kept - 1]):
                 continue
-            pa = preferred[cand_j[a]]
-            if (
-                best < 0
-                or (pa and not pbest)
-                or (
-                    pa == pbest
-                    and (
-                        cand_d[a] < cand_d[best]
-                        or (cand_d[a] == cand_d[best] and cand_j[a] < cand_j[best])
-                    )
-                )
-            ):
-                best = a
-                pbest = pa
-        selected[best] = True
+            kept -= 1  # the last kept is displaced
+        b = kept
+        while b > 0 and _ranks_before(cand_j, cand_d, preferred, a, work[b - 1]):
+            work[b] = work[b - 1]
+            b -= 1
+        work[b] = a
+        kept += 1
+    for b in range(kept):
+        selected[work[b]] = True
 
 
 @kernel

@@ -57,6 +57,7 @@ from avtflock.model.unicycle import (
     offset_point_cs,
 )
 from avtflock.sensing.ranging import (
+    SELECT_BY_RANK,
     SensorRecord,
     gps_fix,
     odometry_reading,
@@ -65,7 +66,7 @@ from avtflock.sensing.ranging import (
     round_robin_select,
     select_nearest,
 )
-from avtflock.sim._cells import build_cells, cell_walk, no_cell_list, sort_by_key
+from avtflock.sim._cells import build_cells, cell_walk, compact_lists, no_cell_list, sort_by_key
 from avtflock.sim._recording import Recording, record_sample
 from avtflock.sim._state import Scratch, State, World
 from avtflock.sim._uncertainty import position_stds
@@ -199,6 +200,8 @@ def _run_chunk_impl(
     cand_j_t = np.empty((n_blocks, cap), dtype=np.int64)
     cand_d_t = np.empty((n_blocks, cap))
     selected_t = np.empty((n_blocks, cap), dtype=np.bool_)
+    n_work = max(min(max_anchors, cap), min(SELECT_BY_RANK, cap), 1)  # select_nearest scratch
+    top_t = np.empty((n_blocks, n_work), dtype=np.int64)
     use_j_t = np.empty((n_blocks, n_chan), dtype=np.int64)
     use_v_t = np.empty((n_blocks, n_chan))
     anchors_t = np.empty((n_blocks, n_chan, 2))
@@ -226,8 +229,9 @@ def _run_chunk_impl(
     override = sc.override
     k_rec = rec.k_rec
     # dense runs build no cell lists: the placeholders, set once (cell runs rebuild per step)
-    g_starts, g_order, gx0, gy0, gcell, gnx, gny = no_cell_list(no_cells)
-    b_starts, b_order, bx0, by0, bcell, bnx, bny = no_cell_list(no_cells)
+    no_cpos = np.empty((0, 2))
+    g_starts, g_order, g_pos, gx0, gy0, gcell, gnx, gny = no_cell_list(no_cells, no_cpos)
+    b_starts, b_order, b_pos, bx0, by0, bcell, bnx, bny = no_cell_list(no_cells, no_cpos)
     if not use_cells:  # dense: every robot's neighbours are all the others, every step
         for i in range(n):
             nbr_start[i + 1] = nbr_start[i] + n - 1
@@ -262,7 +266,7 @@ def _run_chunk_impl(
             # steps of the ranging rate, all selected partners or one of them (round-robin).
             ranging_now, slot = ranging_slot(k, dt, sr)
             if use_cells:  # (dense runs visit all pairs: no cell list to build)
-                _, g_starts, g_order, gx0, gy0, gcell, gnx, gny = build_cells(
+                g_starts, g_order, g_pos, gx0, gy0, gcell, gnx, gny = build_cells(
                     q, partner, sr.max_range
                 )
             for block in prange(
@@ -271,6 +275,7 @@ def _run_chunk_impl(
                 cand_j = cand_j_t[block]
                 cand_d = cand_d_t[block]
                 selected = selected_t[block]
+                top = top_t[block]
                 for i in range(block * n // n_blocks, (block + 1) * n // n_blocks):
                     n_read[i] = 0
                     if avail[i] or not ranging_now:
@@ -278,8 +283,8 @@ def _run_chunk_impl(
                     ncand = 0
                     if use_cells:
                         ncand = cell_walk(
-                            q, q[i, 0], q[i, 1], i, sr.max_range, False, g_starts, g_order,
-                            gx0, gy0, gcell, gnx, gny, cand_j, cand_d, 0, cap,
+                            q[i, 0], q[i, 1], i, sr.max_range, False, g_starts, g_order,
+                            g_pos, gx0, gy0, gcell, gnx, gny, cand_j, cand_d, 0, cap,
                         )  # fmt: skip
                         for a in range(ncand):
                             cand_d[a] = math.sqrt(cand_d[a])
@@ -293,7 +298,7 @@ def _run_chunk_impl(
                                     cand_j[ncand] = j
                                     cand_d[ncand] = true
                                     ncand += 1
-                    select_nearest(cand_j, cand_d, ncand, max_anchors, avail, selected)
+                    select_nearest(cand_j, cand_d, ncand, max_anchors, avail, selected, top)
                     if sr.round_robin:
                         round_robin_select(cand_j, ncand, selected, slot)
                     for a in range(ncand):
@@ -424,15 +429,15 @@ def _run_chunk_impl(
             # again at its place.
             if use_cells:
                 span = nbr_idx.shape[0]
-                _, b_starts, b_order, bx0, by0, bcell, bnx, bny = build_cells(
+                b_starts, b_order, b_pos, bx0, by0, bcell, bnx, bny = build_cells(
                     belief, everyone, fr.r
                 )
                 for block in prange(n_blocks):
                     at = block * span // n_blocks
                     for i in range(block * n // n_blocks, (block + 1) * n // n_blocks):
                         nbr_count[i] = cell_walk(
-                            belief, belief[i, 0], belief[i, 1], i, fr.r, True, b_starts,
-                            b_order, bx0, by0, bcell, bnx, bny, nbr_idx, no_d2, at,
+                            belief[i, 0], belief[i, 1], i, fr.r, True, b_starts, b_order,
+                            b_pos, bx0, by0, bcell, bnx, bny, nbr_idx, no_d2, at,
                             (block + 1) * span // n_blocks,
                         )  # fmt: skip
                         at += nbr_count[i]
@@ -441,24 +446,13 @@ def _run_chunk_impl(
                                 controller, belief, i, obs, fr
                             )
                     block_end[block] = at
-                for i in range(n):
-                    nbr_start[i + 1] = nbr_start[i] + nbr_count[i]
-                fits = True
-                for block in range(n_blocks):
-                    fits = fits and block_end[block] <= (block + 1) * span // n_blocks
-                if fits:  # move block b's lists from its share down to their place
-                    for block in range(1, n_blocks):
-                        src = block * span // n_blocks
-                        dst = nbr_start[block * n // n_blocks]  # <= src: earlier blocks fitted
-                        for a in range(nbr_start[(block + 1) * n // n_blocks] - dst):
-                            nbr_idx[dst + a] = nbr_idx[src + a]
-                else:
+                if not compact_lists(nbr_idx, nbr_start, nbr_count, block_end, n_blocks):
                     if nbr_start[n] > nbr_idx.shape[0]:
                         nbr_idx = np.empty(2 * nbr_start[n], dtype=np.int64)
                     for i in prange(n):
                         cell_walk(
-                            belief, belief[i, 0], belief[i, 1], i, fr.r, True, b_starts,
-                            b_order, bx0, by0, bcell, bnx, bny, nbr_idx, no_d2, nbr_start[i],
+                            belief[i, 0], belief[i, 1], i, fr.r, True, b_starts, b_order,
+                            b_pos, bx0, by0, bcell, bnx, bny, nbr_idx, no_d2, nbr_start[i],
                             nbr_start[i + 1],
                         )  # fmt: skip
             # Flocking law on the beliefs (model/controllers.py): each robot's shared term, then
