@@ -173,6 +173,7 @@ def _run_chunk_impl(
     command = sc.command
     inputs = sc.inputs
     cs = sc.heading_cs  # cos θ, sin θ of the true headings: computed once per robot and step
+    cs_next = sc.next_cs  # [θ', cos θ', sin θ'] of the heading each robot dead-reckoned to
     believed_pose = np.empty((n, 3))
     th_hat = sc.th_hat  # the heading each robot steers and dead-reckons with this step
     status = sc.status  # the safety filter's, per robot (model.safety)
@@ -248,8 +249,13 @@ def _run_chunk_impl(
             for i in prange(n):  # GPS, heading, offset point (eq. (14)), fix, the EKF's prior
                 avail[i] = gps_from[i] <= t and t < gps_until[i]
                 partner[i] = avail[i] or er.ranges_to_estimates
-                cs[i, 0] = math.cos(pose[i, 2])
-                cs[i, 1] = math.sin(pose[i, 2])
+                # cos, sin of this heading known (not at ±0: sin keeps the zero's sign)
+                if pose[i, 2] == cs_next[i, 0] and pose[i, 2] != 0.0:
+                    cs[i, 0] = cs_next[i, 1]
+                    cs[i, 1] = cs_next[i, 2]
+                else:
+                    cs[i, 0] = math.cos(pose[i, 2])
+                    cs[i, 1] = math.sin(pose[i, 2])
                 q[i, 0], q[i, 1] = offset_point_cs(pose[i, 0], pose[i, 1], cs[i, 0], cs[i, 1],
                                                    ur.offset)  # fmt: skip
                 if avail[i]:
@@ -553,9 +559,17 @@ def _run_chunk_impl(
                 integrate_row(believed_pose, odometry, i, dt, ur.rk4)
             else:  # its heading is θ
                 integrate_row_cs(believed_pose, odometry, i, dt, ur.rk4, cs[i, 0], cs[i, 1])
-            predicted[i, 0], predicted[i, 1] = offset_point(
-                believed_pose[i, 0], believed_pose[i, 1], believed_pose[i, 2], ur.offset
+            th_next = believed_pose[i, 2]
+            cos_next = math.cos(th_next)
+            sin_next = math.sin(th_next)
+            predicted[i, 0], predicted[i, 1] = offset_point_cs(
+                believed_pose[i, 0], believed_pose[i, 1], cos_next, sin_next, ur.offset
             )
+            # the next step's true heading is this one when the odometry is exact: its cos and
+            # sin are kept, and used if it is (the same numbers, one sincos less a step)
+            cs_next[i, 0] = th_next
+            cs_next[i, 1] = cos_next
+            cs_next[i, 2] = sin_next
             if estimated:
                 heading[i] = believed_pose[i, 2]
             if pose_level:  # the pose EKF predicts with the odometry (its own heading)

@@ -65,6 +65,7 @@ class Scratch(NamedTuple):
     command: np.ndarray  # (N, 2) the flocking law's command u (before the safety filter)
     inputs: np.ndarray  # (N, 2) unicycle inputs [v, ω]
     heading_cs: np.ndarray  # (N, 2) cos θ, sin θ of each robot's true heading this step
+    next_cs: np.ndarray  # (N, 3) θ' dead-reckoned for the next step, cos θ', sin θ' (NaN: none)
     th_hat: np.ndarray  # (N,) the heading each robot steers and dead-reckons with
     status: np.ndarray  # (N,) int8: the safety filter's status
     read_j: np.ndarray  # (N, max_anchors) int64: this step's readings' peers
@@ -93,6 +94,7 @@ def make_scratch(n: int, max_anchors: int, cells: bool) -> Scratch:
         command=np.zeros((n, 2)),
         inputs=np.zeros((n, 2)),
         heading_cs=np.zeros((n, 2)),
+        next_cs=np.full((n, 3), np.nan),
         th_hat=np.empty(n),
         status=np.zeros(n, dtype=np.int8),
         read_j=np.empty((n, max_anchors), dtype=np.int64),
