@@ -53,6 +53,30 @@ def test_members_past_the_limit_are_counted_not_written():
     assert count == 5 and out_j.tolist()[3:] == [-7, -7]
 
 
+@settings(max_examples=100, deadline=None)
+@given(n=st.integers(1, 40), start=st.integers(0, 10), room=st.integers(0, 40),
+       seed=st.integers(0, 2**32 - 1))  # fmt: skip
+def test_a_walk_writes_only_between_start_and_limit(n, start, room, seed):
+    # lists at an offset and with a bounded room (the loop's block shares): nothing is written
+    # before start or from limit on; a list that fits is the scan's, sorted by index
+    rng = np.random.default_rng(seed)
+    pos = rng.uniform(-1.0, 1.0, (n, 2))
+    members = np.ones(n, np.bool_)
+    starts, order, cpos, x0, y0, cell, nx, ny = build_cells(pos, members, 0.7)
+    limit = start + room
+    out_j = np.full(limit + 5, -7, dtype=np.int64)
+    out_d2 = np.full(limit + 5, -7.0)
+    count = cell_walk(pos[0, 0], pos[0, 1], 0, 0.7, True, starts, order, cpos, x0, y0, cell, nx,
+                      ny, out_j, out_d2, start, limit)  # fmt: skip
+    expected, d2 = _brute(pos, members, 0.7, True, pos[0, 0], pos[0, 1], 0)
+    assert count == expected.size
+    assert (out_j[:start] == -7).all() and (out_j[limit:] == -7).all()
+    assert (out_d2[:start] == -7.0).all() and (out_d2[limit:] == -7.0).all()
+    if count <= room:
+        assert out_j[start : start + count].tolist() == expected.tolist()
+        assert np.array_equal(out_d2[start : start + count], d2)
+
+
 @settings(max_examples=200, deadline=None)
 @given(
     n=st.integers(1, 60),

@@ -156,7 +156,7 @@ def test_select_nearest_reads_and_writes_only_the_first_ncand() -> None:
     cand_j = np.array([1, 2, 3, 99], np.int64)  # entry 3 is stale: beyond ncand
     cand_d = np.array([2.0, 1.0, 3.0, -1.0])
     selected = np.array([False, False, False, True])
-    select_nearest(cand_j, cand_d, 3, 1, np.zeros(4, bool), selected, np.empty(1, np.int64))
+    select_nearest(cand_j, cand_d, 3, 1, np.zeros(4, bool), selected, np.empty(3, np.int64))
     assert selected.tolist() == [False, True, False, True]
 
 

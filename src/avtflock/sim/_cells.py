@@ -73,7 +73,8 @@ def cell_walk(
     walk again with more room). Cells are at least ``radius`` wide: the members are in the
     3 × 3 cells around the point's, whose positions ``cpos`` holds in cell order (contiguous).
     Every candidate is written at the next free place and kept (counted) only if it is a
-    member: no branch on the distance test, which is unpredictable.
+    member: no branch on the distance test, which is unpredictable; so out_j / out_d2[start +
+    count] may also be written (when below ``limit``), with a non-member.
     """
     r2 = radius * radius
     with_d2 = out_d2.shape[0] > 0
