@@ -193,6 +193,27 @@ def test_placement_keeps_robots_out_of_obstacles(name, overrides):
         assert obstacle_clearance(sc.obstacles, pose[:, :2]).min() > margin
 
 
+@pytest.mark.parametrize("n", [1, 7, 19, 200, 1000])
+def test_lattice_sites_are_the_nearest_and_numbered_row_by_row(n):
+    """The n sites nearest the center (a hexagon of 1, 7, 19 … sites is exact), numbered by
+    lattice row (increasing y), each row by increasing x: neighbours near in index."""
+    s = 0.41
+    init = InitialConditions(kind="lattice", spacing=s, center=(1.0, -2.0), jitter=0.0)
+    pos = initial_poses(init, n, np.random.default_rng(0))[:, :2]
+    row = np.round((pos[:, 1] + 2.0) / (s * np.sqrt(3.0) / 2.0))
+    assert np.all(np.diff(row) >= 0)
+    same_row = np.diff(row) == 0
+    assert np.all(np.diff(pos[:, 0])[same_row] > 0.99 * s)  # one spacing apart along a row
+    radius = np.hypot(pos[:, 0] - 1.0, pos[:, 1] + 2.0)
+    if n in (1, 7, 19):  # full hexagons: exactly the sites within 0, 1, 2 spacings
+        assert radius.max() <= (0 if n == 1 else (1 if n == 7 else 2)) * s + 1e-9
+    # nearest: every site left out lies at least as far as the farthest kept (checked
+    # on a larger placement, which contains these sites)
+    more = initial_poses(init, 4 * n + 20, np.random.default_rng(0))[:, :2]
+    rest = more[~(np.abs(more[:, None] - pos[None]).sum(-1) < 1e-9).any(1)]
+    assert np.hypot(rest[:, 0] - 1.0, rest[:, 1] + 2.0).min() >= radius.max() - 1e-9
+
+
 def test_placement_without_obstacles_nearby_is_unchanged():
     """The obstacle test only skips candidates: with none near, the draws are the same."""
     sc = load_scenario("paper")

@@ -72,8 +72,9 @@ class InitialConditions:
     x_range, y_range : (low, high), m, low < high — the box random positions are drawn in.
     min_spacing : float ≥ 0, m — no two random robots closer than this.
     spacing : float > 0, m; center : (x, y), m; jitter : float in [0, 0.5) — "lattice": a
-        hexagonal patch of the N sites nearest ``center`` at ``spacing`` m, each moved by a
-        uniform random offset of up to ``jitter``·spacing (connected when spacing < r).
+        hexagonal patch of the N sites nearest ``center`` at ``spacing`` m, numbered row by
+        row (increasing y, then x), each moved by a uniform random offset of up to
+        ``jitter``·spacing (connected when spacing < r).
     positions : list of (x, y), m — "given": one per robot.
     headings : list of float, rad — "given": one per robot, or none (all 0); random
         headings are uniform.
