@@ -108,7 +108,8 @@ def main(argv: list[str] | None = None) -> int:
     text = "\n\n".join([
         f"Measured {started} with `python benchmarks/threads.py` on {cores()} "
         f"(numba {numba.__version__}, threading layer {numba.threading_layer()}, "
-        f"OMP_WAIT_POLICY={os.environ.get('OMP_WAIT_POLICY')}); `auto` = one thread below "
+        f"OMP_WAIT_POLICY={os.environ.get('OMP_WAIT_POLICY')}, "
+        f"GOMP_SPINCOUNT={os.environ.get('GOMP_SPINCOUNT')}); `auto` = one thread below "
         f"{THREADS_FROM} robots, from there measured during the run. 1-minute load average "
         f"{load0:.2f} → {load1:.2f} before the busy process.",
         _table("As the machine was", idle, many),

@@ -116,14 +116,22 @@ def test_cli_threads_option(tmp_path):
     assert res.exit_code == 2 and "simulation.threads" in res.output
 
 
-def test_waiting_threads_sleep_unless_the_environment_says_otherwise():
-    code = "import avtflock.sim.threads, os; print(os.environ['OMP_WAIT_POLICY'])"
-    env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
-    assert out.stdout.strip() == "PASSIVE"
-    env["OMP_WAIT_POLICY"] = "active"
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
-    assert out.stdout.strip() == "active"
+def test_waiting_threads_spin_briefly_unless_the_environment_says_otherwise():
+    code = (
+        "import avtflock.sim.threads, os; "
+        "print(os.environ['OMP_WAIT_POLICY'], os.environ.get('GOMP_SPINCOUNT'))"
+    )
+    env = {k: v for k, v in os.environ.items() if k not in ("OMP_WAIT_POLICY", "GOMP_SPINCOUNT")}
+
+    def policy(**extra: str) -> str:
+        out = subprocess.run([sys.executable, "-c", code], env={**env, **extra},
+                             capture_output=True, text=True)  # fmt: skip
+        return out.stdout.strip()
+
+    assert policy() == f"PASSIVE {_threads.SPIN_COUNT}"
+    assert policy(OMP_WAIT_POLICY="active") == "active None"
+    assert policy(OMP_WAIT_POLICY="PASSIVE") == "PASSIVE None"  # asked for: no spinning
+    assert policy(GOMP_SPINCOUNT="0") == "PASSIVE 0"
     assert _threads.max_threads() == MANY
 
 

@@ -12,13 +12,17 @@ and there the choice matters:
   depends on what else the machine runs: ``"auto"`` times the run's own calls on both
   choices and runs the faster (:class:`ThreadChooser`); the run's metrics say which ran how
   many steps (``threads``, ``threads_steps``).
-- **Waiting threads sleep.** libgomp's default lets a thread that reached a barrier spin for a
-  while before it sleeps; when another process holds a core, the spinning threads and that
-  process take turns on it and a 1 000-robot run became 13x slower than on one thread (21.9
-  against 295 steps/s, one niced process beside it). ``OMP_WAIT_POLICY=PASSIVE`` (set here
-  unless the environment already sets it; OpenMP reads it when its first parallel region
-  starts) makes them sleep: never much slower than one thread on a shared machine, at the
-  price of a slower wake-up on an idle one. ``OMP_WAIT_POLICY=active`` keeps the spinning.
+- **Waiting threads spin briefly, then sleep.** libgomp's default lets a thread that reached a
+  barrier spin for about 3 ms (300 000 spins) before it sleeps; when another process holds a
+  core, the spinning threads and that process take turns on it and a 1 000-robot run became
+  13x slower than on one thread (21.9 against 295 steps/s, one niced process beside it).
+  Sleeping at once (``OMP_WAIT_POLICY=PASSIVE``) costs a wake-up at every one of a step's
+  parallel regions instead: on this VM 1 000 robots ran 0.39-0.53 µs per robot-step on two
+  threads, against 0.30 with :data:`SPIN_COUNT` spins first (one thread: 0.54). So, unless the
+  environment sets ``OMP_WAIT_POLICY`` or ``GOMP_SPINCOUNT`` itself (OpenMP reads them when its
+  first parallel region starts), they are set here to ``PASSIVE`` and :data:`SPIN_COUNT`.
+  Beside a busy core two threads then lose more (1.15 against 0.64 µs with ``PASSIVE``, one
+  thread 0.53), which ``"auto"`` avoids: it measures, and runs one thread there.
 - **Sweeps pin one thread per worker** (:func:`pinned`): a sweep already runs one process per
   core; threads inside them would only compete.
 
@@ -36,6 +40,14 @@ import os
 import time
 from collections.abc import Callable, Iterator
 
+#: Spins a waiting OpenMP thread makes before it sleeps (``GOMP_SPINCOUNT``, unless the
+#: environment sets it or ``OMP_WAIT_POLICY``): tens of µs, long enough to bridge the serial
+#: gaps between a small swarm's parallel regions, short enough to cost little when another
+#: process holds a core. Measured (2026-12-17 23:05, 1 000 robots, two threads, idle): 0, 1 000,
+#: 2 000, 5 000 spins gave 0.39-0.53, 0.30-0.42, 0.30, 0.30 µs per robot-step.
+SPIN_COUNT = 2000
+if "OMP_WAIT_POLICY" not in os.environ:
+    os.environ.setdefault("GOMP_SPINCOUNT", str(SPIN_COUNT))
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 import numba  # noqa: E402  (after the wait policy: OpenMP reads it when it starts)
