@@ -22,7 +22,8 @@ stopped by an address-space limit instead of the machine's OOM killer:
    the same worker: calls with and without the filter alternate (A B B A ..., n/4 steps
    each) so that both see the same load, the median over the rounds; the ratio of the two
    table rows, measured minutes apart, is printed too. The worker then reruns the case
-   untimed for as many steps, recording every ``SAFETY_RECORD_DT`` s, for the true minimum
+   untimed over the scenario's own duration (200 s for ``swarm``; the timed run's length
+   depends on the machine's speed), recording every ``SAFETY_RECORD_DT`` s, for the true minimum
    distance between two robots over the run against ``safety.min_distance`` (and the
    closest approach to an obstacle, and how often the filter acted). The dense baseline has
    no safety filter: not run for this case.
@@ -209,7 +210,7 @@ def _engine_job(spec: dict[str, Any]) -> dict[str, Any]:
     if spec.get("paired_overrides") is not None:
         out["paired"] = _paired_ratio(spec, dt, n_steps, seed, overhead)
     if spec.get("check_record_dt"):
-        out["check"] = _safety_check(spec, dt, n_steps, seed)
+        out["check"] = _safety_check(spec, seed)
     return out
 
 
@@ -246,14 +247,16 @@ def _paired_ratio(
     }
 
 
-def _safety_check(spec: dict[str, Any], dt: float, n_steps: int, seed: int) -> dict[str, Any]:
-    """The timed case again (untimed), recording every ``check_record_dt`` s: the true
-    minimum distance and obstacle clearance over the run, against the safety filter's bounds,
-    and its activity (counted over every step)."""
+def _safety_check(spec: dict[str, Any], seed: int) -> dict[str, Any]:
+    """The case again (untimed) over the scenario's own duration, recording every
+    ``check_record_dt`` s: the true minimum distance and obstacle clearance over the run,
+    against the safety filter's bounds, and its activity (counted over every step). Not over
+    the timed run's length, which grows with the machine's speed: 1 000 robots of ``swarm`` run
+    for 778 s in 20 s of a fast machine, deep into the obstacle field, where with ``margin =
+    "none"`` the estimates' errors brought two robots to 0.143 m (D = 0.205 m)."""
     import avtflock
 
     over = dict(spec["overrides"])
-    over["simulation.duration"] = n_steps * dt
     over["simulation.record_dt"] = spec["check_record_dt"]
     over["simulation.settle_time"] = 0.0
     scenario = _load(spec["scenario"], over)
@@ -729,7 +732,8 @@ def _safety_targets(plain: Case | None, safe: Case | None, verdict: Any) -> list
     out.append(
         f"{head}, true minimum distance ≥ safety.min_distance: {verdict(d_min >= bound)} — "
         f"closest two robots {_fmt(d_min)} m against D = {_fmt(bound)} m over "
-        f"{c['n_steps']} steps ({c['samples']} samples, every {c['record_dt_s']:g} s); "
+        f"{c['n_steps']} steps, the scenario's duration ({c['samples']} samples, every "
+        f"{c['record_dt_s']:g} s); "
         f"closest to an obstacle {_fmt(clear)} m (margin {_fmt(c.get('obstacle_margin_m'))} m); "
         f"filter active at {_fmt(100 * active if active is not None else None)} % of "
         f"robot-steps, infeasible at {c.get('safety_infeasible_count')}"
@@ -814,8 +818,9 @@ def _markdown(cases: list[Case], args: argparse.Namespace, started: str) -> str:
         "`simulation.record_dt` = duration (two samples), so that recording does not dominate"
         + (
             f"; swarm+safety: the same with `safety.enabled = true` (no baseline: it has no "
-            f"safety filter), then an untimed check run of as many steps recording every "
-            f"{SAFETY_RECORD_DT:g} s (the minimum distance is over those samples)."
+            f"safety filter), then an untimed check run over the scenario's duration, "
+            f"recording every {SAFETY_RECORD_DT:g} s (the minimum distance is over those "
+            "samples)."
             if any(c.label == "swarm+safety" for c in cases)
             else "."
         ),

@@ -122,8 +122,9 @@ def _lattice_poses(
     increasing x), jittered; random headings.
 
     Row-by-row numbering keeps neighbours near in index, and so near in memory: a robot's
-    neighbours are the robots numbered next to it and robots of the rows before and after it (numbered by distance from
-    the center instead, 100 000 robots stepped 17 % slower, from cache misses).
+    neighbours are the robots numbered next to it and robots of the rows before and after
+    it (numbered by distance from the center instead, 100 000 robots stepped 17 % slower, from
+    cache misses).
     """
     side = int(np.ceil(np.sqrt(n))) + 3
     while True:
