@@ -22,9 +22,9 @@ stopped by an address-space limit instead of the machine's OOM killer:
    the same worker: calls with and without the filter alternate (A B B A ..., n/4 steps
    each) so that both see the same load, the median over the rounds; the ratio of the two
    table rows, measured minutes apart, is printed too. The worker then reruns the case
-   untimed over the scenario's own duration (200 s for ``swarm``; the timed run's length
-   depends on the machine's speed), recording every ``SAFETY_RECORD_DT`` s, for the true minimum
-   distance between two robots over the run against ``safety.min_distance`` (and the
+   untimed for ``SAFETY_CHECK_S`` s (the flock crosses the obstacle field; the timed run's
+   length depends on the machine's speed), recording every ``SAFETY_RECORD_DT`` s, for the
+   true minimum distance between two robots over the run against ``safety.min_distance`` (and the
    closest approach to an obstacle, and how often the filter acted). The dense baseline has
    no safety filter: not run for this case.
 
@@ -84,6 +84,10 @@ E2E_RUNS = ((10_000, 20.0), (100_000, 1.0))
 E2E_QUICK = ((100, 1.0),)
 SAFETY_N = 1_000
 SAFETY_RECORD_DT = 0.1
+# s of the safety check run: fixed (not the timed run's length, which grows with the machine's
+# speed), and long enough for the 1 000-robot flock to cross the obstacle field (the reference
+# reaches x = 16 m at 800 s; the obstacles are at x = 9-13 m). --quick: the timed run's length.
+SAFETY_CHECK_S = 800.0
 """s: sampling of the safety case's check run (5 steps at dt = 0.02 s; as ``paper``)."""
 SAFETY_COST_RATIO = 1.5
 CASES = ("paper", "swarm", "swarm+safety", "e2e")
@@ -210,7 +214,7 @@ def _engine_job(spec: dict[str, Any]) -> dict[str, Any]:
     if spec.get("paired_overrides") is not None:
         out["paired"] = _paired_ratio(spec, dt, n_steps, seed, overhead)
     if spec.get("check_record_dt"):
-        out["check"] = _safety_check(spec, seed)
+        out["check"] = _safety_check(spec, dt, n_steps, seed)
     return out
 
 
@@ -247,16 +251,17 @@ def _paired_ratio(
     }
 
 
-def _safety_check(spec: dict[str, Any], seed: int) -> dict[str, Any]:
-    """The case again (untimed) over the scenario's own duration, recording every
-    ``check_record_dt`` s: the true minimum distance and obstacle clearance over the run,
-    against the safety filter's bounds, and its activity (counted over every step). Not over
-    the timed run's length, which grows with the machine's speed: 1 000 robots of ``swarm`` run
-    for 778 s in 20 s of a fast machine, deep into the obstacle field, where with ``margin =
-    "none"`` the estimates' errors brought two robots to 0.143 m (D = 0.205 m)."""
+def _safety_check(spec: dict[str, Any], dt: float, n_steps: int, seed: int) -> dict[str, Any]:
+    """The case again (untimed) for ``check_s`` s (``SAFETY_CHECK_S``; None: the timed run's
+    n_steps), recording every ``check_record_dt`` s: the true minimum distance and obstacle
+    clearance over the run, against the safety filter's bounds, and its activity (counted over
+    every step). Not over the timed run's length, which grows with the machine's speed (22 s to
+    778 s of ``swarm`` in different runs); over the scenario's 200 s the flock does not reach
+    the obstacles."""
     import avtflock
 
     over = dict(spec["overrides"])
+    over["simulation.duration"] = spec.get("check_s") or n_steps * dt
     over["simulation.record_dt"] = spec["check_record_dt"]
     over["simulation.settle_time"] = 0.0
     scenario = _load(spec["scenario"], over)
@@ -266,6 +271,7 @@ def _safety_check(spec: dict[str, Any], seed: int) -> dict[str, Any]:
     sf = scenario.safety
     return {
         "n_steps": scenario.n_steps,
+        "dt_s": scenario.simulation.dt,
         "record_dt_s": spec["check_record_dt"],
         "samples": m["samples"],
         "min_distance_bound_m": sf.resolve_min_distance(scenario.flocking.d),
@@ -732,7 +738,7 @@ def _safety_targets(plain: Case | None, safe: Case | None, verdict: Any) -> list
     out.append(
         f"{head}, true minimum distance ≥ safety.min_distance: {verdict(d_min >= bound)} — "
         f"closest two robots {_fmt(d_min)} m against D = {_fmt(bound)} m over "
-        f"{c['n_steps']} steps, the scenario's duration ({c['samples']} samples, every "
+        f"{c['n_steps']} steps ({c['n_steps'] * c['dt_s']:g} s; {c['samples']} samples, every "
         f"{c['record_dt_s']:g} s); "
         f"closest to an obstacle {_fmt(clear)} m (margin {_fmt(c.get('obstacle_margin_m'))} m); "
         f"filter active at {_fmt(100 * active if active is not None else None)} % of "
@@ -818,9 +824,8 @@ def _markdown(cases: list[Case], args: argparse.Namespace, started: str) -> str:
         "`simulation.record_dt` = duration (two samples), so that recording does not dominate"
         + (
             f"; swarm+safety: the same with `safety.enabled = true` (no baseline: it has no "
-            f"safety filter), then an untimed check run over the scenario's duration, "
-            f"recording every {SAFETY_RECORD_DT:g} s (the minimum distance is over those "
-            "samples)."
+            f"safety filter), then an untimed check run of {SAFETY_CHECK_S:g} s, recording "
+            f"every {SAFETY_RECORD_DT:g} s (the minimum distance is over those samples)."
             if any(c.label == "swarm+safety" for c in cases)
             else "."
         ),
@@ -920,6 +925,7 @@ def _cases(args: argparse.Namespace) -> list[Case]:
         engine = {
             **_swarm_engine_spec(args, over, seed, quick),
             "check_record_dt": SAFETY_RECORD_DT,
+            "check_s": None if quick else SAFETY_CHECK_S,
             # the same case without the filter, timed side by side with it (the ratio)
             "paired_overrides": {k: v for k, v in over.items() if k != "safety.enabled"},
             "pair_rounds": 1 if quick else 3,

@@ -211,7 +211,24 @@ def test_lattice_sites_are_the_nearest_and_numbered_row_by_row(n):
     # on a larger placement, which contains these sites)
     more = initial_poses(init, 4 * n + 20, np.random.default_rng(0))[:, :2]
     rest = more[~(np.abs(more[:, None] - pos[None]).sum(-1) < 1e-9).any(1)]
+    assert len(rest) == len(more) - n  # every site kept is one of the larger placement's
     assert np.hypot(rest[:, 0] - 1.0, rest[:, 1] + 2.0).min() >= radius.max() - 1e-9
+
+
+def test_lattice_numbering_with_an_obstacle_in_the_patch():
+    """Sites skipped for an obstacle leave gaps in their rows; the rest stay numbered row by
+    row and clear of it."""
+    from avtflock.model.obstacles import Obstacles, obstacle_clearance
+
+    s = 0.41
+    init = InitialConditions(kind="lattice", spacing=s, center=(0.0, 0.0), jitter=0.0)
+    circle = Obstacles.from_arrays(circle_centers=[[1.0, 0.5]], circle_radii=[0.8])
+    pos = initial_poses(init, 300, np.random.default_rng(0), circle)[:, :2]
+    assert obstacle_clearance(circle, pos).min() > 0.5 * s
+    row = np.round(pos[:, 1] / (s * np.sqrt(3.0) / 2.0))
+    assert np.all(np.diff(row) >= 0)
+    gaps = np.diff(pos[:, 0])[np.diff(row) == 0]
+    assert np.all(gaps > 0.99 * s) and gaps.max() > 2.5 * s  # a row cut by the obstacle
 
 
 def test_placement_without_obstacles_nearby_is_unchanged():

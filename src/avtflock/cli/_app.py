@@ -11,7 +11,8 @@ from avtflock.cli._replay import replay
 
 __all__ = ["app"]
 
-# How the engine's threads wait (OMP_WAIT_POLICY) and how many it uses: avtflock.sim.threads.
+# How the engine's threads wait (OMP_WAIT_POLICY, GOMP_SPINCOUNT) and how many it uses:
+# avtflock.sim.threads.
 
 app = typer.Typer(
     add_completion=False,

@@ -123,8 +123,8 @@ def _lattice_poses(
 
     Row-by-row numbering keeps neighbours near in index, and so near in memory: a robot's
     neighbours are the robots numbered next to it and robots of the rows before and after
-    it (numbered by distance from the center instead, 100 000 robots stepped 17 % slower, from
-    cache misses).
+    it (numbered by distance from the center instead, a step of 100 000 robots took 20 % longer,
+    from cache misses).
     """
     side = int(np.ceil(np.sqrt(n))) + 3
     while True:

@@ -6,8 +6,8 @@ and there the choice matters:
 
 - **Threads only where they pay.** Each step of the threaded loop opens a few parallel regions
   (OpenMP, numba's "omp" layer), each ending in a barrier that costs microseconds. Below
-  :data:`THREADS_FROM` robots a step is too short to amortise them and one thread is faster
-  (measured, benchmarks/threads.md): ``"auto"`` then runs the serial build.
+  :data:`THREADS_FROM` robots a step is short: two threads gain little idle and lose much
+  beside a busy core (benchmarks/threads.md): ``"auto"`` then runs the serial build.
 - **Measured during the run.** From :data:`THREADS_FROM` robots, whether the threads pay
   depends on what else the machine runs: ``"auto"`` times the run's own calls on both
   choices and runs the faster (:class:`ThreadChooser`); the run's metrics say which ran how
@@ -18,11 +18,14 @@ and there the choice matters:
   13x slower than on one thread (21.9 against 295 steps/s, one niced process beside it).
   Sleeping at once (``OMP_WAIT_POLICY=PASSIVE``) costs a wake-up at every one of a step's
   parallel regions instead: on this VM 1 000 robots ran 0.39-0.53 µs per robot-step on two
-  threads, against 0.30 with :data:`SPIN_COUNT` spins first (one thread: 0.54). So, unless the
-  environment sets ``OMP_WAIT_POLICY`` or ``GOMP_SPINCOUNT`` itself (OpenMP reads them when its
-  first parallel region starts), they are set here to ``PASSIVE`` and :data:`SPIN_COUNT`.
-  Beside a busy core two threads then lose more (1.15 against 0.64 µs with ``PASSIVE``, one
-  thread 0.53), which ``"auto"`` avoids: it measures, and runs one thread there.
+  threads, against 0.30 with :data:`SPIN_COUNT` spins first (one thread: 0.54). So
+  ``OMP_WAIT_POLICY`` defaults here to ``PASSIVE``, and ``GOMP_SPINCOUNT`` (which libgomp takes
+  over the policy's spin count) to :data:`SPIN_COUNT` unless the environment sets it or
+  ``OMP_WAIT_POLICY``. libgomp reads both when it is loaded (numba loads it at its first
+  parallel launch or thread-count call): set them before anything else loads it. Beside a
+  busy core two threads then lose more (1.15 against 0.64 µs with ``PASSIVE``, one thread
+  0.53), which ``"auto"`` avoids: it measures, and runs one thread there. (``GOMP_SPINCOUNT``
+  is libgomp's: numba's TBB layer, or an LLVM or Intel OpenMP, keep their own waits.)
 - **Sweeps pin one thread per worker** (:func:`pinned`): a sweep already runs one process per
   core; threads inside them would only compete.
 
@@ -50,15 +53,17 @@ if "OMP_WAIT_POLICY" not in os.environ:
     os.environ.setdefault("GOMP_SPINCOUNT", str(SPIN_COUNT))
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
-import numba  # noqa: E402  (after the wait policy: OpenMP reads it when it starts)
+import numba  # noqa: E402  (after the wait policy: libgomp reads it when loaded)
 
 from avtflock.errors import InputError  # noqa: E402
 
 #: Robots from which ``simulation.threads = "auto"`` may run the threaded build (below: one
 #: thread, the serial build). Measured on the 2-core machine (benchmarks/threads.md,
-#: 2026-12-17 17:01, AMD EPYC): two threads gained 0.41× idle at 100 robots, 1.35-1.49× at
-#: 1 000, 1.43× at 2 000 and 1.4-2.0× at 10 000; beside a busy core 0.35×, 0.84×, 0.93×,
-#: 0.99×. From here the run measures both (:class:`ThreadChooser`): a busy core costs little.
+#: 2026-12-17 23:37, AMD EPYC, with the short spin): two threads gained 1.02× idle at 100
+#: robots, 1.31× at 1 000, 1.79× at 2 000 and 1.91× at 10 000; beside a busy core 0.25×,
+#: 0.49×, 0.56×, 0.85×. From here the run measures both (:class:`ThreadChooser`): a busy core
+#: costs little. (Two threads paid from ≈ 250 robots idle; the bound also decides the vector
+#: env's and the batch's threading, so it stays.)
 THREADS_FROM = 1000
 
 
