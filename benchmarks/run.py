@@ -84,11 +84,12 @@ E2E_RUNS = ((10_000, 20.0), (100_000, 1.0))
 E2E_QUICK = ((100, 1.0),)
 SAFETY_N = 1_000
 SAFETY_RECORD_DT = 0.1
-# s of the safety check run: fixed (not the timed run's length, which grows with the machine's
-# speed), and long enough for the 1 000-robot flock to cross the obstacle field (the reference
-# reaches x = 16 m at 800 s; the obstacles are at x = 9-13 m). --quick: the timed run's length.
-SAFETY_CHECK_S = 800.0
 """s: sampling of the safety case's check run (5 steps at dt = 0.02 s; as ``paper``)."""
+SAFETY_CHECK_S = 800.0
+"""s: length of the safety case's check run: fixed (not the timed run's length, which grows
+with the machine's speed), and long enough for the 1 000-robot flock to cross the obstacle
+field (the reference reaches x = 16 m at 800 s; the obstacles are at x = 9-13 m). --quick:
+the timed run's length."""
 SAFETY_COST_RATIO = 1.5
 CASES = ("paper", "swarm", "swarm+safety", "e2e")
 E2E_BEGIN, E2E_END = "<!-- e2e -->", "<!-- /e2e -->"

@@ -193,6 +193,11 @@ def test_placement_keeps_robots_out_of_obstacles(name, overrides):
         assert obstacle_clearance(sc.obstacles, pose[:, :2]).min() > margin
 
 
+def _lattice_rows(pos: np.ndarray, center_y: float, spacing: float) -> np.ndarray:
+    """Each position's hexagonal-lattice row (rows are √3/2 spacings apart in y)."""
+    return np.round((pos[:, 1] - center_y) / (spacing * np.sqrt(3.0) / 2.0))
+
+
 @pytest.mark.parametrize("n", [1, 7, 19, 200, 1000])
 def test_lattice_sites_are_the_nearest_and_numbered_row_by_row(n):
     """The n sites nearest the center (a hexagon of 1, 7, 19 … sites is exact), numbered by
@@ -200,13 +205,14 @@ def test_lattice_sites_are_the_nearest_and_numbered_row_by_row(n):
     s = 0.41
     init = InitialConditions(kind="lattice", spacing=s, center=(1.0, -2.0), jitter=0.0)
     pos = initial_poses(init, n, np.random.default_rng(0))[:, :2]
-    row = np.round((pos[:, 1] + 2.0) / (s * np.sqrt(3.0) / 2.0))
+    row = _lattice_rows(pos, -2.0, s)
     assert np.all(np.diff(row) >= 0)
     same_row = np.diff(row) == 0
     assert np.all(np.diff(pos[:, 0])[same_row] > 0.99 * s)  # one spacing apart along a row
     radius = np.hypot(pos[:, 0] - 1.0, pos[:, 1] + 2.0)
-    if n in (1, 7, 19):  # full hexagons: exactly the sites within 0, 1, 2 spacings
-        assert radius.max() <= (0 if n == 1 else (1 if n == 7 else 2)) * s + 1e-9
+    hexagon = {1: 0, 7: 1, 19: 2}  # full hexagons: exactly the sites within 0, 1, 2 spacings
+    if n in hexagon:
+        assert radius.max() <= hexagon[n] * s + 1e-9
     # nearest: every site left out lies at least as far as the farthest kept (checked
     # on a larger placement, which contains these sites)
     more = initial_poses(init, 4 * n + 20, np.random.default_rng(0))[:, :2]
@@ -225,7 +231,7 @@ def test_lattice_numbering_with_an_obstacle_in_the_patch():
     circle = Obstacles.from_arrays(circle_centers=[[1.0, 0.5]], circle_radii=[0.8])
     pos = initial_poses(init, 300, np.random.default_rng(0), circle)[:, :2]
     assert obstacle_clearance(circle, pos).min() > 0.5 * s
-    row = np.round(pos[:, 1] / (s * np.sqrt(3.0) / 2.0))
+    row = _lattice_rows(pos, 0.0, s)
     assert np.all(np.diff(row) >= 0)
     gaps = np.diff(pos[:, 0])[np.diff(row) == 0]
     assert np.all(gaps > 0.99 * s) and gaps.max() > 2.5 * s  # a row cut by the obstacle
